@@ -1,0 +1,32 @@
+# A fresh clone needs only `make test` or `make run`: each sets up .venv first.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: setup test lint bench run clean
+
+$(STAMP): pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+test: $(STAMP)
+	$(BIN)/ruff check workers tests
+	$(BIN)/pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check workers tests
+
+bench: $(STAMP)
+	$(BIN)/stepstone bench --out docs/bench/evaluator.json
+
+run: $(STAMP)
+	@echo "The service (API and dashboard) is not built yet; see README.md. Walking the nominal gait instead:"
+	$(BIN)/stepstone walk
+
+clean:
+	rm -rf $(VENV) .pytest_cache

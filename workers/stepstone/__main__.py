@@ -1,0 +1,5 @@
+import sys
+
+from stepstone.cli import main
+
+sys.exit(main())

@@ -1,0 +1,61 @@
+"""What a character gives the simulation layer, and the registry by name."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from collections.abc import Callable
+
+import mujoco
+import numpy as np
+
+from stepstone.errors import InvalidInput
+
+
+@dataclasses.dataclass(frozen=True)
+class Character:
+    """A walker: its MJCF, its controller and what the controller reads."""
+
+    name: str
+    make_spec: Callable[[], mujoco.MjSpec]
+    layout: Callable[[mujoco.MjModel], np.ndarray]
+    control_step: Callable  # numba kernel, see planar_simbicon.control_step
+    fields: tuple[str, ...]  # per-state fields of the FSM table
+    nominal_table: Callable[..., np.ndarray]
+    n_char_qpos: int  # qpos entries that belong to the character (a prefix)
+    n_char_qvel: int
+    torque_limits_nm: dict[str, float]
+    description: str
+
+
+def _planar() -> Character:
+    from stepstone.characters import planar, planar_simbicon
+
+    model = planar.make_spec().compile()
+    return Character(
+        name="planar",
+        make_spec=planar.make_spec,
+        layout=planar_simbicon.layout,
+        control_step=planar_simbicon.control_step,
+        fields=planar_simbicon.FIELDS,
+        nominal_table=planar_simbicon.nominal_table,
+        n_char_qpos=model.nq,
+        n_char_qvel=model.nv,
+        torque_limits_nm=planar.torque_limits_nm(),
+        description="planar 7-link biped with waist and arms, 70 kg, SIMBICON",
+    )
+
+
+_REGISTRY: dict[str, Callable[[], Character]] = {"planar": _planar}
+
+
+def character_names() -> list[str]:
+    return list(_REGISTRY)
+
+
+@functools.cache
+def get_character(name: str = "planar") -> Character:
+    key = name.lower()
+    if key not in _REGISTRY:
+        raise InvalidInput(f"unknown character {name!r}; known: {', '.join(_REGISTRY)}")
+    return _REGISTRY[key]()

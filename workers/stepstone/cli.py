@@ -1,0 +1,217 @@
+"""The `stepstone` command line.
+
+Every error a user can cause (an unknown task, a NaN, a value out of bounds, a
+missing file) is one line on stderr and exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from stepstone.tasks import TASKS, InvalidInput, get_task
+
+
+class UsageError(Exception):
+    pass
+
+
+def _gamma(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def _read_json(path: str):
+    try:
+        return json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise UsageError(f"no such file: {path}") from None
+    except json.JSONDecodeError as err:
+        raise UsageError(f"{path} is not valid JSON: {err}") from None
+
+
+def _emit(obj, as_json: bool, text: str) -> None:
+    print(json.dumps(obj, indent=2) if as_json else text)
+
+
+# --- commands
+
+def cmd_tasks(args) -> int:
+    rows = [t.public() for t in TASKS.values()]
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    for t in TASKS.values():
+        print(f"{t.name:9s} {t.title}: gamma in {t.gamma_unit}, gamma0 {t.gamma0:g}, "
+              f"delta {t.delta_gamma:g}, target {t.gamma_target:g}, {len(t.parameters)} parameters")
+        for p in t.parameters:
+            print(f"    {p.name:18s} {p.nominal:8.3f} {p.unit:6s} [{p.lower:.3f}, {p.upper:.3f}] "
+                  f"window ±{p.window:g}")
+    return 0
+
+
+def cmd_walk(args) -> int:
+    from stepstone import evaluation, simulation
+
+    if args.task is None:
+        if args.gamma is not None:
+            raise UsageError("--gamma needs --task")
+        ep = simulation.walk_flat(character_name=args.character, steps=args.steps)
+        from stepstone.characters import planar_simbicon as ps
+
+        steps = int(ep.steps[0])
+        status = int(ep.status[0])
+        reason = ps.STATUS_REASON.get(status) if status != ps.RUNNING else "stalled"
+        lengths = [float(x) for x in ep.records[0, : min(steps, ps.MAX_STEPS), ps.R_LEN]]
+        report = {"task": None, "gamma": None, "steps": steps, "failed": status != ps.DONE,
+                  "fell": status == ps.FELL, "reason": reason,
+                  "distance_m": float(ep.distance_m[0]), "sim_time_s": float(ep.end_time_s[0])}
+    else:
+        task = get_task(args.task)
+        gamma = task.check_gamma(task.gamma0 if args.gamma is None else args.gamma)
+        result = evaluation.BatchedEvaluator(character=args.character).evaluate(
+            task, [evaluation.Candidate(gamma, tuple(task.theta0()))])[0]
+        lengths = list(result.step_lengths_m)
+        report = {"task": task.name, "gamma": gamma, "steps": result.steps,
+                  "failed": result.failed,
+                  "fell": bool(result.reason) and result.reason.split()[0] in ("fell", "slipped"),
+                  "reason": result.reason, "distance_m": result.distance_m,
+                  "sim_time_s": result.sim_time_s}
+    report["speed_m_s"] = report["distance_m"] / report["sim_time_s"] if report["sim_time_s"] > 0 else 0.0
+    report["step_lengths_m"] = lengths
+    what = "walked" if not report["failed"] else f"failed ({report['reason']})"
+    _emit(report, args.json,
+          f"{what}: {report['steps']} steps, {report['distance_m']:.2f} m in "
+          f"{report['sim_time_s']:.2f} s ({report['speed_m_s']:.2f} m/s), mean step "
+          f"{(sum(lengths) / len(lengths)) if lengths else 0:.3f} m")
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    from stepstone import evaluation
+
+    task = get_task(args.task)
+    gamma = task.check_gamma(args.gamma)
+    theta = task.theta0()
+    if args.params:
+        data = _read_json(args.params)
+        if isinstance(data, dict) and "points" in data:
+            from stepstone.methods.path import Path as SolutionPath
+
+            path = SolutionPath.from_json(data)
+            if path.task != task.name:
+                raise UsageError(f"{args.params} is a {path.task} path, not {task.name}")
+            theta = path.theta_at(args.at_gamma if args.at_gamma is not None else path.points[-1].gamma)
+        elif isinstance(data, dict):
+            if args.at_gamma is not None:
+                raise UsageError("--at-gamma needs a path file")
+            theta = task.theta_from(data)
+        else:
+            raise UsageError(f"{args.params} must hold a JSON object of parameter values or a path")
+    elif args.at_gamma is not None:
+        raise UsageError("--at-gamma needs --params PATH.json")
+    result = evaluation.BatchedEvaluator(character=args.character).evaluate(
+        task, [evaluation.Candidate(gamma, tuple(theta))])[0]
+    report = {"task": task.name, "gamma": gamma, **result.public(),
+              "theta": task.named(theta)}
+    text = (f"{task.name} at gamma {gamma:g}: " +
+            (f"failed ({result.reason})" if result.failed else
+             f"f = {result.f:.5f}  (" + ", ".join(f"{k} {v:.4f}" for k, v in result.terms.items()) + ")"))
+    _emit(report, args.json, text)
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from stepstone import bench
+
+    tasks = [get_task(t).name for t in args.task] if args.task else None
+    result = bench.run(tasks=tasks, batch=args.batch, repeats=args.repeats)
+    if args.out:
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result, indent=2) + "\n")
+        out.with_suffix(".md").write_text(
+            "# Evaluator benchmark\n\nMade by `" + " ".join(["stepstone", *sys.argv[1:]]) +
+            "` (`make bench`).\n\n" + bench.table(result) +
+            f"\nBatch of {result['batch']} candidates; µs per simulated step per simulation; "
+            "the floor replays the same simulations open loop with their recorded controls.\n"
+            f"Machine: {result['machine']}\n")
+    _emit(result, args.json, bench.table(result))
+    return 0
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line (exit status 2), as all our errors are."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="stepstone", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("tasks", help="the task catalogue")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(fn=cmd_tasks)
+
+    p = sub.add_parser("walk", help="simulate the nominal controller and report what happened")
+    p.add_argument("--task", help="a task (any case); flat ground when omitted")
+    p.add_argument("--gamma", type=_gamma, help="the task's continuation parameter (default gamma0)")
+    p.add_argument("--steps", type=_positive_int, default=30, help="footfalls on flat ground")
+    p.add_argument("--character", default="planar")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(fn=cmd_walk)
+
+    p = sub.add_parser("evaluate", help="one evaluation of a task's objective")
+    p.add_argument("--task", required=True)
+    p.add_argument("--gamma", type=_gamma, required=True)
+    p.add_argument("--params", help="JSON object of parameter values, or a path file")
+    p.add_argument("--at-gamma", type=_gamma, help="with a path file: the controller interpolated there")
+    p.add_argument("--character", default="planar")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(fn=cmd_evaluate)
+
+    p = sub.add_parser("bench", help="evaluator benchmark")
+    p.add_argument("--task", action="append", help="limit to a task (repeatable)")
+    p.add_argument("--batch", type=_positive_int, default=32)
+    p.add_argument("--repeats", type=_positive_int, default=3)
+    p.add_argument("--out", help="write JSON here and a Markdown table beside it")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(fn=cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.fn(args)
+    except (InvalidInput, UsageError) as err:
+        print(f"stepstone: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("stepstone: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

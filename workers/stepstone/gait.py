@@ -1,0 +1,115 @@
+"""The nominal gait on flat ground: the start state every evaluation begins
+from, and where its footfalls land (the tasks place their obstacles by them).
+
+Evaluations start at a footfall of the steady nominal walk, in state 0 (right
+stance) with the right foot's centre at x = 0, so the start-up transient of a
+walk from rest never enters an objective.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import mujoco
+import numpy as np
+
+from stepstone.characters import Character, get_character
+from stepstone.characters import planar_simbicon as ps
+
+FLOOR_FRICTION = 0.8
+_WARMUP_STEPS = 12
+_START_SPEED_M_S = 0.6
+
+
+@dataclasses.dataclass(frozen=True)
+class StartState:
+    qpos: np.ndarray  # the character's qpos prefix
+    qvel: np.ndarray
+    left_foot_x: float  # the swing foot, behind the stance foot at x = 0
+
+
+def add_floor(spec: mujoco.MjSpec, *, friction: float = FLOOR_FRICTION, name: str = "floor") -> None:
+    spec.worldbody.add_geom(
+        name=name, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[200, 5, 0.1],
+        friction=[friction, 0.005, 0.0001], contype=1, conaffinity=2, rgba=[0.85, 0.85, 0.8, 1],
+    )
+
+
+def flat_model(character: Character) -> mujoco.MjModel:
+    spec = character.make_spec()
+    add_floor(spec)
+    return spec.compile()
+
+
+def empty_records(n: int) -> np.ndarray:
+    rec = np.zeros((n, ps.MAX_STEPS, ps.N_RECORD))
+    rec[:, :, ps.R_H_EDGE] = np.nan
+    return rec
+
+
+@functools.cache
+def start_state(character_name: str = "planar") -> StartState:
+    """Walk from rest on flat ground and keep the state at a steady footfall."""
+    character = get_character(character_name)
+    model = flat_model(character)
+    data = mujoco.MjData(model)
+    adr = character.layout(model)
+    nominal = character.nominal_table()
+    params = open_ended_params(1)
+    ist, xs, rec = initial_controller_state(1, stance_x=0.0, swing_x=-0.3)
+    data.qvel[adr[1]] = _START_SPEED_M_S
+    data.qpos[adr[18 + 1]] = -0.3  # left hip back
+    mujoco.mj_forward(model, data)
+    ids = np.zeros(1, np.int64)
+    prev_fsm = 0
+    for _ in range(60_000):
+        mujoco.mj_step1(model, data)
+        character.control_step(ids, data.qpos[None], data.qvel[None], data.sensordata[None],
+                               data.ctrl[None], np.array([data.time]), adr, nominal,
+                               nominal[None], params, ist, xs, rec)
+        if ist[0, ps.I_STATUS] != ps.RUNNING:
+            raise RuntimeError("the nominal gait fell while warming up")
+        fsm = ist[0, ps.I_FSM]
+        if fsm == 0 and prev_fsm == 3 and ist[0, ps.I_STEPS] >= _WARMUP_STEPS:
+            break
+        prev_fsm = fsm
+        mujoco.mj_step2(model, data)
+    else:
+        raise RuntimeError("the nominal gait never reached a steady footfall")
+    qpos = data.qpos[: character.n_char_qpos].copy()
+    right_x = data.sensordata[adr[12]]
+    left_x = data.sensordata[adr[13]]
+    qpos[adr[1]] -= right_x
+    return StartState(qpos=qpos, qvel=data.qvel[: character.n_char_qvel].copy(),
+                      left_foot_x=float(left_x - right_x))
+
+
+def open_ended_params(n: int, *, t_max_s: float = 1e9) -> np.ndarray:
+    """Scene inputs for a plain walk: no edge, flat ground, never invoked."""
+    params = np.zeros((n, ps.N_PARAMS))
+    params[:, ps.P_EDGE_X] = 1e9
+    params[:, ps.P_N_WARM] = 1e9
+    params[:, ps.P_N_TASK] = 1e9
+    params[:, ps.P_N_ACTIVE] = 1e9
+    params[:, ps.P_T_MAX] = t_max_s
+    return params
+
+
+def initial_controller_state(n: int, *, stance_x: float, swing_x: float):
+    ist = np.zeros((n, ps.N_ISTATE), np.int64)
+    ist[:, ps.I_INVOKED] = -1
+    xs = np.zeros((n, ps.N_XSTATE))
+    xs[:, ps.X_TCONTACT] = -1.0
+    xs[:, ps.X_STANCE_START_X] = stance_x
+    xs[:, ps.X_PREV_SWING_X] = swing_x
+    return ist, xs, empty_records(n)
+
+
+@functools.cache
+def nominal_footfalls_x(character_name: str = "planar", n: int = 8) -> tuple[float, ...]:
+    """Where the nominal gait's first n footfalls from the start state land."""
+    from stepstone.simulation import walk_flat
+
+    result = walk_flat(character_name=character_name, steps=n)
+    return tuple(float(x) for x in result.records[0, :n, ps.R_LAND_X])

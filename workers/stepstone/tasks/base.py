@@ -1,0 +1,183 @@
+"""A task: a scene for any gamma, the modifiable parameters, and a style term.
+
+A task is data plus three small functions: `build_scene(spec, gamma, layout)`
+adds terrain and props to the character's spec, `scene_row(gamma, layout)`
+gives the controller its per-simulation scene inputs, and `style(records, k0,
+gamma)` turns one episode's step records into the named terms of g (SPEC §3).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Mapping, Sequence
+
+import numpy as np
+
+from stepstone.characters import planar_simbicon as ps
+from stepstone.errors import InvalidInput
+
+
+@dataclasses.dataclass(frozen=True)
+class Parameter:
+    """One modifiable controller parameter: a field of some FSM states."""
+
+    name: str
+    field: str  # FSM table field (ps.FIELDS)
+    states: tuple[int, ...]  # the states it sets (two for a symmetric parameter)
+    unit: str
+    nominal: float
+    lower: float
+    upper: float
+    window: float  # STOC's half-width, delta-theta
+
+    def public(self) -> dict:
+        return {"name": self.name, "field": self.field, "states": list(self.states),
+                "unit": self.unit, "nominal": self.nominal, "lower": self.lower,
+                "upper": self.upper, "window": self.window}
+
+
+@dataclasses.dataclass(frozen=True)
+class Layout:
+    """Where the nominal gait puts its feet: x of footfalls 0, 1, ... from the start."""
+
+    footfalls_x: tuple[float, ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class Task:
+    name: str
+    title: str
+    gamma_unit: str
+    gamma0: float
+    delta_gamma: float  # negative when gamma decreases towards the target (ICE)
+    gamma_target: float
+    gamma_limit: float  # the farthest gamma the scene supports, beyond the target
+    compare_gamma: float  # where final quality is compared (the paper's dashed line)
+    c0: float  # STOC's reward per unit of gamma advanced, scaled by 1, 10, 100
+    w_theta: float  # weight of delta-theta' W delta-theta (W = I)
+    parameters: tuple[Parameter, ...]
+    n_warm: int  # nominal footfalls before the modifiable controller (footfall-invoked)
+    n_task: int  # steps scored after the invocation
+    n_active: int  # steps the modifiable controller acts for after the invocation
+    invoke_on_hand: bool
+    horizon_s: float
+    build_scene: Callable  # (spec, gamma, layout) -> None
+    scene_row: Callable  # (gamma, layout) -> dict of ps.P_* inputs
+    style: Callable  # (records (MAX_STEPS, N_RECORD), k0, gamma) -> dict of terms
+    arm_pose: tuple[float, float] = (0.0, -0.2)  # nominal shoulder, elbow (rad)
+    min_speed_m_s: float = 0.0  # mean forward speed over the scored steps, else stalled
+    max_slip_m: float = 0.0  # a stance foot sliding farther in one step has lost its footing
+
+    # --- gamma
+    @property
+    def direction(self) -> float:
+        return 1.0 if self.delta_gamma > 0 else -1.0
+
+    def advance(self, gamma: float) -> float:
+        """How far gamma is from gamma0 towards the target (>= 0 on the way)."""
+        return (gamma - self.gamma0) * self.direction
+
+    def check_gamma(self, gamma: float) -> float:
+        gamma = float(gamma)
+        lo, hi = sorted((self.gamma0, self.gamma_limit))
+        if not math.isfinite(gamma) or not lo - 1e-12 <= gamma <= hi + 1e-12:
+            raise InvalidInput(f"gamma {gamma} is outside {self.name}'s range "
+                               f"[{lo:g}, {hi:g}] {self.gamma_unit}")
+        return gamma
+
+    # --- parameters
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.parameters)
+
+    def theta0(self) -> np.ndarray:
+        return np.array([p.nominal for p in self.parameters])
+
+    def lower(self) -> np.ndarray:
+        return np.array([p.lower for p in self.parameters])
+
+    def upper(self) -> np.ndarray:
+        return np.array([p.upper for p in self.parameters])
+
+    def window(self) -> np.ndarray:
+        return np.array([p.window for p in self.parameters])
+
+    def clip(self, theta: np.ndarray) -> np.ndarray:
+        return np.clip(theta, self.lower(), self.upper())
+
+    def theta_from(self, values: Mapping[str, float] | None) -> np.ndarray:
+        """theta by name; names not given keep theta0. Rejects unknown names,
+        non-numbers and values outside the bounds."""
+        theta = self.theta0()
+        index = {p.name: i for i, p in enumerate(self.parameters)}
+        for name, value in (values or {}).items():
+            if name not in index:
+                raise InvalidInput(f"unknown parameter {name!r} for {self.name}")
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise InvalidInput(f"parameter {name!r} must be a number, got {value!r}")
+            p = self.parameters[index[name]]
+            if not math.isfinite(value):
+                raise InvalidInput(f"parameter {name!r} is {value}, not a finite number")
+            if not p.lower <= value <= p.upper:
+                raise InvalidInput(f"parameter {name!r} = {value} is outside "
+                                   f"[{p.lower}, {p.upper}] {p.unit}")
+            theta[index[name]] = float(value)
+        return theta
+
+    def named(self, theta: Sequence[float]) -> dict[str, float]:
+        return {p.name: float(v) for p, v in zip(self.parameters, theta, strict=True)}
+
+    def nominal_table(self, character) -> np.ndarray:
+        shoulder, elbow = self.arm_pose
+        return character.nominal_table(shoulder=shoulder, elbow=elbow)
+
+    def table(self, nominal: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """The modifiable controller's FSM table: nominal, with theta written in."""
+        table = nominal.copy()
+        for p, value in zip(self.parameters, theta, strict=True):
+            for s in p.states:
+                table[s, ps.F[p.field]] = value
+        return table
+
+    def public(self) -> dict:
+        return {
+            "name": self.name, "title": self.title, "gamma_unit": self.gamma_unit,
+            "gamma0": self.gamma0, "delta_gamma": self.delta_gamma,
+            "gamma_target": self.gamma_target, "gamma_limit": self.gamma_limit,
+            "compare_gamma": self.compare_gamma, "c0": self.c0, "w_theta": self.w_theta,
+            "n_parameters": len(self.parameters),
+            "parameters": [p.public() for p in self.parameters],
+        }
+
+
+# --- parameter-space helpers shared by the tasks
+
+_ANGLE_WINDOW_RAD = 0.05
+_CD_WINDOW = 0.1
+_DWELL_WINDOW_S = 0.02
+_ANGLE_RANGE_RAD = 1.0
+
+
+def state_parameters(nominal: np.ndarray, fields: Sequence[str],
+                     state_groups: Sequence[tuple[int, ...]]) -> tuple[Parameter, ...]:
+    """Parameters `s{state}_{field}` for each group of states (a group of two
+    states is one left-right symmetric parameter)."""
+    out = []
+    for group in state_groups:
+        for field in fields:
+            value = float(nominal[group[0], ps.F[field]])
+            if field == "dwell":
+                unit, lo, hi, win = "s", 0.0, max(0.6, value + 0.3), _DWELL_WINDOW_S
+            elif field == "cd":
+                unit, lo, hi, win = "rad/m", value - 3.0, value + 3.0, _CD_WINDOW
+            else:
+                unit, lo, hi, win = ("rad", value - _ANGLE_RANGE_RAD,
+                                     value + _ANGLE_RANGE_RAD, _ANGLE_WINDOW_RAD)
+            out.append(Parameter(name=f"s{group[0]}_{field}", field=field, states=group,
+                                 unit=unit, nominal=value, lower=lo, upper=hi, window=win))
+    return tuple(out)
+
+
+def scored_lengths(records: np.ndarray, k0: int, first: int, last: int) -> np.ndarray:
+    return records[k0 + first: k0 + last + 1, ps.R_LEN]

@@ -1,0 +1,62 @@
+"""HILL: walk up an incline of gamma degrees that starts one step ahead."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from stepstone import gait
+from stepstone.characters import planar_simbicon as ps
+from stepstone.tasks.base import Layout, Task, state_parameters
+
+_N_WARM = 1
+_FOOT_AHEAD_M = 0.25  # the incline's foot, ahead of the second footfall
+_RAMP_HALF_M = (15.0, 2.0, 0.5)
+_L_HAT_M = 0.2
+_FIELDS = ("stance_ankle", "swing_ankle", "stance_knee", "swing_knee", "swing_hip", "waist")
+
+
+def incline_x(layout: Layout) -> float:
+    return layout.footfalls_x[_N_WARM] + _FOOT_AHEAD_M
+
+
+def _build(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
+    gait.add_floor(spec)
+    a = math.radians(gamma)
+    length, _, thick = _RAMP_HALF_M
+    x0 = incline_x(layout)
+    centre = [x0 + length * math.cos(a) + thick * math.sin(a), 0,
+              length * math.sin(a) - thick * math.cos(a)]
+    spec.worldbody.add_geom(
+        name="ramp", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(_RAMP_HALF_M), pos=centre,
+        quat=[math.cos(-a / 2), 0, math.sin(-a / 2), 0],
+        friction=[gait.FLOOR_FRICTION, 0.005, 0.0001], contype=1, conaffinity=2,
+        rgba=[0.5, 0.65, 0.45, 1])
+
+
+def _row(gamma: float, layout: Layout) -> dict:
+    # a nonzero slope makes step lengths count along the incline
+    return {ps.P_GROUND_X0: incline_x(layout), ps.P_TAN_SLOPE: math.tan(math.radians(gamma)) or 1e-12}
+
+
+def _style(records: np.ndarray, k0: int, gamma: float) -> dict[str, float]:
+    lengths = records[k0 + 4: k0 + 8, ps.R_LEN]
+    return {"step_length": float(np.sum((_L_HAT_M - lengths) ** 2))}
+
+
+def _make() -> Task:
+    from stepstone.characters import get_character
+
+    nominal = get_character("planar").nominal_table()
+    return Task(
+        name="HILL", title="a steep hill", gamma_unit="deg", gamma0=0.0, delta_gamma=3.0,
+        gamma_target=30.0, gamma_limit=40.0, compare_gamma=18.0, c0=0.01, w_theta=0.05,
+        parameters=state_parameters(nominal, _FIELDS, [(0, 2), (1, 3)]),
+        n_warm=_N_WARM, n_task=8, n_active=10**6, invoke_on_hand=False, horizon_s=12.0,
+        build_scene=_build, scene_row=_row, style=_style,
+    )
+
+
+HILL = _make()

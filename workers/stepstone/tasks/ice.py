@@ -1,0 +1,68 @@
+"""ICE: walk onto ice whose friction coefficient is gamma.
+
+Friction grips (elliptic cones, impratio 10), and gliding on the starting speed
+is not walking: the scored steps must keep a mean forward speed, and the slip
+of each stance foot is part of the objective.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from stepstone import gait
+from stepstone.characters import planar_simbicon as ps
+from stepstone.tasks.base import Layout, Task, state_parameters
+
+_N_WARM = 1
+_ICE_AHEAD_M = 0.25  # the ice's edge, ahead of the invoking footfall
+_L_HAT_M = 0.2
+_IMPRATIO = 10.0
+_MAX_SLIP_M = 0.03  # more in one step is lost footing (0.008 m is the foot's roll)
+_FIELDS = ("stance_ankle", "swing_ankle", "stance_knee", "swing_knee", "swing_hip", "waist",
+           "dwell")
+
+
+def ice_x(layout: Layout) -> float:
+    return layout.footfalls_x[_N_WARM - 1] + _ICE_AHEAD_M
+
+
+def _build(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = _IMPRATIO
+    x0 = ice_x(layout)
+    for name, lo, hi, mu, rgba in (("floor", -20.0, x0, gait.FLOOR_FRICTION, [0.85, 0.85, 0.8, 1]),
+                                   ("ice", x0, x0 + 40.0, gamma, [0.75, 0.9, 1.0, 1])):
+        spec.worldbody.add_geom(
+            name=name, type=mujoco.mjtGeom.mjGEOM_BOX, size=[(hi - lo) / 2, 2.0, 0.5],
+            pos=[(hi + lo) / 2, 0, -0.5], friction=[mu, 0.005, 0.0001], contype=1,
+            conaffinity=2, rgba=rgba)
+
+
+def _row(gamma: float, layout: Layout) -> dict:
+    return {}
+
+
+def _style(records: np.ndarray, k0: int, gamma: float) -> dict[str, float]:
+    lengths = records[k0 + 2: k0 + 8, ps.R_LEN]
+    slips = records[k0 + 2: k0 + 8, ps.R_SLIP]
+    return {"step_length": float(np.sum((_L_HAT_M - lengths) ** 2)),
+            "slip": float(np.sum(slips ** 2))}
+
+
+def _make() -> Task:
+    from stepstone.characters import get_character
+
+    nominal = get_character("planar").nominal_table()
+    return Task(
+        name="ICE", title="walking on ice", gamma_unit="friction coefficient", gamma0=0.18,
+        delta_gamma=-0.03, gamma_target=0.08, gamma_limit=0.04, compare_gamma=0.11,
+        c0=1.0, w_theta=0.05,
+        parameters=state_parameters(nominal, _FIELDS, [(0,), (1,), (2,), (3,)]),
+        n_warm=_N_WARM, n_task=8, n_active=10**6, invoke_on_hand=False, horizon_s=12.0,
+        build_scene=_build, scene_row=_row, style=_style, min_speed_m_s=0.4,
+        max_slip_m=_MAX_SLIP_M,
+    )
+
+
+ICE = _make()

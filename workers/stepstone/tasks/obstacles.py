@@ -1,0 +1,76 @@
+"""STEPUP and STEPOVER: a step or a thin sill just ahead of one footfall."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from stepstone import gait
+from stepstone.characters import planar_simbicon as ps
+from stepstone.tasks.base import Layout, Task, state_parameters
+
+_EDGE_AHEAD_M = 0.2  # the obstacle's near edge, ahead of the footfall that invokes
+_SILL_WIDTH_M = 0.04
+_W1, _W2 = 10.0, 0.1  # contact and later-step weights (SPEC §3)
+_L_HAT_M = (0.4, 0.1, 0.2, 0.2, 0.2, 0.2)
+_H_CLEARANCE_M = 0.2  # h-hat = gamma + 0.2 m
+_FIELDS = ("stance_ankle", "swing_ankle", "stance_knee", "swing_knee", "swing_hip", "waist",
+           "cd", "dwell")
+_N_WARM = 1
+
+
+def edge_x(layout: Layout) -> float:
+    return layout.footfalls_x[_N_WARM - 1] + _EDGE_AHEAD_M
+
+
+def _build_step(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
+    gait.add_floor(spec)
+    x0 = edge_x(layout)
+    spec.worldbody.add_geom(
+        name="step", type=mujoco.mjtGeom.mjGEOM_BOX, size=[10.0, 2.0, 0.5],
+        pos=[x0 + 10.0, 0, gamma - 0.5], friction=[gait.FLOOR_FRICTION, 0.005, 0.0001],
+        contype=1, conaffinity=2, rgba=[0.55, 0.6, 0.7, 1])
+
+
+def _build_sill(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
+    gait.add_floor(spec)
+    x0 = edge_x(layout)
+    spec.worldbody.add_geom(
+        name="sill", type=mujoco.mjtGeom.mjGEOM_BOX, size=[_SILL_WIDTH_M / 2, 2.0, 0.05 + gamma / 2],
+        pos=[x0 + _SILL_WIDTH_M / 2, 0, gamma / 2 - 0.05], friction=[gait.FLOOR_FRICTION, 0.005, 0.0001],
+        contype=1, conaffinity=2, rgba=[0.7, 0.45, 0.3, 1])
+
+
+def _row(gamma: float, layout: Layout) -> dict:
+    return {ps.P_EDGE_X: edge_x(layout)}
+
+
+def _style(records: np.ndarray, k0: int, gamma: float) -> dict[str, float]:
+    lengths = records[k0: k0 + 6, ps.R_LEN]
+    heights = records[k0: k0 + 2, ps.R_H_EDGE]
+    contact = records[k0: k0 + 2, ps.R_CONTACT]
+    l_hat = np.asarray(_L_HAT_M)
+    return {
+        "step_length": float(np.sum((l_hat[:2] - lengths[:2]) ** 2)),
+        "swing_height": float(np.sum((gamma + _H_CLEARANCE_M - heights) ** 2)),
+        "contact": float(_W1 * np.sum(contact)),
+        "later_steps": float(_W2 * np.sum((l_hat[2:] - lengths[2:]) ** 2)),
+    }
+
+
+def _make(name: str, title: str, target: float, build) -> Task:
+    from stepstone.characters import get_character
+
+    nominal = get_character("planar").nominal_table()
+    return Task(
+        name=name, title=title, gamma_unit="m", gamma0=0.0, delta_gamma=0.02,
+        gamma_target=target, gamma_limit=target + 0.15, compare_gamma=round(target * 0.6, 2),
+        c0=1.0, w_theta=0.05,
+        parameters=state_parameters(nominal, _FIELDS, [(0,), (1,), (2,), (3,)]),
+        n_warm=_N_WARM, n_task=6, n_active=2, invoke_on_hand=False, horizon_s=8.0,
+        build_scene=build, scene_row=_row, style=_style,
+    )
+
+
+STEPUP = _make("STEPUP", "a large step up", 0.65, _build_step)
+STEPOVER = _make("STEPOVER", "stepping over a tall sill", 0.55, _build_sill)

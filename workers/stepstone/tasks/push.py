@@ -1,0 +1,65 @@
+"""PUSH: walk while pushing a box of fixed volume whose density is gamma.
+
+The planar box slides (x, z) and does not tip: a crate on a floor.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from stepstone import gait
+from stepstone.characters import planar_simbicon as ps
+from stepstone.tasks.base import Layout, Task, state_parameters
+
+_BOX_HALF_M = (0.25, 0.6, 0.6)  # 0.5 x 1.2 x 1.2 m = 0.72 m^3
+_BOX_VOLUME_M3 = 8 * _BOX_HALF_M[0] * _BOX_HALF_M[1] * _BOX_HALF_M[2]
+_BOX_SHELL_KG = 1.0  # a bare box: at gamma = 0 it still has mass
+_BOX_AHEAD_M = 0.75  # the box's near face, ahead of the start stance foot
+_FRICTION = 0.8
+_LOSE_CONTACT_S = 1.5  # hands off the box this long after the push began: lost it
+_L_HAT_M = 0.2
+_FIELDS = ("stance_ankle", "swing_ankle", "stance_knee", "swing_knee", "swing_hip", "waist",
+           "dwell", "elbow")
+
+
+def box_mass_kg(gamma: float) -> float:
+    return _BOX_SHELL_KG + gamma * _BOX_VOLUME_M3
+
+
+def _build(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
+    gait.add_floor(spec, friction=_FRICTION)
+    body = spec.worldbody.add_body(name="box", pos=[_BOX_AHEAD_M + _BOX_HALF_M[0], 0, _BOX_HALF_M[2] + 0.001])
+    body.add_joint(name="box_x", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[1, 0, 0])
+    body.add_joint(name="box_z", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1])
+    body.add_geom(name="box", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(_BOX_HALF_M),
+                  mass=box_mass_kg(gamma), friction=[_FRICTION, 0.005, 0.0001],
+                  contype=3, conaffinity=3, rgba=[0.6, 0.45, 0.25, 1])
+
+
+def _row(gamma: float, layout: Layout) -> dict:
+    return {ps.P_LOSE_CONTACT_S: _LOSE_CONTACT_S}
+
+
+def _style(records: np.ndarray, k0: int, gamma: float) -> dict[str, float]:
+    lengths = records[k0 + 2: k0 + 8, ps.R_LEN]
+    return {"step_length": float(np.sum((_L_HAT_M - lengths) ** 2))}
+
+
+def _make() -> Task:
+    from stepstone.characters import get_character
+
+    arm_pose = (0.9, -0.3)
+    nominal = get_character("planar").nominal_table(shoulder=arm_pose[0], elbow=arm_pose[1])
+    return Task(
+        name="PUSH", title="pushing a heavy box", gamma_unit="kg/m^3", gamma0=0.0,
+        delta_gamma=3.0, gamma_target=28.0, gamma_limit=60.0, compare_gamma=21.0,
+        c0=0.003, w_theta=0.05,
+        parameters=state_parameters(nominal, _FIELDS, [(0, 2), (1, 3)]),
+        n_warm=10**6, n_task=8, n_active=10**6, invoke_on_hand=True, horizon_s=14.0,
+        build_scene=_build, scene_row=_row, style=_style, arm_pose=arm_pose,
+        min_speed_m_s=0.2,
+    )
+
+
+PUSH = _make()
