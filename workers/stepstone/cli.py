@@ -139,6 +139,43 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def cmd_continue(args) -> int:
+    from tqdm import tqdm
+
+    from stepstone import continuation
+    from stepstone.evaluation import BatchedEvaluator
+
+    task = get_task(args.task)
+    options = continuation.Options(budget=args.budget, seed=args.seed, delta_gamma=args.delta_gamma,
+                                   gamma_target=args.gamma_target, c0=args.c0,
+                                   window_scale=args.window_scale, batch_size=args.batch_size)
+    evaluator = BatchedEvaluator(character=args.character)
+    method = continuation.make_method(task.name, args.method, options, evaluator)
+    out = Path(args.out)
+    if not out.parent.exists():
+        raise UsageError(f"no such directory: {out.parent}")
+    target = method.problem.gamma_target
+    with tqdm(total=options.budget, unit="eval", disable=args.quiet, dynamic_ncols=True,
+              desc=f"{task.name} {method.name}") as bar:
+        def on_step(m):
+            bar.update(m.evaluations - bar.n)
+            if m.gamma is not None:
+                bar.set_postfix_str(f"gamma {m.gamma:.4g}/{target:g} {task.gamma_unit}")
+
+        method.run(on_step=on_step)
+    doc = continuation.path_json(method, task.name, options, args.character)
+    if not args.no_robustness and doc["points"]:
+        doc["final"] = continuation.final_report(method.path(), task, evaluator)
+    out.write_text(json.dumps(doc, indent=1) + "\n")
+    summary = {"task": task.name, "method": method.name, "gamma_reached": doc["gamma_reached"],
+               "evaluations": doc["evaluations"], "stop_reason": doc["stop_reason"], "out": str(out),
+               "final": doc.get("final")}
+    _emit(summary, args.json,
+          f"{task.name} {method.name}: reached {doc['gamma_reached']:g} {task.gamma_unit} "
+          f"in {doc['evaluations']} evaluations ({doc['stop_reason']}); path written to {out}")
+    return 0
+
+
 def cmd_bench(args) -> int:
     from stepstone import bench
 
@@ -189,6 +226,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--character", default="planar")
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=cmd_evaluate)
+
+    p = sub.add_parser("continue", help="run one continuation method and write its path as JSON")
+    p.add_argument("--task", required=True)
+    p.add_argument("--method", required=True, help="GRAD, HYBRID, STOC1, STOC2, STOC3 or CMA (any case)")
+    p.add_argument("--budget", type=_positive_int, default=1000, help="evaluations")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="where to write the path JSON")
+    p.add_argument("--delta-gamma", type=_gamma)
+    p.add_argument("--gamma-target", type=_gamma)
+    p.add_argument("--c0", type=_gamma)
+    p.add_argument("--window-scale", type=_gamma, default=1.0)
+    p.add_argument("--batch-size", type=_positive_int, default=16)
+    p.add_argument("--no-robustness", action="store_true", help="skip the robustness check of the result")
+    p.add_argument("--character", default="planar")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(fn=cmd_continue)
 
     p = sub.add_parser("bench", help="evaluator benchmark")
     p.add_argument("--task", action="append", help="limit to a task (repeatable)")

@@ -15,7 +15,7 @@ from stepstone.tasks.base import Layout, Task, state_parameters
 _BOX_HALF_M = (0.25, 0.6, 0.6)  # 0.5 x 1.2 x 1.2 m = 0.72 m^3
 _BOX_VOLUME_M3 = 8 * _BOX_HALF_M[0] * _BOX_HALF_M[1] * _BOX_HALF_M[2]
 _BOX_SHELL_KG = 1.0  # a bare box: at gamma = 0 it still has mass
-_BOX_AHEAD_M = 0.75  # the box's near face, ahead of the start stance foot
+_BOX_AHEAD_M = 0.3  # the box's near face, ahead of the first footfall
 _FRICTION = 0.8
 _LOSE_CONTACT_S = 1.5  # hands off the box this long after the push began: lost it
 _L_HAT_M = 0.2
@@ -29,7 +29,8 @@ def box_mass_kg(gamma: float) -> float:
 
 def _build(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
     gait.add_floor(spec, friction=_FRICTION)
-    body = spec.worldbody.add_body(name="box", pos=[_BOX_AHEAD_M + _BOX_HALF_M[0], 0, _BOX_HALF_M[2] + 0.001])
+    near_face = layout.footfalls_x[0] + _BOX_AHEAD_M
+    body = spec.worldbody.add_body(name="box", pos=[near_face + _BOX_HALF_M[0], 0, _BOX_HALF_M[2] + 0.001])
     body.add_joint(name="box_x", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[1, 0, 0])
     body.add_joint(name="box_z", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1])
     body.add_geom(name="box", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(_BOX_HALF_M),

@@ -1,0 +1,112 @@
+"""Solution paths: the points a continuation run visits, as versioned JSON, and
+the controller for any gamma on the path by linear interpolation."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import numpy as np
+
+from stepstone.errors import InvalidInput
+
+SCHEMA = "stepstone.path/1"
+KINDS = ("start", "advance", "refinement", "stochastic fallback", "gradient failure")
+STOP_REASONS = ("reached target", "budget spent", "stalled", "failed", "cancelled")
+
+
+@dataclasses.dataclass(frozen=True)
+class PathPoint:
+    gamma: float
+    theta: tuple[float, ...]
+    f: float  # without the c_gamma term
+    terms: dict[str, float]
+    evaluations: int  # the method's count when the point was reached
+    simulations: int  # simulations run so far, speculative ones included
+    wall_s: float
+    kind: str
+
+    def to_json(self, names: Sequence[str]) -> dict:
+        return {"gamma": self.gamma, "theta": dict(zip(names, self.theta, strict=True)), "f": self.f,
+                "terms": self.terms, "evaluations": self.evaluations, "simulations": self.simulations,
+                "wall_s": self.wall_s, "kind": self.kind}
+
+    @classmethod
+    def from_json(cls, obj: dict, names: Sequence[str]) -> PathPoint:
+        return cls(gamma=float(obj["gamma"]), theta=tuple(float(obj["theta"][n]) for n in names),
+                   f=float(obj["f"]), terms=dict(obj.get("terms", {})),
+                   evaluations=int(obj["evaluations"]), simulations=int(obj.get("simulations", 0)),
+                   wall_s=float(obj.get("wall_s", 0.0)), kind=str(obj["kind"]))
+
+    def same_as(self, other: PathPoint) -> bool:
+        """Equal in everything but how it was run: wall time and speculative simulations."""
+        def key(p):
+            return dataclasses.replace(p, wall_s=0.0, simulations=0)
+        return key(self) == key(other)
+
+
+@dataclasses.dataclass
+class Path:
+    task: str
+    method: str
+    parameter_names: tuple[str, ...]
+    theta0: tuple[float, ...]
+    points: list[PathPoint]
+    events: list[dict]  # markers: {"kind", "gamma", "evaluations"}
+    evaluations: int
+    simulations: int
+    stop_reason: str | None
+    meta: dict = dataclasses.field(default_factory=dict)  # units, settings, versions
+
+    @property
+    def gamma_reached(self) -> float:
+        return self.points[-1].gamma
+
+    def theta_at(self, gamma: float) -> np.ndarray:
+        """theta(gamma), linear between the neighbouring path points."""
+        gammas = np.array([p.gamma for p in self.points])
+        lo, hi = min(gammas), max(gammas)
+        if not np.isfinite(gamma) or not lo - 1e-12 <= gamma <= hi + 1e-12:
+            raise InvalidInput(f"gamma {gamma} is outside the path, which covers [{lo:g}, {hi:g}]")
+        order = np.argsort(gammas, kind="stable")
+        g, thetas = gammas[order], np.array([self.points[i].theta for i in order])
+        j = int(np.searchsorted(g, gamma, side="right"))
+        if j == 0:
+            return thetas[0].copy()
+        if j >= len(g):
+            return thetas[-1].copy()
+        g0, g1 = g[j - 1], g[j]
+        if g1 == g0:
+            return thetas[j].copy()
+        w = (gamma - g0) / (g1 - g0)
+        return (1 - w) * thetas[j - 1] + w * thetas[j]
+
+    def to_json(self) -> dict:
+        return {
+            "schema": SCHEMA, "task": self.task, "method": self.method,
+            "parameters": self.meta.get("parameters", [{"name": n} for n in self.parameter_names]),
+            "theta0": dict(zip(self.parameter_names, self.theta0, strict=True)),
+            "points": [p.to_json(self.parameter_names) for p in self.points],
+            "events": self.events, "evaluations": self.evaluations, "simulations": self.simulations,
+            "stop_reason": self.stop_reason,
+            "gamma_reached": self.gamma_reached if self.points else None,
+            **{k: v for k, v in self.meta.items() if k != "parameters"},
+        }
+
+    @classmethod
+    def from_json(cls, obj: dict) -> Path:
+        if obj.get("schema") != SCHEMA:
+            raise InvalidInput(f"not a Stepstone path (schema {obj.get('schema')!r}, expected {SCHEMA!r})")
+        try:
+            names = tuple(p["name"] for p in obj["parameters"])
+            meta = {k: v for k, v in obj.items() if k not in (
+                "schema", "task", "method", "theta0", "points", "events", "evaluations", "simulations",
+                "stop_reason", "gamma_reached")}
+            return cls(task=obj["task"], method=obj["method"], parameter_names=names,
+                       theta0=tuple(float(obj["theta0"][n]) for n in names),
+                       points=[PathPoint.from_json(p, names) for p in obj["points"]],
+                       events=list(obj.get("events", [])), evaluations=int(obj["evaluations"]),
+                       simulations=int(obj.get("simulations", 0)), stop_reason=obj.get("stop_reason"),
+                       meta=meta)
+        except (KeyError, TypeError, ValueError) as err:
+            raise InvalidInput(f"malformed path file: {err}") from None

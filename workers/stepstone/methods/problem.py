@@ -1,0 +1,97 @@
+"""A continuation problem: what the methods see of a task, and its evaluator.
+
+The methods never touch the simulator: they ask a `Problem` to evaluate
+(gamma, theta) pairs, in order, as one batch. `Problem.from_task` adapts a
+task and any evaluator (batched, serial, Ray); tests build a `Problem` around
+an analytic function instead.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from stepstone.errors import InvalidInput
+
+
+@dataclasses.dataclass(frozen=True)
+class Outcome:
+    """One evaluation as the methods need it: f without any c_gamma term."""
+
+    f: float  # nan when failed
+    failed: bool
+    terms: dict[str, float]
+    reason: str | None = None
+
+
+BatchFn = Callable[[Sequence[tuple[float, np.ndarray]]], list[Outcome]]
+
+
+@dataclasses.dataclass
+class Problem:
+    name: str
+    gamma0: float
+    delta_gamma: float  # signed: negative when gamma falls towards the target
+    gamma_target: float
+    theta0: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    window: np.ndarray  # STOC's delta-theta, and the methods' unit of length per parameter
+    c0: float
+    parameter_names: tuple[str, ...]
+    batch_fn: BatchFn
+    simulations: int = 0  # every simulation run, speculative ones included
+
+    def __post_init__(self):
+        if self.delta_gamma == 0:
+            raise InvalidInput("delta_gamma must not be zero")
+        if (self.gamma_target - self.gamma0) * self.delta_gamma <= 0:
+            raise InvalidInput(
+                f"gamma_target {self.gamma_target} is not ahead of gamma0 {self.gamma0} "
+                f"in the direction of delta_gamma {self.delta_gamma}")
+
+    @property
+    def direction(self) -> float:
+        return 1.0 if self.delta_gamma > 0 else -1.0
+
+    def advance(self, gamma: float) -> float:
+        """Distance from gamma0 towards the target."""
+        return (gamma - self.gamma0) * self.direction
+
+    def clamp_gamma(self, gamma: float) -> float:
+        """Never past the target."""
+        return min(gamma, self.gamma_target) if self.direction > 0 else max(gamma, self.gamma_target)
+
+    def reached(self, gamma: float) -> bool:
+        return self.advance(gamma) >= self.advance(self.gamma_target) - 1e-12
+
+    def clip(self, theta: np.ndarray) -> np.ndarray:
+        return np.clip(theta, self.lower, self.upper)
+
+    def evaluate(self, points: Sequence[tuple[float, np.ndarray]]) -> list[Outcome]:
+        if not points:
+            return []
+        out = self.batch_fn([(float(g), np.asarray(t, dtype=float)) for g, t in points])
+        self.simulations += len(points)
+        return out
+
+    @classmethod
+    def from_task(cls, task, evaluator, *, delta_gamma: float | None = None,
+                  gamma_target: float | None = None, c0: float | None = None,
+                  window_scale: float = 1.0) -> Problem:
+        from stepstone.evaluation import Candidate
+
+        def batch_fn(points):
+            results = evaluator.evaluate(task, [Candidate(g, tuple(t)) for g, t in points])
+            return [Outcome(f=r.f, failed=r.failed, terms=r.terms, reason=r.reason) for r in results]
+
+        dg = task.delta_gamma if delta_gamma is None else float(delta_gamma)
+        target = task.gamma_target if gamma_target is None else task.check_gamma(gamma_target)
+        if window_scale <= 0:
+            raise InvalidInput("window_scale must be positive")
+        return cls(name=task.name, gamma0=task.gamma0, delta_gamma=dg, gamma_target=target,
+                   theta0=task.theta0(), lower=task.lower(), upper=task.upper(),
+                   window=task.window() * window_scale, c0=task.c0 if c0 is None else float(c0),
+                   parameter_names=task.parameter_names, batch_fn=batch_fn)

@@ -1,0 +1,77 @@
+"""STOC1, STOC2, STOC3 (SPEC §4): greedy windowed stochastic search over
+(gamma, theta) with a reward c_gamma per unit of gamma advanced.
+
+Each iteration draws samples uniformly from gamma in [gamma_i, gamma_i +
+delta_gamma / 2] (never past the target) and theta in theta_i -+ delta_theta,
+and accepts the first that improves f - c_gamma * advance. Samples are
+evaluated in batches; the accepted one is the first improving sample in draw
+order, and the count of evaluations is the draws up to and including it, so
+neither depends on the batch size. Speculative simulations beyond it are
+counted apart, as `simulations`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from stepstone.methods.base import Method, keyed_rng
+
+STALL_SAMPLES = 600  # draws without an improvement before the search is called stalled
+
+
+class Stoc(Method):
+    name = "STOC"
+    multiplier = 1.0
+
+    @property
+    def c_gamma(self) -> float:
+        return self.problem.c0 * self.multiplier
+
+    def objective(self, gamma: float, f: float) -> float:
+        return f - self.c_gamma * self.problem.advance(gamma)
+
+    def draw(self, step: int, k: int) -> tuple[float, np.ndarray]:
+        p = self.problem
+        rng = keyed_rng(self.seed, step, k)
+        u = rng.uniform(0.0, 0.5)
+        gamma = p.clamp_gamma(self.state["gamma"] + u * p.delta_gamma)
+        theta = p.clip(self.theta() + rng.uniform(-1.0, 1.0, len(p.theta0)) * p.window)
+        return gamma, theta
+
+    def _step(self) -> None:
+        step = self.state["step"]
+        current = self.objective(self.state["gamma"], self.state["f"])
+        stall = int(self.options.get("stall_samples", STALL_SAMPLES))
+        drawn = 0
+        while drawn < stall:
+            k = min(self.batch_size, stall - drawn, self.remaining())
+            if k <= 0:
+                self.stop("budget spent")
+                return
+            samples = [self.draw(step, drawn + j) for j in range(k)]
+            res = self.evaluate(samples, count=False)
+            for j, r in enumerate(res):
+                if not r.failed and self.objective(samples[j][0], r.f) < current:
+                    self.state["evaluations"] += j + 1
+                    gamma, theta = samples[j]
+                    kind = "advance" if gamma != self.state["gamma"] else "refinement"
+                    self.accept(gamma, theta, r, kind)
+                    return
+            self.state["evaluations"] += k
+            drawn += k
+        self.stop("stalled")
+
+
+class Stoc1(Stoc):
+    name = "STOC1"
+    multiplier = 1.0
+
+
+class Stoc2(Stoc):
+    name = "STOC2"
+    multiplier = 10.0
+
+
+class Stoc3(Stoc):
+    name = "STOC3"
+    multiplier = 100.0
