@@ -15,11 +15,11 @@ $(STAMP): pyproject.toml
 setup: $(STAMP)
 
 test: $(STAMP)
-	$(BIN)/ruff check workers tests
+	$(BIN)/ruff check workers backend tests
 	$(BIN)/pytest -q
 
 lint: $(STAMP)
-	$(BIN)/ruff check workers tests
+	$(BIN)/ruff check workers backend tests
 
 bench: $(STAMP)
 	$(BIN)/stepstone bench --out docs/bench/evaluator.json

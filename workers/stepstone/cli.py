@@ -202,6 +202,40 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
+def cmd_serve(args) -> int:
+    import uvicorn
+    from stepstone_service.api.app import create_app
+    from stepstone_service.settings import Settings
+
+    overrides = {"host": args.host, "port": args.port}
+    if args.no_runner:
+        overrides["embedded_runner"] = False
+    settings = Settings(**{k: v for k, v in overrides.items() if v is not None})
+    print(f"Stepstone: API and dashboard at http://{settings.host}:{settings.port}/  "
+          f"(database {settings.database_url}, evaluator {settings.evaluator}, "
+          f"runner {'embedded' if settings.embedded_runner else 'separate'})", file=sys.stderr)
+    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="warning")
+    return 0
+
+
+def cmd_runner(args) -> int:
+    import signal
+
+    from stepstone_service.runner import Runner, make_evaluator
+    from stepstone_service.settings import Settings
+    from stepstone_service.storage import Storage
+
+    settings = Settings()
+    storage = Storage(settings.database_url)
+    runner = Runner(storage, make_evaluator(settings), max_jobs=args.jobs or settings.runner_jobs,
+                    lease_s=settings.lease_s, poll_s=settings.poll_s)
+    signal.signal(signal.SIGTERM, lambda *_: runner.request_stop())
+    print(f"Stepstone runner {runner.owner}: database {settings.database_url}, evaluator {settings.evaluator}",
+          file=sys.stderr)
+    runner.run_forever()
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="stepstone", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -243,6 +277,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=cmd_continue)
+
+    p = sub.add_parser("serve", help="serve the API and the dashboard, with an embedded runner")
+    p.add_argument("--host")
+    p.add_argument("--port", type=int)
+    p.add_argument("--no-runner", action="store_true", help="API only; run `stepstone runner` separately")
+    p.set_defaults(fn=cmd_serve)
+
+    p = sub.add_parser("runner", help="run jobs from the database (settings from the environment)")
+    p.add_argument("--jobs", type=_positive_int, help="jobs at once (default STEPSTONE_RUNNER_JOBS)")
+    p.set_defaults(fn=cmd_runner)
 
     p = sub.add_parser("bench", help="evaluator benchmark")
     p.add_argument("--task", action="append", help="limit to a task (repeatable)")

@@ -1,0 +1,222 @@
+"""The runner: claims jobs from storage and runs their continuation methods.
+
+One runner runs up to `max_jobs` jobs at once, each in its own thread, all
+sharing one evaluator (a `RayEvaluator` whose actors hold batched simulators,
+or an in-process `BatchedEvaluator`). After every continuation step the job's
+new points, progress and checkpoint are stored in one transaction; a
+heartbeat thread renews the leases. A runner that dies leaves its leases to go
+stale; another runner (or the same one restarted) claims the job and resumes
+it from its last checkpoint, and because the methods are deterministic the
+path is the one an uninterrupted run would have made. Cancelling takes effect
+at the next continuation step.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import socket
+import threading
+import uuid
+
+from stepstone import continuation
+from stepstone.evaluation import Evaluator
+from stepstone.methods import Method
+from stepstone.tasks import get_task
+
+from stepstone_service.records import JobRecord
+from stepstone_service.storage import Storage
+
+log = logging.getLogger("stepstone.runner")
+
+RUN_OPTIONS = ("delta_gamma", "gamma_target", "c0", "window_scale", "batch_size")
+
+
+def run_options(job: JobRecord) -> continuation.Options:
+    return continuation.Options(budget=job.budget, seed=job.seed,
+                                **{k: job.options[k] for k in RUN_OPTIONS if job.options.get(k) is not None})
+
+
+def make_evaluator(settings) -> Evaluator:
+    if settings.evaluator == "local":
+        from stepstone.evaluation import BatchedEvaluator
+
+        return BatchedEvaluator()
+    from stepstone.distributed import RayEvaluator
+
+    return RayEvaluator(address=settings.ray_address, num_workers=settings.ray_workers)
+
+
+def point_rows(method: Method, start: int) -> list[dict]:
+    names = method.problem.parameter_names
+    return [{"seq": seq, "gamma": p["gamma"], "theta": dict(zip(names, p["theta"], strict=True)), "f": p["f"],
+             "terms": p["terms"], "evaluations": p["evaluations"], "simulations": p["simulations"],
+             "wall_s": p["wall_s"], "kind": p["kind"]}
+            for seq, p in enumerate(method.state["points"][start:], start=start)]
+
+
+def final_report(job: JobRecord, method: Method, evaluator: Evaluator) -> dict:
+    """Post-run checks, not counted in the method's evaluations: f at the comparison
+    gamma (the interpolated controller, no c_gamma term) and the robustness of the
+    final controller."""
+    task = get_task(job.task)
+    path = method.path()
+    out: dict = {"gamma": path.gamma_reached, "f": path.points[-1].f}
+    compare = job.options.get("compare_gamma", task.compare_gamma)
+    out["compare_gamma"] = compare
+    reached = compare is not None and task.advance(path.gamma_reached) >= task.advance(compare) - 1e-12
+    out["f_compare"] = (continuation.quality(task, evaluator, compare, path.theta_at(compare))
+                        if reached else None)
+    runs = int(job.options.get("robustness_runs", 16))
+    if runs > 0:
+        out["robustness"] = continuation.robustness(task, evaluator, path.gamma_reached,
+                                                    path.points[-1].theta, n=runs, seed=job.seed)
+    return out
+
+
+class Runner:
+    def __init__(self, storage: Storage, evaluator: Evaluator, *, owner: str | None = None, max_jobs: int = 2,
+                 lease_s: float = 30.0, poll_s: float = 0.5):
+        self.storage = storage
+        self.evaluator = evaluator
+        self.owner = owner or f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
+        self.max_jobs = max_jobs
+        self.lease_s = lease_s
+        self.poll_s = poll_s
+        self._stopping = threading.Event()
+        self._active: dict[int, threading.Thread] = {}
+        self._lost: set[int] = set()
+        self._lock = threading.Lock()
+        self._threads: list[threading.Thread] = []
+
+    # --- lifecycle
+
+    def start(self) -> Runner:
+        for target in (self._claim_loop, self._heartbeat_loop):
+            t = threading.Thread(target=target, name=f"runner-{target.__name__}", daemon=True)
+            t.start()
+            self._threads.append(t)
+        return self
+
+    def stop(self, *, timeout: float = 60.0) -> None:
+        """Stop claiming, stop running jobs at their next step and give them back to the queue."""
+        self._stopping.set()
+        for t in list(self._active.values()) + self._threads:
+            t.join(timeout)
+
+    def request_stop(self) -> None:
+        self._stopping.set()
+
+    def run_forever(self) -> None:
+        self.start()
+        try:
+            while not self._stopping.wait(1.0):
+                pass
+        finally:
+            self.stop()
+
+    def is_alive(self) -> bool:
+        return bool(self._threads) and all(t.is_alive() for t in self._threads)
+
+    @property
+    def active_jobs(self) -> list[int]:
+        with self._lock:
+            return list(self._active)
+
+    # --- loops
+
+    def _claim_loop(self) -> None:
+        while not self._stopping.is_set():
+            claimed = False
+            try:
+                with self._lock:
+                    free = self.max_jobs - len(self._active)
+                if free > 0:
+                    got = self.storage.claim_job(self.owner, lease_s=self.lease_s)
+                    if got is not None:
+                        job, checkpoint = got
+                        t = threading.Thread(target=self._run_job, args=(job, checkpoint),
+                                             name=f"job-{job.id}", daemon=True)
+                        with self._lock:
+                            self._active[job.id] = t
+                        t.start()
+                        claimed = True
+            except Exception:  # a database hiccup must not kill the runner
+                log.exception("claiming a job failed")
+            if not claimed:
+                self._stopping.wait(self.poll_s)
+
+    def _heartbeat_loop(self) -> None:
+        while not self._stopping.wait(self.lease_s / 3):
+            ids = self.active_jobs
+            try:
+                held = self.storage.renew_leases(self.owner, ids, lease_s=self.lease_s)
+            except Exception:
+                log.exception("renewing leases failed")
+                continue
+            with self._lock:
+                self._lost.update(set(ids) - held)
+
+    # --- one job
+
+    def _run_job(self, job: JobRecord, checkpoint: dict | None) -> None:
+        try:
+            self._execute(job, checkpoint)
+        except Exception as err:  # the job fails, the runner goes on
+            log.exception("job %s failed", job.id)
+            try:
+                self.storage.finish_job(job.id, self.owner, state="failed",
+                                        failure_reason=f"{type(err).__name__}: {err}")
+            except Exception:
+                log.exception("recording the failure of job %s failed", job.id)
+        finally:
+            with self._lock:
+                self._active.pop(job.id, None)
+                self._lost.discard(job.id)
+
+    def _execute(self, job: JobRecord, checkpoint: dict | None) -> None:
+        options = run_options(job)
+        method = continuation.make_method(job.task, job.method, options, self.evaluator, checkpoint=checkpoint)
+        if checkpoint is not None and method.budget != job.budget:  # resumed with a larger budget
+            method.budget = job.budget
+            if method.state["stop_reason"] == "budget spent" and method.remaining() > 0:
+                method.state["stop_reason"] = None
+        stored = job.points_count
+
+        def lost() -> bool:
+            with self._lock:
+                return job.id in self._lost
+
+        def on_step(m: Method) -> None:
+            nonlocal stored
+            rows = point_rows(m, stored)
+            ok = self.storage.record_step(job.id, self.owner, points=rows, checkpoint=m.checkpoint(),
+                                          lease_s=self.lease_s, progress={
+                                              "gamma_reached": m.state["gamma"], "evaluations": m.evaluations,
+                                              "simulations": m.state["simulations"], "best_f": m.state["f"],
+                                              "wall_s": m.wall_s()})
+            if not ok:
+                with self._lock:
+                    self._lost.add(job.id)
+            stored += len(rows)
+
+        def should_stop() -> bool:
+            return self._stopping.is_set() or lost() or self.storage.is_cancel_requested(job.id)
+
+        if not method.done:
+            if checkpoint is None:
+                method.step()  # the start point, stored before anything else
+                on_step(method)
+            method.run(on_step=on_step, should_stop=should_stop)
+        if lost():
+            log.warning("job %s: lease lost, another runner has it", job.id)
+            return
+        if method.state["stop_reason"] == "cancelled":
+            if self.storage.is_cancel_requested(job.id):
+                self.storage.finish_job(job.id, self.owner, state="cancelled", stop_reason="cancelled")
+            else:  # shutting down: back to the queue, to resume from the checkpoint
+                self.storage.release_job(job.id, self.owner)
+            return
+        final = final_report(job, method, self.evaluator) if method.state["points"] else None
+        self.storage.finish_job(job.id, self.owner, state="finished", stop_reason=method.state["stop_reason"],
+                                final=final)

@@ -1,0 +1,63 @@
+"""Motion for replay: one simulation recorded at 30 fps, as the poses of every
+geom in the sagittal plane (x, z, pitch), plus the static scene."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+
+from stepstone import evaluation, simulation
+from stepstone.tasks import get_task
+
+_TYPES = {int(mujoco.mjtGeom.mjGEOM_PLANE): "plane", int(mujoco.mjtGeom.mjGEOM_BOX): "box",
+          int(mujoco.mjtGeom.mjGEOM_CAPSULE): "capsule", int(mujoco.mjtGeom.mjGEOM_SPHERE): "sphere"}
+
+
+def _pose(data: mujoco.MjData, g: int) -> list[float]:
+    x, _, z = data.geom_xpos[g]
+    r = data.geom_xmat[g].reshape(3, 3)
+    return [round(float(x), 4), round(float(z), 4), round(math.atan2(r[0, 2], r[0, 0]), 4)]
+
+
+def record_motion(task_name: str, gamma: float, theta: Sequence[float], *, character: str = "planar") -> dict:
+    """Simulate theta at gamma and return what a viewer needs to draw it.
+
+    geoms[i] = {name, type, size, rgba, static}; frames[k][j] = (x, z, pitch) of the
+    j-th moving geom. A capsule spans +-size[1] along its local z axis, which
+    points along (sin pitch, cos pitch) in the x-z plane.
+    """
+    task = get_task(task_name)
+    cand = evaluation.Candidate(float(gamma), tuple(float(t) for t in theta))
+    inputs = evaluation.episode_inputs(task, [cand], character)
+    episodes = simulation.run_episodes(inputs, record=True)
+    result = evaluation.score(task, [cand], episodes)[0]
+    model = inputs.models[0]
+    data = mujoco.MjData(model)
+    data.qpos[:] = episodes.frames[0, 0]
+    mujoco.mj_kinematics(model, data)
+    geoms, moving = [], []
+    for g in range(model.ngeom):
+        kind = _TYPES.get(int(model.geom_type[g]))
+        if kind is None:
+            continue
+        static = model.geom_bodyid[g] == 0
+        size = [round(float(s), 4) for s in model.geom_size[g]]
+        geom = {"name": mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}", "type": kind,
+                "size": size, "rgba": [round(float(c), 3) for c in model.geom_rgba[g]], "static": bool(static)}
+        if static:
+            geom["pose"] = _pose(data, g)
+        else:
+            moving.append(g)
+        geoms.append(geom)
+    frames = []
+    for qpos in episodes.frames[0]:
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(model, data)
+        frames.append([_pose(data, g) for g in moving])
+    return {"task": task.name, "gamma": float(gamma), "character": character, "fps": simulation.RECORD_FPS,
+            "geoms": geoms, "moving": [i for i, g in enumerate(geoms) if not g["static"]],
+            "frames": frames, "result": result.public(),
+            "frame_times_s": [round(float(t), 4) for t in np.asarray(episodes.frame_times_s)]}
