@@ -13,3 +13,65 @@ def run_cli():
                               text=True, timeout=timeout)
 
     return run
+
+
+# --- databases: the storage suite runs unchanged on SQLite and on PostgreSQL
+
+import os  # noqa: E402
+import uuid  # noqa: E402
+
+PG_ADMIN_URL = os.environ.get("STEPSTONE_TEST_PG", "postgresql://root@127.0.0.1:5432/test")
+
+
+def _pg_available() -> bool:
+    try:
+        import psycopg
+
+        with psycopg.connect(PG_ADMIN_URL, connect_timeout=3):
+            return True
+    except Exception:
+        return False
+
+
+@pytest.fixture(scope="session")
+def pg_database():
+    """A fresh PostgreSQL database for this test session, dropped at the end."""
+    if not _pg_available():
+        if os.environ.get("CI"):
+            pytest.fail(f"PostgreSQL is not reachable at {PG_ADMIN_URL}")
+        pytest.skip(f"PostgreSQL is not reachable at {PG_ADMIN_URL}")
+    import psycopg
+
+    name = f"stepstone_test_{uuid.uuid4().hex[:8]}"
+    with psycopg.connect(PG_ADMIN_URL, autocommit=True) as conn:
+        conn.execute(f'CREATE DATABASE "{name}"')
+    base = PG_ADMIN_URL.rsplit("/", 1)[0]
+    yield f"{base}/{name}"
+    with psycopg.connect(PG_ADMIN_URL, autocommit=True) as conn:
+        conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def database_url(request, tmp_path):
+    if request.param == "sqlite":
+        return f"sqlite:///{tmp_path / 'stepstone.db'}"
+    url = request.getfixturevalue("pg_database")
+    from sqlalchemy import create_engine, text
+
+    from stepstone_service.db import normalise_url, upgrade
+
+    upgrade(url)
+    engine = create_engine(normalise_url(url))
+    with engine.begin() as conn:
+        conn.execute(text("TRUNCATE events, points, jobs, experiments RESTART IDENTITY CASCADE"))
+    engine.dispose()
+    return url
+
+
+@pytest.fixture
+def storage(database_url):
+    from stepstone_service.storage import Storage
+
+    s = Storage(database_url)
+    yield s
+    s.close()

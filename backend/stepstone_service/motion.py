@@ -6,7 +6,6 @@ from __future__ import annotations
 import functools
 
 from stepstone import replay
-
 from stepstone_service import paths
 from stepstone_service.records import JobRecord, PointRecord
 

@@ -6,7 +6,6 @@ from __future__ import annotations
 from stepstone import continuation
 from stepstone.methods import Path, PathPoint
 from stepstone.tasks import get_task
-
 from stepstone_service.records import JobRecord, PointRecord
 
 

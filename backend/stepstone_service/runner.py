@@ -23,7 +23,6 @@ from stepstone import continuation
 from stepstone.evaluation import Evaluator
 from stepstone.methods import Method
 from stepstone.tasks import get_task
-
 from stepstone_service.records import JobRecord
 from stepstone_service.storage import Storage
 

@@ -10,8 +10,8 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
-from stepstone.errors import InvalidInput
 
+from stepstone.errors import InvalidInput
 from stepstone_service.api.routes import catalogue, experiments, health, jobs
 from stepstone_service.settings import Settings
 from stepstone_service.storage import Conflict, NotFound, Storage

@@ -2,6 +2,7 @@
 
 from alembic import context
 from sqlalchemy import create_engine
+
 from stepstone_service.models import Base
 
 config = context.config

@@ -43,8 +43,11 @@ class Stoc(Method):
         current = self.objective(self.state["gamma"], self.state["f"])
         stall = int(self.options.get("stall_samples", STALL_SAMPLES))
         drawn = 0
+        # batches start at the draws the last step needed and double: few wasted
+        # simulations when samples are accepted early, full batches when they are not
+        k = max(1, min(self.batch_size, int(self.state["extra"].get("last_draws", self.batch_size))))
         while drawn < stall:
-            k = min(self.batch_size, stall - drawn, self.remaining())
+            k = min(k, stall - drawn, self.remaining())
             if k <= 0:
                 self.stop("budget spent")
                 return
@@ -53,12 +56,14 @@ class Stoc(Method):
             for j, r in enumerate(res):
                 if not r.failed and self.objective(samples[j][0], r.f) < current:
                     self.state["evaluations"] += j + 1
+                    self.state["extra"]["last_draws"] = drawn + j + 1
                     gamma, theta = samples[j]
                     kind = "advance" if gamma != self.state["gamma"] else "refinement"
                     self.accept(gamma, theta, r, kind)
                     return
             self.state["evaluations"] += k
             drawn += k
+            k = min(2 * k, self.batch_size)
         self.stop("stalled")
 
 

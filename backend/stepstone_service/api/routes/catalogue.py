@@ -1,6 +1,6 @@
 from fastapi import APIRouter
-from stepstone.errors import InvalidInput
 
+from stepstone.errors import InvalidInput
 from stepstone_service import catalogue
 from stepstone_service.storage import NotFound
 
