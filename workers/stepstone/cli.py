@@ -204,6 +204,7 @@ class _Parser(argparse.ArgumentParser):
 
 def cmd_serve(args) -> int:
     import uvicorn
+
     from stepstone_service.api.app import create_app
     from stepstone_service.settings import Settings
 
