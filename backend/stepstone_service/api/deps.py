@@ -5,7 +5,7 @@ from __future__ import annotations
 import hmac
 from typing import Annotated
 
-from fastapi import Depends, Header, HTTPException, Request
+from fastapi import Depends, Header, HTTPException, Path, Query, Request
 
 from stepstone_service.settings import Settings
 from stepstone_service.storage import Storage
@@ -32,3 +32,8 @@ def require_token(request: Request, authorization: Annotated[str | None, Header(
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 StorageDep = Annotated[Storage, Depends(get_storage)]
 Guard = Depends(require_token)
+
+MAX_ID = 2**63 - 1
+JobId = Annotated[int, Path(ge=1, le=MAX_ID, description="a job's id")]
+ExperimentId = Annotated[int, Path(ge=1, le=MAX_ID, description="an experiment's id")]
+ExperimentFilter = Annotated[int | None, Query(ge=1, le=MAX_ID)]

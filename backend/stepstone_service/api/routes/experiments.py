@@ -3,7 +3,7 @@ from typing import Annotated
 from fastapi import APIRouter, Query, Request
 
 from stepstone_service.api.convert import experiment_public
-from stepstone_service.api.deps import Guard, SettingsDep, StorageDep
+from stepstone_service.api.deps import ExperimentId, Guard, SettingsDep, StorageDep
 from stepstone_service.api.events import stream
 from stepstone_service.api.routes.jobs import checked_run
 from stepstone_service.api.schemas import ExperimentCreate, ExperimentPublic, ExperimentsPublic
@@ -33,12 +33,12 @@ def list_experiments(storage: StorageDep, limit: Annotated[int, Query(ge=1, le=2
 
 
 @router.get("/{experiment_id}")
-def get_experiment(experiment_id: int, storage: StorageDep) -> ExperimentPublic:
+def get_experiment(experiment_id: ExperimentId, storage: StorageDep) -> ExperimentPublic:
     return _public(storage, storage.get_experiment(experiment_id))
 
 
 @router.get("/{experiment_id}/events")
-async def experiment_events(experiment_id: int, request: Request, storage: StorageDep, settings: SettingsDep,
+async def experiment_events(experiment_id: ExperimentId, request: Request, storage: StorageDep, settings: SettingsDep,
                             after: Annotated[int, Query(ge=0)] = 0):
     """Server-sent events of every job of the experiment, resumable with Last-Event-ID."""
     storage.get_experiment(experiment_id)

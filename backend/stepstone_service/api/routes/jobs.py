@@ -6,7 +6,7 @@ from fastapi.responses import JSONResponse
 
 from stepstone_service import catalogue, motion, paths
 from stepstone_service.api.convert import invalid, job_public, point_public
-from stepstone_service.api.deps import Guard, SettingsDep, StorageDep
+from stepstone_service.api.deps import ExperimentFilter, Guard, JobId, SettingsDep, StorageDep
 from stepstone_service.api.events import stream
 from stepstone_service.api.schemas import (
     ControllerPublic,
@@ -60,7 +60,7 @@ def create_job(body: JobCreate, storage: StorageDep, settings: SettingsDep) -> J
 
 @router.get("")
 def list_jobs(storage: StorageDep, settings: SettingsDep, state: str | None = None, task: str | None = None,
-              method: str | None = None, experiment_id: int | None = None,
+              method: str | None = None, experiment_id: ExperimentFilter = None,
               limit: Annotated[int, Query(ge=1, le=200)] = 50, offset: Annotated[int, Query(ge=0)] = 0) -> JobsPublic:
     """Newest first; filter by state, task, method or experiment."""
     jobs, total = storage.list_jobs(state=state, task=task.upper() if task else None,
@@ -70,25 +70,25 @@ def list_jobs(storage: StorageDep, settings: SettingsDep, state: str | None = No
 
 
 @router.get("/{job_id}")
-def get_job(job_id: int, storage: StorageDep) -> JobPublic:
+def get_job(job_id: JobId, storage: StorageDep) -> JobPublic:
     return job_public(storage.get_job(job_id))
 
 
 @router.post("/{job_id}/cancel", dependencies=[Guard])
-def cancel_job(job_id: int, storage: StorageDep) -> JobPublic:
+def cancel_job(job_id: JobId, storage: StorageDep) -> JobPublic:
     """A queued job is cancelled at once; a running one at its next continuation step."""
     return job_public(storage.request_cancel(job_id))
 
 
 @router.post("/{job_id}/resume", dependencies=[Guard])
-def resume_job(job_id: int, storage: StorageDep, body: ResumeRequest | None = None) -> JobPublic:
+def resume_job(job_id: JobId, storage: StorageDep, body: ResumeRequest | None = None) -> JobPublic:
     """Queue a cancelled or failed job again (or a finished one with a larger budget);
     it carries on from its last checkpoint."""
     return job_public(storage.resume_job(job_id, budget=body.budget if body else None))
 
 
 @router.get("/{job_id}/points")
-def job_points(job_id: int, storage: StorageDep, after: Annotated[int, Query(ge=-1)] = -1,
+def job_points(job_id: JobId, storage: StorageDep, after: Annotated[int, Query(ge=-1)] = -1,
                limit: Annotated[int, Query(ge=1, le=10_000)] = 10_000) -> PointsPublic:
     """Path points with seq > after, for incremental reads."""
     pts = storage.points(job_id, after=after, limit=limit)
@@ -97,7 +97,7 @@ def job_points(job_id: int, storage: StorageDep, after: Annotated[int, Query(ge=
 
 
 @router.get("/{job_id}/path")
-def job_path(job_id: int, storage: StorageDep):
+def job_path(job_id: JobId, storage: StorageDep):
     """The solution path as a versioned JSON document (schema stepstone.path/1)."""
     job = storage.get_job(job_id)
     doc = paths.job_path_json(job, storage.points(job_id))
@@ -114,7 +114,7 @@ def _path_points(storage, job_id):
 
 
 @router.get("/{job_id}/controller")
-def job_controller(job_id: int, gamma: Gamma, storage: StorageDep) -> ControllerPublic:
+def job_controller(job_id: JobId, gamma: Gamma, storage: StorageDep) -> ControllerPublic:
     """The controller at gamma, linearly interpolated between the neighbouring path points."""
     job, pts = _path_points(storage, job_id)
     try:
@@ -124,7 +124,7 @@ def job_controller(job_id: int, gamma: Gamma, storage: StorageDep) -> Controller
 
 
 @router.get("/{job_id}/motion")
-async def job_motion(job_id: int, gamma: Gamma, storage: StorageDep) -> dict:
+async def job_motion(job_id: JobId, gamma: Gamma, storage: StorageDep) -> dict:
     """A recorded simulation of the controller at gamma, for replay (30 fps)."""
     job, pts = _path_points(storage, job_id)
     try:
@@ -134,7 +134,7 @@ async def job_motion(job_id: int, gamma: Gamma, storage: StorageDep) -> dict:
 
 
 @router.get("/{job_id}/events")
-async def job_events(job_id: int, request: Request, storage: StorageDep, settings: SettingsDep,
+async def job_events(job_id: JobId, request: Request, storage: StorageDep, settings: SettingsDep,
                      after: Annotated[int, Query(ge=0)] = 0):
     """Server-sent events (state, point, progress), resumable with Last-Event-ID."""
     storage.get_job(job_id)
