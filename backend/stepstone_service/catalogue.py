@@ -3,6 +3,7 @@ for the web layer (which must not import the simulator itself)."""
 
 from __future__ import annotations
 
+import functools
 import math
 
 from stepstone.characters import character_names
@@ -25,8 +26,14 @@ def tasks_public() -> list[dict]:
     return [t.public() for t in TASKS.values()]
 
 
-def task_public(name: str) -> dict:
+@functools.cache
+def _task_public(name: str) -> dict:
     return get_task(name).public()
+
+
+def task_public(name: str) -> dict:
+    """A task's public description (shared: do not modify it)."""
+    return _task_public(task_name(name))
 
 
 def methods_public() -> list[dict]:

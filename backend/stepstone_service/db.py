@@ -3,6 +3,8 @@ and PostgreSQL, and schema migration with Alembic."""
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 from pathlib import Path
 
 from sqlalchemy import Engine, create_engine, event
@@ -60,11 +62,41 @@ def _sqlite_engine(url: str, *, immediate: bool) -> Engine:
 
 
 def upgrade(url: str) -> None:
-    """Bring the schema to the newest Alembic revision."""
+    """Bring the schema to the newest Alembic revision. Processes starting together
+    (an API and a runner) take turns: an advisory lock on PostgreSQL, a file lock
+    beside a SQLite database."""
     from alembic import command
     from alembic.config import Config
 
+    url = normalise_url(url)
     cfg = Config()
     cfg.set_main_option("script_location", str(_MIGRATIONS))
-    cfg.set_main_option("sqlalchemy.url", normalise_url(url).replace("%", "%%"))
-    command.upgrade(cfg, "head")
+    cfg.set_main_option("sqlalchemy.url", url.replace("%", "%%"))
+    with _migration_lock(url):
+        command.upgrade(cfg, "head")
+
+
+@contextlib.contextmanager
+def _migration_lock(url: str):
+    if is_sqlite(url):
+        database = make_url(url).database
+        if not database or database == ":memory:":
+            yield
+            return
+        with open(f"{database}.migrate-lock", "w") as handle:
+            fcntl.flock(handle, fcntl.LOCK_EX)
+            try:
+                yield
+            finally:
+                fcntl.flock(handle, fcntl.LOCK_UN)
+        return
+    engine = create_engine(url)
+    try:
+        with engine.connect() as conn:
+            conn.exec_driver_sql("SELECT pg_advisory_lock(727274)")
+            try:
+                yield
+            finally:
+                conn.exec_driver_sql("SELECT pg_advisory_unlock(727274)")
+    finally:
+        engine.dispose()
