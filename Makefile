@@ -23,10 +23,11 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/stepstone bench --out docs/bench/evaluator.json
+	$(BIN)/python -m stepstone.bench_ray
+	$(BIN)/python -m stepstone_service.bench_api --out docs/bench/api.json
 
 run: $(STAMP)
-	@echo "The service (API and dashboard) is not built yet; see README.md. Walking the nominal gait instead:"
-	$(BIN)/stepstone walk
+	$(BIN)/stepstone serve
 
 clean:
 	rm -rf $(VENV) .pytest_cache
