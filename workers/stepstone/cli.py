@@ -237,6 +237,56 @@ def cmd_runner(args) -> int:
     return 0
 
 
+def cmd_reproduce(args) -> int:
+    import shutil
+    import time
+
+    from tqdm import tqdm
+
+    from stepstone.methods import PAPER_METHODS, get_method
+    from stepstone_service import reproduce
+    from stepstone_service.runner import make_evaluator
+    from stepstone_service.settings import Settings
+    from stepstone_service.storage import Storage
+
+    tasks = [get_task(t).name for t in args.task] if args.task else list(TASKS)
+    methods = [get_method(m).name for m in args.methods] if args.methods else list(PAPER_METHODS)
+    if args.with_cma and "CMA" not in methods:
+        methods.append("CMA")
+    if "HYBRID" not in methods:
+        raise UsageError("the comparison needs HYBRID among the methods")
+    out_dir = Path(args.out_dir)
+    db = out_dir / "runs.db"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for stale in (db, out_dir / "paths"):
+        if stale.is_dir():
+            shutil.rmtree(stale)
+        elif stale.exists():
+            stale.unlink()
+    runs = reproduce.plan(tasks, methods, args.budget, args.seed, args.seeds)
+    evaluator = make_evaluator(Settings(evaluator=args.evaluator))
+    storage = Storage(f"sqlite:///{db.resolve()}")
+    total = sum(r["budget"] * len(r["methods"]) for r in runs)
+    t0 = time.perf_counter()
+    with tqdm(total=total, unit="eval", disable=args.quiet, dynamic_ncols=True, desc="reproduce") as bar:
+        def progress(jobs):
+            bar.update(sum(j.evaluations if j.state in ("queued", "running") else j.budget for j in jobs) - bar.n)
+            running = [f"{j.task} {j.method} {j.gamma_reached or 0:.3g}" for j in jobs if j.state == "running"]
+            bar.set_postfix_str("; ".join(running))
+
+        ids = reproduce.run_experiments(storage, runs, evaluator, jobs=args.jobs, progress=progress)
+    files = reproduce.export(storage, ids, out_dir / "paths")
+    summary = reproduce.summarise(files, evaluator)
+    wall = time.perf_counter() - t0
+    (out_dir / "summary.json").write_text(json.dumps({"wall_s": wall, "tasks": summary}, indent=1) + "\n")
+    command = " ".join(["stepstone", *sys.argv[1:]]) if sys.argv[1:2] == ["reproduce"] else "stepstone reproduce"
+    reproduce.report(summary, folder=out_dir, out=Path(args.report), command=command, wall_s=wall)
+    storage.close()
+    _emit({"report": args.report, "paths": [str(f) for f in files], "wall_s": wall}, args.json,
+          f"wrote {args.report} and {len(files)} paths in {out_dir}/paths ({wall / 60:.1f} min)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="stepstone", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -288,6 +338,21 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("runner", help="run jobs from the database (settings from the environment)")
     p.add_argument("--jobs", type=_positive_int, help="jobs at once (default STEPSTONE_RUNNER_JOBS)")
     p.set_defaults(fn=cmd_runner)
+
+    p = sub.add_parser("reproduce", help="every method on every task; writes REPRODUCTION.md")
+    p.add_argument("--task", action="append", help="limit to a task (repeatable)")
+    p.add_argument("--methods", nargs="+", help="default: the paper's five")
+    p.add_argument("--with-cma", action="store_true", help="add CMA, beyond the paper")
+    p.add_argument("--budget", type=_positive_int, help="evaluations per run (default: per task)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seeds", type=_positive_int, default=3, help="seeds on STEPUP")
+    p.add_argument("--jobs", type=_positive_int, default=2, help="runs at once")
+    p.add_argument("--evaluator", choices=("ray", "local"), default="ray")
+    p.add_argument("--out-dir", default="docs/reproduction")
+    p.add_argument("--report", default="REPRODUCTION.md")
+    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(fn=cmd_reproduce)
 
     p = sub.add_parser("bench", help="evaluator benchmark")
     p.add_argument("--task", action="append", help="limit to a task (repeatable)")

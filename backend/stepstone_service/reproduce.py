@@ -1,0 +1,240 @@
+"""`stepstone reproduce`: every method on every task, through the service's own
+storage and runner, then REPRODUCTION.md beside the paper's results.
+
+The runs are experiments in a SQLite database under the output folder, run by
+an in-process `Runner` (the same code `stepstone serve` runs). The paths are
+exported as JSON; the report and the figures are generated from those files
+only, so every number in the report can be checked against them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+from stepstone.evaluation import Candidate
+from stepstone.methods import PAPER_METHODS
+from stepstone.methods import Path as SolutionPath
+from stepstone.tasks import TASKS, get_task
+from stepstone_service import paths as path_docs
+from stepstone_service.runner import Runner
+from stepstone_service.storage import Storage
+
+# What the paper reports (SPEC §5), per task and method.
+PAPER = {
+    "STEPUP": {"GRAD": "fails above 0.11 m", "HYBRID": "0.65 m; slower than STOC2/3, best quality",
+               "STOC1": "0.27 m, crawls", "STOC2": "0.65 m", "STOC3": "0.65 m, like STOC2"},
+    "STEPOVER": {"GRAD": "≤ 0.07 m", "HYBRID": "0.55 m", "STOC1": "stalls at 0.14 m", "STOC2": "0.55 m",
+                 "STOC3": "0.55 m"},
+    "PUSH": {"GRAD": "succeeds", "HYBRID": "succeeds, best quality", "STOC1": "stuck early",
+             "STOC2": "succeeds, quality ≈ HYBRID", "STOC3": "fastest, worst quality"},
+    "HILL": {"GRAD": "fails after 22°", "HYBRID": "≥ 30°", "STOC1": "stalls at 26°", "STOC2": "≥ 30°",
+             "STOC3": "≥ 30°"},
+    "ICE": {"GRAD": "(not reported)", "HYBRID": "µ 0.08, best, 10× slower", "STOC1": "(not reported)",
+            "STOC2": "µ 0.08", "STOC3": "µ 0.08, worst quality"},
+}
+LANDMARKS = {"STEPUP": (0.11, 0.27, 0.48, 0.65), "STEPOVER": (0.07, 0.14, 0.35, 0.55), "PUSH": (9.0, 18.0, 28.0),
+             "HILL": (12.0, 22.0, 26.0, 30.0), "ICE": (0.15, 0.12, 0.08)}
+DEFAULT_BUDGET = {"STEPUP": 3000, "STEPOVER": 3000, "PUSH": 1500, "HILL": 1200, "ICE": 1500}
+STEPUP_SEEDS = 3
+INTERPOLATION_SAMPLES = 8
+
+
+def plan(tasks, methods, budget, seed, seeds_stepup) -> list[dict]:
+    runs = []
+    for name in tasks:
+        seeds = [seed + k for k in range(seeds_stepup)] if name == "STEPUP" else [seed]
+        for s in seeds:
+            runs.append({"task": name, "methods": list(methods), "budget": budget or DEFAULT_BUDGET[name], "seed": s})
+    return runs
+
+
+def run_experiments(storage: Storage, runs: list[dict], evaluator, *, jobs: int, progress=None) -> list[int]:
+    ids = [storage.create_experiment(task=r["task"], methods=r["methods"], budget=r["budget"], seed=r["seed"],
+                                     options={"robustness_runs": 16}).id for r in runs]
+    runner = Runner(storage, evaluator, max_jobs=jobs, lease_s=120, poll_s=0.2).start()
+    try:
+        while True:
+            all_jobs = [storage.get_job(j) for e in ids for j in storage.get_experiment(e).job_ids]
+            if progress is not None:
+                progress(all_jobs)
+            if all(j.state in ("finished", "failed", "cancelled") for j in all_jobs):
+                break
+            time.sleep(1.0)
+    finally:
+        runner.stop()
+    return ids
+
+
+def export(storage: Storage, experiment_ids: list[int], folder: Path) -> list[Path]:
+    folder.mkdir(parents=True, exist_ok=True)
+    files = []
+    for e in experiment_ids:
+        exp = storage.get_experiment(e)
+        for j in exp.job_ids:
+            job = storage.get_job(j)
+            doc = path_docs.job_path_json(job, storage.points(j))
+            doc["experiment"] = {"task": exp.task, "seed": exp.seed, "methods": exp.methods}
+            f = folder / f"{job.task.lower()}-{job.method.lower()}-seed{job.seed}.json"
+            f.write_text(json.dumps(doc, indent=1) + "\n")
+            files.append(f)
+    return files
+
+
+def interpolation_check(doc: dict, evaluator) -> dict:
+    """Controllers interpolated at gammas between path points: the share that walks."""
+    path = SolutionPath.from_json(doc)
+    gammas = [p.gamma for p in path.points]
+    mids = [0.5 * (a + b) for a, b in zip(gammas, gammas[1:], strict=False) if a != b]
+    if not mids:
+        return {"share": None, "samples": 0}
+    picks = [mids[int(i)] for i in np.linspace(0, len(mids) - 1, min(INTERPOLATION_SAMPLES, len(mids)))]
+    task = get_task(doc["task"])
+    results = evaluator.evaluate(task, [Candidate(g, tuple(path.theta_at(g))) for g in picks])
+    walked = sum(not r.failed for r in results)
+    return {"share": walked / len(picks), "walked": walked, "samples": len(picks)}
+
+
+def landmark_evaluations(doc: dict, landmark: float) -> int | None:
+    task = get_task(doc["task"])
+    for p in doc["points"]:
+        if task.advance(p["gamma"]) >= task.advance(landmark) - 1e-9:
+            return p["evaluations"]
+    return None
+
+
+def summarise(files: list[Path], evaluator) -> dict:
+    """Per task, per seed, per method: what the stored paths say."""
+    out: dict = {}
+    for f in files:
+        doc = json.loads(f.read_text())
+        task = doc["task"]
+        final = doc.get("final") or {}
+        row = {
+            "file": f.name, "seed": doc["seed"], "method": doc["method"], "gamma_reached": doc["gamma_reached"],
+            "evaluations": doc["evaluations"], "simulations": doc["simulations"], "stop_reason": doc["stop_reason"],
+            "wall_s": doc["points"][-1]["wall_s"] if doc["points"] else 0.0,
+            "f_compare": final.get("f_compare"), "compare_gamma": final.get("compare_gamma"),
+            "robustness": (final.get("robustness") or {}).get("share"),
+            "landmarks": {str(g): landmark_evaluations(doc, g) for g in LANDMARKS[task]},
+            "interpolation": interpolation_check(doc, evaluator),
+            "points": [(p["evaluations"], p["gamma"], p["kind"]) for p in doc["points"]],
+        }
+        out.setdefault(task, {}).setdefault(doc["seed"], {})[doc["method"]] = row
+    for runs in out.values():
+        for methods in runs.values():
+            ref = (methods.get("HYBRID") or {}).get("f_compare")
+            for row in methods.values():
+                f = row["f_compare"]
+                row["ratio_to_hybrid"] = (f / ref) if (f is not None and ref) else None
+    return out
+
+
+def _fmt(x, digits=3):
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "–"
+    return f"{x:.{digits}g}" if isinstance(x, float) else str(x)
+
+
+def figures(task: str, rows: dict, folder: Path) -> tuple[str, str]:
+    """The paper-style figure for one run: PNG (matplotlib) and interactive HTML (plotly)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import plotly.graph_objects as go
+    from plotly.subplots import make_subplots
+
+    t = TASKS[task]
+    folder.mkdir(parents=True, exist_ok=True)
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2), gridspec_kw={"width_ratios": [3, 1]})
+    pfig = make_subplots(rows=1, cols=2, column_widths=[0.75, 0.25],
+                         subplot_titles=(f"{task}: γ against evaluations", "final f / HYBRID's"))
+    compare = None
+    for method, row in sorted(rows.items()):
+        ev = [p[0] for p in row["points"]]
+        g = [p[1] for p in row["points"]]
+        line, = ax.plot(ev, g, label=method, lw=1.6)
+        pfig.add_trace(go.Scatter(x=ev, y=g, mode="lines", name=method), row=1, col=1)
+        for e, gg, kind in row["points"]:
+            if kind == "stochastic fallback":
+                ax.plot(e, gg, "o", mfc="none", mec="red", ms=8)
+        if method == "GRAD" and row["stop_reason"] == "failed" and ev:
+            ax.plot(ev[-1], g[-1], "x", color="red", ms=10, mew=2)
+        compare = row["compare_gamma"] if row["compare_gamma"] is not None else compare
+    if compare is not None:
+        ax.axhline(compare, ls="--", color="grey", lw=1)
+    ax.set_xlabel("evaluations")
+    ax.set_ylabel(f"γ ({t.gamma_unit})")
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title(f"{task}: γ against cumulative evaluations")
+    names = [m for m in sorted(rows) if rows[m]["ratio_to_hybrid"] is not None]
+    ratios = [rows[m]["ratio_to_hybrid"] for m in names]
+    bx.barh(names, ratios, color="tab:blue")
+    for k, m in enumerate(names):
+        bx.text(ratios[k], k, f" {rows[m]['evaluations']}", va="center", fontsize=8)
+    bx.set_title(f"f at γ = {_fmt(compare)} / HYBRID's")
+    pfig.add_trace(go.Bar(x=ratios, y=names, orientation="h", text=[rows[m]["evaluations"] for m in names],
+                          showlegend=False), row=1, col=2)
+    fig.tight_layout()
+    png = folder / f"{task.lower()}.png"
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    html = folder / f"{task.lower()}.html"
+    pfig.write_html(html, include_plotlyjs="directory")
+    return png.name, html.name
+
+
+def report(summary: dict, *, folder: Path, out: Path, command: str, wall_s: float) -> str:
+    lines = ["# Reproduction", "",
+             f"Generated by `{command}` in {wall_s / 60:.1f} minutes on this machine; do not edit by hand. "
+             "Every number below is read from the path files in "
+             f"`{folder.relative_to(out.parent) if folder.is_relative_to(out.parent) else folder}/paths/`.", ""]
+    for task, runs in summary.items():
+        t = TASKS[task]
+        first_seed = sorted(runs)[0]
+        rows = runs[first_seed]
+        png, html = figures(task, rows, folder / "figures")
+        rel = (folder / "figures").relative_to(out.parent) if folder.is_relative_to(out.parent) else folder
+        lines += [f"## {task}: {t.title} (γ in {t.gamma_unit}, γ0 {t.gamma0:g}, target {t.gamma_target:g})", "",
+                  f"![{task}]({rel}/{png}) — [interactive]({rel}/{html})", "",
+                  "| method | paper | γ reached (ours) | stop | evaluations | "
+                  + " | ".join(f"evals to {g:g}" for g in LANDMARKS[task])
+                  + " | f at compare γ / HYBRID | robustness | interpolated walk | wall s |",
+                  "|---|---|---|---|---|" + "---|" * len(LANDMARKS[task]) + "---|---|---|---|"]
+        for method in [m for m in (*PAPER_METHODS, "CMA") if m in rows]:
+            r = rows[method]
+            interp = r["interpolation"]
+            lines.append(
+                f"| {method} | {PAPER[task].get(method, '(beyond the paper)')} | {_fmt(r['gamma_reached'])} | "
+                f"{r['stop_reason']} | {r['evaluations']} | "
+                + " | ".join(_fmt(r["landmarks"][str(g)]) for g in LANDMARKS[task])
+                + f" | {_fmt(r['ratio_to_hybrid'])} | {_fmt(r['robustness'])} | "
+                f"{_fmt(interp['share'])} ({interp.get('samples', 0)}) | {r['wall_s']:.0f} |")
+        if len(runs) > 1:
+            lines += ["", f"Seeds {', '.join(str(s) for s in sorted(runs))}: γ reached, mean ± sd (min – max)", "",
+                      "| method | mean | sd | min | max |", "|---|---|---|---|---|"]
+            methods = sorted({m for seed_rows in runs.values() for m in seed_rows})
+            for m in methods:
+                gs = [runs[s][m]["gamma_reached"] for s in runs if m in runs[s]]
+                sd = statistics.stdev(gs) if len(gs) > 1 else 0.0
+                lines.append(f"| {m} | {statistics.mean(gs):.3g} | {sd:.2g} | {min(gs):.3g} | {max(gs):.3g} |")
+        lines.append("")
+    lines += ["## Reading the tables", "",
+              "* *γ reached*: the last path point; *stop*: why the run ended (reached target, budget spent, "
+              "stalled, failed — GRAD's red ×).",
+              "* *evals to X*: evaluations when the path first reached γ = X; – if never.",
+              "* *f at compare γ / HYBRID*: f (no c_γ term) of each method's interpolated controller at the "
+              "comparison γ (the dashed line), divided by HYBRID's; – where a method did not reach it.",
+              "* *robustness*: the share of 16 perturbed runs the final controller survives "
+              "(γ ± Δγ/2, starting speed ± 10 %, obstacle ± 5 cm).",
+              "* *interpolated walk*: the share of controllers interpolated midway between path points that walk "
+              "(samples in brackets).", ""]
+    text = "\n".join(lines)
+    out.write_text(text)
+    return text
