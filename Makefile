@@ -16,6 +16,8 @@ setup: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/ruff check workers backend tests
+	node --test frontend/tests/
+	sh scripts/ensure-chromium.sh
 	$(BIN)/pytest -q
 
 lint: $(STAMP)

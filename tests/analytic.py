@@ -1,6 +1,7 @@
 """Small analytic continuation problems with known answers, for the method tests."""
 
 import numpy as np
+
 from stepstone.methods import Outcome, Problem
 
 

@@ -3,6 +3,7 @@
 import json
 
 import pytest
+
 from stepstone import continuation
 from stepstone.evaluation import BatchedEvaluator, Candidate
 from stepstone.tasks import get_task

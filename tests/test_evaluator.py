@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+
 from stepstone.evaluation import BatchedEvaluator, Candidate, SerialEvaluator
 from stepstone.tasks import TASKS
 

@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 from analytic import problem, valley, wall
+
 from stepstone.errors import InvalidInput
 from stepstone.methods import METHODS, get_method
 from stepstone.methods.gradient import Hybrid

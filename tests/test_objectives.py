@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from stepstone.characters import planar_simbicon as ps
 from stepstone.evaluation import BatchedEvaluator, Candidate
 from stepstone.gait import empty_records

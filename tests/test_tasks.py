@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+
 from stepstone.evaluation import BatchedEvaluator, Candidate
 from stepstone.tasks import TASKS, get_task
 

@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+
 from stepstone import simulation
 from stepstone.characters import planar_simbicon as ps
 

@@ -61,7 +61,9 @@ def final_report(job: JobRecord, method: Method, evaluator: Evaluator) -> dict:
     task = get_task(job.task)
     path = method.path()
     out: dict = {"gamma": path.gamma_reached, "f": path.points[-1].f}
-    compare = job.options.get("compare_gamma", task.compare_gamma)
+    compare = job.options.get("compare_gamma")
+    if compare is None:
+        compare = task.compare_gamma
     out["compare_gamma"] = compare
     reached = compare is not None and task.advance(path.gamma_reached) >= task.advance(compare) - 1e-12
     out["f_compare"] = (continuation.quality(task, evaluator, compare, path.theta_at(compare))

@@ -375,6 +375,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("stepstone: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader went away (`stepstone tasks | head`)
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ import numpy as np
 
 from stepstone.methods.base import Method, keyed_rng
 
-STALL_SAMPLES = 600  # draws without an improvement before the search is called stalled
+STALL_SAMPLES = 1500  # draws without an improvement before the search is called stalled
 
 
 class Stoc(Method):

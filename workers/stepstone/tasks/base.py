@@ -156,7 +156,11 @@ class Task:
 _ANGLE_WINDOW_RAD = 0.05
 _CD_WINDOW = 0.1
 _DWELL_WINDOW_S = 0.02
-_ANGLE_RANGE_RAD = 1.0
+# Bounds of each target: the joint's range in the model (hip targets are thigh
+# angles in the world frame), so no target asks for a pose the joint cannot reach.
+_FIELD_RANGE_RAD = {"swing_hip": (-1.5, 2.2), "swing_knee": (-2.5, 0.0), "stance_knee": (-2.5, 0.0),
+                    "swing_ankle": (-0.9, 0.9), "stance_ankle": (-0.9, 0.9), "waist": (-0.9, 0.9),
+                    "torso": (-0.8, 0.8), "shoulder": (-3.0, 3.0), "elbow": (-2.5, 0.0)}
 
 
 def state_parameters(nominal: np.ndarray, fields: Sequence[str],
@@ -172,8 +176,8 @@ def state_parameters(nominal: np.ndarray, fields: Sequence[str],
             elif field == "cd":
                 unit, lo, hi, win = "rad/m", value - 3.0, value + 3.0, _CD_WINDOW
             else:
-                unit, lo, hi, win = ("rad", value - _ANGLE_RANGE_RAD,
-                                     value + _ANGLE_RANGE_RAD, _ANGLE_WINDOW_RAD)
+                lo, hi = _FIELD_RANGE_RAD[field]
+                unit, win = "rad", _ANGLE_WINDOW_RAD
             out.append(Parameter(name=f"s{group[0]}_{field}", field=field, states=group,
                                  unit=unit, nominal=value, lower=lo, upper=hi, window=win))
     return tuple(out)

@@ -1,0 +1,91 @@
+// The one API client. Every call returns parsed JSON or throws an ApiError:
+// status 0 when the server cannot be reached, else the HTTP status with the
+// API's `detail` (a list of {loc, msg} for 422s).
+
+export class ApiError extends Error {
+  constructor(status, message, detail = null) {
+    super(message);
+    this.name = "ApiError";
+    this.status = status;
+    this.detail = detail;
+  }
+}
+
+const TOKEN_KEY = "stepstone.token";
+
+function messageOf(status, detail) {
+  if (Array.isArray(detail)) return detail.map((d) => d.msg).join("; ");
+  if (typeof detail === "string") return detail;
+  return `HTTP ${status}`;
+}
+
+function query(params) {
+  const q = new URLSearchParams();
+  for (const [k, v] of Object.entries(params || {})) if (v !== null && v !== undefined && v !== "") q.set(k, v);
+  const s = q.toString();
+  return s ? `?${s}` : "";
+}
+
+export function createApi({ base = "", fetchImpl = (...a) => fetch(...a), storage = globalThis.localStorage,
+  onReachable = () => {} } = {}) {
+  async function request(method, path, body) {
+    const headers = { Accept: "application/json" };
+    const token = storage?.getItem?.(TOKEN_KEY);
+    if (token) headers.Authorization = `Bearer ${token}`;
+    if (body !== undefined) headers["Content-Type"] = "application/json";
+    let res;
+    try {
+      res = await fetchImpl(base + path, { method, headers, body: body === undefined ? undefined : JSON.stringify(body) });
+    } catch (err) {
+      onReachable(false);
+      throw new ApiError(0, `No answer from ${base || location.origin} (${err.message}).`);
+    }
+    onReachable(true);
+    const text = await res.text();
+    let json = null;
+    try { json = text ? JSON.parse(text) : null; } catch { json = null; }
+    if (!res.ok) {
+      const detail = json?.detail ?? (text || null);
+      const msg = res.status === 401 ? "This server needs an API token (set one with the key button)."
+        : messageOf(res.status, detail);
+      throw new ApiError(res.status, msg, detail);
+    }
+    return json;
+  }
+  const get = (path) => request("GET", path);
+  const post = (path, body) => request("POST", path, body);
+
+  return {
+    request,
+    health: () => get("/health"),
+    openapi: () => get("/openapi.json"),
+    tasks: () => get("/api/tasks"),
+    methods: () => get("/api/methods"),
+    jobs: (filters = {}) => get(`/api/jobs${query(filters)}`),
+    job: (id) => get(`/api/jobs/${id}`),
+    createJob: (body) => post("/api/jobs", body),
+    cancel: (id) => post(`/api/jobs/${id}/cancel`),
+    resume: (id, budget = null) => post(`/api/jobs/${id}/resume`, budget ? { budget } : undefined),
+    points: (id, after = -1) => get(`/api/jobs/${id}/points${query({ after })}`),
+    controller: (id, gamma) => get(`/api/jobs/${id}/controller${query({ gamma })}`),
+    motion: (id, gamma) => get(`/api/jobs/${id}/motion${query({ gamma })}`),
+    experiments: (filters = {}) => get(`/api/experiments${query(filters)}`),
+    experiment: (id) => get(`/api/experiments/${id}`),
+    createExperiment: (body) => post("/api/experiments", body),
+    pathUrl: (id) => `${base}/api/jobs/${id}/path`,
+    eventsUrl: (kind, id, after = 0) => `${base}/api/${kind}/${id}/events${query({ after: after || null })}`,
+    token: () => storage?.getItem?.(TOKEN_KEY) || "",
+    setToken: (t) => (t ? storage?.setItem?.(TOKEN_KEY, t) : storage?.removeItem?.(TOKEN_KEY)),
+  };
+}
+
+/** All points of a job after seq `after`, read incrementally (pages of up to 10 000). */
+export async function pointsAfter(api, id, after = -1) {
+  const all = [];
+  for (;;) {
+    const page = await api.points(id, after);
+    all.push(...page.data);
+    if (page.count === 0 || page.count < 10000) return all;
+    after = page.last_seq;
+  }
+}

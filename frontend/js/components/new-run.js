@@ -1,0 +1,102 @@
+// The new-run form: one method makes a job, several an experiment. Advanced
+// options are prefilled with the task's defaults; the API's validation
+// messages appear next to the fields they name.
+
+import { buildRun, fieldErrors, OPTION_FIELDS, optionDefaults } from "../forms.js";
+import { experimentHref, jobHref } from "../router.js";
+import { clear, h } from "../dom.js";
+
+const FIELDS = ["task", "methods", "budget", "seed", ...OPTION_FIELDS.map((f) => `options.${f.key}`)];
+
+function field(name, label, input, hint = null) {
+  return h("div", { class: "field", dataset: { field: name } },
+    h("label", { for: `f-${name}` }, label), input,
+    hint ? h("small", { class: "hint" }, hint) : null,
+    h("div", { class: "field-error", id: `err-${name}`, role: "alert" }));
+}
+
+function numberInput(name, value, step = "any") {
+  return h("input", { id: `f-${name}`, name, type: "text", inputmode: "decimal", value, step,
+    "aria-describedby": `err-${name}`, autocomplete: "off" });
+}
+
+export function mountNewRun(el, { api, catalogue, params, navigate }) {
+  const { tasks, methods, defaults } = catalogue;
+  const chosen = new Set((params.methods || "STOC2,HYBRID,GRAD").split(",").filter((m) => methods.some((x) => x.name === m)));
+  const taskSelect = h("select", { id: "f-task", name: "task" },
+    tasks.map((t) => h("option", { value: t.name, selected: t.name === (params.task || "HILL") }, `${t.name} — ${t.title}`)));
+  const methodBoxes = h("div", { class: "methods", id: "f-methods" }, methods.map((m) =>
+    h("label", { class: "method", title: m.description },
+      h("input", { type: "checkbox", name: "methods", value: m.name, checked: chosen.has(m.name) }),
+      h("span", {}, m.name), m.paper ? null : h("small", { class: "muted" }, " (beyond the paper)"))));
+  const optionInputs = Object.fromEntries(OPTION_FIELDS.map((f) => [f.key, numberInput(`options.${f.key}`, "")]));
+  const unitOf = () => tasks.find((t) => t.name === taskSelect.value)?.gamma_unit || "";
+  const optionLabels = {};
+  const advanced = h("details", { class: "advanced" }, h("summary", {}, "Advanced options"),
+    h("div", { class: "grid" }, OPTION_FIELDS.map((f) => {
+      const node = field(`options.${f.key}`, f.label, optionInputs[f.key]);
+      optionLabels[f.key] = node.querySelector("label");
+      return node;
+    })));
+  const submit = h("button", { type: "submit", class: "primary" }, "Start");
+  const general = h("div", { class: "form-error", role: "alert" });
+
+  function fillDefaults() {
+    const task = tasks.find((t) => t.name === taskSelect.value);
+    const values = optionDefaults(task, defaults);
+    for (const f of OPTION_FIELDS) {
+      optionInputs[f.key].value = values[f.key];
+      const gammaish = ["delta_gamma", "gamma_target", "compare_gamma"].includes(f.key);
+      optionLabels[f.key].textContent = gammaish && unitOf() ? `${f.label} (${unitOf()})` : f.label;
+    }
+  }
+  function selectedMethods() {
+    return [...methodBoxes.querySelectorAll("input:checked")].map((i) => i.value);
+  }
+  function updateSubmit() {
+    const n = selectedMethods().length;
+    submit.textContent = n > 1 ? `Start experiment (${n} methods)` : "Start job";
+  }
+  function showErrors(errs) {
+    for (const node of form.querySelectorAll(".field-error")) node.textContent = "";
+    for (const node of form.querySelectorAll(".invalid")) node.classList.remove("invalid");
+    for (const [name, msgs] of Object.entries(errs.fields)) {
+      const box = form.querySelector(`#err-${CSS.escape(name)}`);
+      box.textContent = msgs.join("; ");
+      box.closest(".field").classList.add("invalid");
+      if (name.startsWith("options.")) advanced.open = true;
+    }
+    general.textContent = errs.other.join("; ");
+  }
+
+  async function onSubmit(e) {
+    e.preventDefault();
+    const values = { task: taskSelect.value, methods: selectedMethods(), budget: form.budget.value, seed: form.seed.value,
+      options: Object.fromEntries(OPTION_FIELDS.map((f) => [f.key, optionInputs[f.key].value])) };
+    const run = buildRun(values);
+    submit.disabled = true;
+    showErrors({ fields: {}, other: [] });
+    try {
+      const made = run.kind === "job" ? await api.createJob(run.body) : await api.createExperiment(run.body);
+      navigate(run.kind === "job" ? jobHref(made.id) : experimentHref(made.id));
+    } catch (err) {
+      showErrors(err.status === 422 ? fieldErrors(err.detail, FIELDS) : { fields: {}, other: [err.message] });
+    } finally {
+      submit.disabled = false;
+    }
+  }
+
+  const form = h("form", { class: "new-run", novalidate: true, onsubmit: onSubmit },
+    h("div", { class: "grid" },
+      field("task", "Task", taskSelect),
+      field("budget", "Budget (evaluations per method)", numberInput("budget", params.budget || "200")),
+      field("seed", "Seed", numberInput("seed", params.seed || "0"))),
+    field("methods", "Methods (several make an experiment, one of the paper's figures)", methodBoxes),
+    advanced, general, h("div", { class: "actions" }, submit));
+  taskSelect.addEventListener("change", fillDefaults);
+  methodBoxes.addEventListener("change", updateSubmit);
+  fillDefaults();
+  updateSubmit();
+  clear(el).append(h("div", { class: "page-head" }, h("h1", {}, "New run")), form);
+  return () => {};
+}

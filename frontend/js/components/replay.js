@@ -1,0 +1,136 @@
+// Motion replay: the character at a chosen gamma (the interpolated controller),
+// simulated by the server and drawn side-on on a canvas.
+
+import { camera, focusAt, frameShapes } from "../scene.js";
+import { fmt } from "../format.js";
+import { clear, h } from "../dom.js";
+
+const SKY = "#f4f7fb";
+
+function drawShape(ctx, s, cam) {
+  const px = cam.toPx;
+  ctx.fillStyle = s.color;
+  ctx.strokeStyle = "rgba(40, 40, 40, 0.55)";
+  ctx.lineWidth = 1;
+  if (s.kind === "capsule") {
+    const [a, b] = [px(s.a), px(s.b)];
+    ctx.lineCap = "round";
+    ctx.beginPath(); ctx.moveTo(...a); ctx.lineTo(...b);
+    ctx.strokeStyle = "rgba(40, 40, 40, 0.55)"; ctx.lineWidth = 2 * s.r * cam.scale + 2; ctx.stroke();
+    ctx.strokeStyle = s.color; ctx.lineWidth = 2 * s.r * cam.scale; ctx.stroke();
+  } else if (s.kind === "circle") {
+    const c = px(s.c);
+    ctx.beginPath(); ctx.arc(c[0], c[1], s.r * cam.scale, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
+  } else if (s.kind === "polygon") {
+    ctx.beginPath();
+    s.pts.map(px).forEach(([x, y], i) => (i ? ctx.lineTo(x, y) : ctx.moveTo(x, y)));
+    ctx.closePath(); ctx.fill(); ctx.stroke();
+  } else if (s.kind === "ground") {
+    const [a, b] = [px(s.a), px(s.b)];
+    ctx.beginPath(); ctx.moveTo(...a); ctx.lineTo(...b);
+    ctx.lineTo(b[0], b[1] + 4000); ctx.lineTo(a[0], a[1] + 4000); ctx.closePath(); ctx.fill(); ctx.stroke();
+  }
+}
+
+/** Draws frame k of `motion` on the canvas; returns nothing. */
+export function drawFrame(canvas, motion, k) {
+  const ctx = canvas.getContext("2d");
+  const { width, height } = canvas;
+  const cam = camera(focusAt(motion, k), width, height);
+  ctx.fillStyle = SKY;
+  ctx.fillRect(0, 0, width, height);
+  ctx.strokeStyle = "#dde3ea";
+  ctx.lineWidth = 1;
+  for (let x = Math.ceil(cam.xRange[0] * 2) / 2; x <= cam.xRange[1]; x += 0.5) {  // a grid every 0.5 m
+    const [sx] = cam.toPx([x, 0]);
+    ctx.beginPath(); ctx.moveTo(sx, 0); ctx.lineTo(sx, height); ctx.stroke();
+  }
+  for (const s of frameShapes(motion, k)) drawShape(ctx, s, cam);
+}
+
+export function mountReplay(el, { api, job, points }) {
+  let motion = null;
+  let frame = 0;
+  let playing = true;
+  let raf = 0;
+  let last = 0;
+  let request = 0;
+  let stopped = false;
+
+  const gammas = points.map((p) => p.gamma);
+  const lo = Math.min(...gammas);
+  const hi = Math.max(...gammas);
+  const end = points[points.length - 1].gamma;
+  const canvas = h("canvas", { class: "replay-canvas", id: "replay-canvas", width: 640, height: 360,
+    dataset: { frame: "0", drawn: "0" } });
+  const slider = h("input", { type: "range", id: "replay-gamma", min: String(lo), max: String(hi),
+    step: String((hi - lo) / 200 || 1), value: String(end), "aria-label": "gamma" });
+  const gammaLabel = h("output", { for: "replay-gamma", id: "replay-gamma-label" });
+  const status = h("p", { class: "replay-status", id: "replay-status", role: "status" });
+  const play = h("button", { type: "button", onclick: () => { playing = !playing; play.textContent = playing ? "Pause" : "Play"; } }, "Pause");
+  const unit = job.gamma_unit || "";
+
+  function resize() {
+    const w = Math.max(200, Math.round(canvas.clientWidth * (window.devicePixelRatio || 1)));
+    if (w !== canvas.width) {
+      canvas.width = w;
+      canvas.height = Math.round(w * 9 / 16);
+    }
+  }
+
+  function tick(t) {
+    if (stopped) return;
+    raf = requestAnimationFrame(tick);
+    if (!motion) return;
+    const dt = 1000 / (motion.fps || 30);
+    if (playing && t - last >= dt) {
+      last = t;
+      frame = (frame + 1) % motion.frames.length;
+    }
+    resize();
+    drawFrame(canvas, motion, frame);
+    canvas.dataset.frame = String(frame);
+    canvas.dataset.drawn = String(Number(canvas.dataset.drawn) + 1);
+  }
+
+  async function load(gamma) {
+    const mine = ++request;
+    gammaLabel.textContent = `γ = ${fmt(gamma)} ${unit}`;
+    status.textContent = `Simulating the controller at γ = ${fmt(gamma)}…`;
+    status.className = "replay-status loading";
+    try {
+      const m = await api.motion(job.id, gamma);
+      if (stopped || mine !== request) return;
+      motion = m;
+      frame = 0;
+      canvas.dataset.gamma = String(m.gamma);
+      const r = m.result || {};
+      status.className = `replay-status ${r.failed ? "failed" : "ok"}`;
+      status.textContent = `γ = ${fmt(m.gamma)} ${unit}: ${r.failed ? `fails (${r.reason})` : "walks"}`
+        + ` · ${r.steps ?? "?"} steps · ${fmt(r.distance_m)} m in ${fmt(r.sim_time_s)} s · f = ${fmt(r.f)}`;
+    } catch (err) {
+      if (stopped || mine !== request) return;
+      status.className = "replay-status failed";
+      status.textContent = `Could not replay γ = ${fmt(gamma)}: ${err.message}`;
+    }
+  }
+
+  slider.addEventListener("input", () => { gammaLabel.textContent = `γ = ${fmt(Number(slider.value))} ${unit}`; });
+  slider.addEventListener("change", () => load(Number(slider.value)));
+  clear(el).append(h("div", { class: "replay" }, canvas,
+    h("div", { class: "replay-controls" }, play, h("label", { class: "slider" }, "γ", slider), gammaLabel), status));
+  raf = requestAnimationFrame(tick);
+  load(end);
+  const destroy = () => {
+    stopped = true;
+    cancelAnimationFrame(raf);
+  };
+  /** A running job's path grew: widen the slider (the replayed gamma stays). */
+  const setPoints = (pts) => {
+    const gs = pts.map((p) => p.gamma);
+    slider.min = String(Math.min(...gs));
+    slider.max = String(Math.max(...gs));
+    slider.step = String((Number(slider.max) - Number(slider.min)) / 200 || 1);
+  };
+  return { destroy, setPoints };
+}

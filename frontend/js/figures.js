@@ -1,0 +1,183 @@
+// Pure builders of the Plotly figures ({data, layout}); no DOM here.
+// The experiment figure is the paper's Figures 3-6: gamma against cumulative
+// evaluations per method, and each method's final quality relative to HYBRID's.
+
+import { fmt } from "./format.js";
+
+export const METHOD_COLORS = {
+  GRAD: "#1f77b4", HYBRID: "#2ca02c", STOC1: "#ff7f0e", STOC2: "#9467bd", STOC3: "#8c564b", CMA: "#17becf",
+};
+const MARK_RED = "#d62728";
+const FONT = { family: "system-ui, -apple-system, Segoe UI, sans-serif", size: 12 };
+
+export function methodColor(method) {
+  return METHOD_COLORS[method] || "#7f7f7f";
+}
+
+function baseLayout(uirevision, extra = {}) {
+  return {
+    uirevision, font: FONT, margin: { l: 56, r: 16, t: 28, b: 48 }, paper_bgcolor: "rgba(0,0,0,0)",
+    plot_bgcolor: "#fff", legend: { orientation: "h", y: -0.2 }, hovermode: "closest", ...extra,
+  };
+}
+
+/** One line per job: gamma (y) against cumulative evaluations (x). */
+export function curveTrace(job, points) {
+  return {
+    type: "scatter", mode: "lines+markers", name: job.method, meta: { role: "curve", job: job.id },
+    x: points.map((p) => p.evaluations), y: points.map((p) => p.gamma),
+    text: points.map((p) => `${job.method} #${p.seq} ${p.kind}<br>f = ${fmt(p.f)}`),
+    hovertemplate: "%{text}<br>γ = %{y}<br>%{x} evals<extra></extra>",
+    line: { color: methodColor(job.method), width: 2, shape: "hv" }, marker: { size: 4 },
+  };
+}
+
+/** Where HYBRID fell back to stochastic search: points of kind "stochastic fallback". */
+export function fallbackPoints(jobs, pointsByJob) {
+  const out = [];
+  for (const job of jobs) {
+    for (const p of pointsByJob[job.id] || []) if (p.kind === "stochastic fallback") out.push({ job, point: p });
+  }
+  return out;
+}
+
+/** Where GRAD ends: points of kind "gradient failure", and GRAD's last point when it stopped "failed". */
+export function gradEndPoints(jobs, pointsByJob) {
+  const out = [];
+  for (const job of jobs) {
+    const pts = pointsByJob[job.id] || [];
+    const marked = new Set();
+    for (const p of pts) {
+      if (p.kind === "gradient failure") {
+        out.push({ job, point: p });
+        marked.add(p.seq);
+      }
+    }
+    const last = pts[pts.length - 1];
+    if (job.method === "GRAD" && job.stop_reason === "failed" && last && !marked.has(last.seq)) {
+      out.push({ job, point: last });
+    }
+  }
+  return out;
+}
+
+function markerTrace(marks, name, role, marker) {
+  return {
+    type: "scatter", mode: "markers", name, meta: { role }, marker,
+    x: marks.map((m) => m.point.evaluations), y: marks.map((m) => m.point.gamma),
+    text: marks.map((m) => `${m.job.method}: ${name}`), hovertemplate: "%{text}<br>γ = %{y}<br>%{x} evals<extra></extra>",
+  };
+}
+
+/** The comparison gamma: the experiment's option, else the task's. */
+export function compareGammaOf(experiment, task) {
+  const own = experiment?.options?.compare_gamma ?? experiment?.compare_gamma;
+  return own ?? task?.compare_gamma ?? null;
+}
+
+/** Gamma against evaluations, one curve per job, with the red markers and the comparison line. */
+export function gammaFigure({ jobs, points, compareGamma = null, gammaUnit = "", uirevision = "gamma" }) {
+  const data = jobs.map((j) => curveTrace(j, points[j.id] || []));
+  const fallbacks = fallbackPoints(jobs, points);
+  if (fallbacks.length) {
+    data.push(markerTrace(fallbacks, "stochastic fallback", "fallback",
+      { symbol: "circle-open", color: MARK_RED, size: 12, line: { width: 2, color: MARK_RED } }));
+  }
+  const ends = gradEndPoints(jobs, points);
+  if (ends.length) {
+    data.push(markerTrace(ends, "GRAD ends", "grad-end", { symbol: "x", color: MARK_RED, size: 12 }));
+  }
+  const shapes = [];
+  const annotations = [];
+  if (compareGamma !== null && compareGamma !== undefined) {
+    shapes.push({ type: "line", xref: "paper", x0: 0, x1: 1, yref: "y", y0: compareGamma, y1: compareGamma,
+      line: { dash: "dash", color: "#555", width: 1.5 } });
+    annotations.push({ xref: "paper", x: 1, xanchor: "right", yref: "y", y: compareGamma, yanchor: "bottom",
+      text: `γ compare = ${fmt(compareGamma)}`, showarrow: false, font: { size: 11, color: "#555" } });
+  }
+  const layout = baseLayout(uirevision, {
+    xaxis: { title: { text: "evaluations" }, rangemode: "tozero", zeroline: false },
+    yaxis: { title: { text: gammaUnit ? `γ (${gammaUnit})` : "γ" }, zeroline: false },
+    shapes, annotations,
+  });
+  return { data, layout };
+}
+
+/** How many points the curves plot (the live tests watch this grow). */
+export function plottedPoints(figure) {
+  return figure.data.filter((t) => t.meta?.role === "curve").reduce((n, t) => n + t.x.length, 0);
+}
+
+/**
+ * Each method's final f at the comparison gamma as a ratio to HYBRID's (lower is better).
+ * Rows keep `methods` order; a job with no f_compare (still running, or it never reached
+ * the comparison gamma) has value null. Without HYBRID's value the raw f is given instead.
+ */
+export function compareRows(jobs, methods = null, baseline = "HYBRID") {
+  const order = methods || jobs.map((j) => j.method);
+  const byMethod = Object.fromEntries(jobs.map((j) => [j.method, j]));
+  const base = byMethod[baseline]?.final?.f_compare;
+  const ratio = Number.isFinite(base) && base > 0;
+  const rows = order.filter((m) => byMethod[m]).map((m) => {
+    const job = byMethod[m];
+    const f = job.final?.f_compare;
+    const has = Number.isFinite(f);
+    let status = "done";
+    if (!has) status = job.final ? "not reached" : job.state === "queued" || job.state === "running" ? job.state : "no result";
+    return { method: m, job: job.id, evaluations: job.evaluations, f: has ? f : null,
+      value: has ? (ratio ? f / base : f) : null, status };
+  });
+  return { rows, ratio, baseline };
+}
+
+function rowLabel(r, ratio) {
+  const evals = `${r.evaluations} evals`;
+  if (r.value === null) return `${r.status} · ${evals}`;
+  return `${ratio ? `${fmt(r.value)}×` : `f = ${fmt(r.value)}`} · ${evals}`;
+}
+
+/** Horizontal bars, one per method, labelled with the ratio and the evaluation count. */
+export function compareFigure({ jobs, methods = null, compareGamma = null, uirevision = "compare" }) {
+  const { rows, ratio, baseline } = compareRows(jobs, methods);
+  const data = [{
+    type: "bar", orientation: "h", meta: { role: "compare" },
+    y: rows.map((r) => r.method), x: rows.map((r) => r.value ?? 0),
+    text: rows.map((r) => rowLabel(r, ratio)), textposition: "outside", cliponaxis: false,
+    marker: { color: rows.map((r) => methodColor(r.method)) },
+    hovertemplate: "%{y}: %{text}<extra></extra>",
+  }];
+  const where = compareGamma === null ? "the comparison γ" : `γ = ${fmt(compareGamma)}`;
+  const title = ratio ? `f at ${where} relative to ${baseline} (lower is better)`
+    : `f at ${where} (lower is better; no ${baseline} value to divide by)`;
+  const max = Math.max(0, ...rows.map((r) => r.value ?? 0));
+  const layout = baseLayout(uirevision, {
+    margin: { l: 72, r: 24, t: 36, b: 40 }, showlegend: false,
+    title: { text: title, font: { size: 13 }, x: 0, xanchor: "left" },
+    xaxis: { title: { text: ratio ? `ratio to ${baseline}` : "f" }, rangemode: "tozero",
+      range: [0, (max || 1) * 1.6] },
+    yaxis: { autorange: "reversed", automargin: true },
+    shapes: ratio ? [{ type: "line", xref: "x", x0: 1, x1: 1, yref: "paper", y0: 0, y1: 1,
+      line: { dash: "dot", color: "#999", width: 1 } }] : [],
+    height: 90 + 34 * rows.length,
+  });
+  return { data, layout, rows };
+}
+
+/** The controller's parameters against gamma along one job's path. */
+export function parameterFigure({ points, parameters, gammaUnit = "", uirevision = "params", narrow = false }) {
+  const names = parameters?.length ? parameters.map((p) => p.name) : Object.keys(points[0]?.theta || {});
+  const units = Object.fromEntries((parameters || []).map((p) => [p.name, p.unit]));
+  const data = names.map((name) => ({
+    type: "scatter", mode: "lines+markers", name: units[name] ? `${name} (${units[name]})` : name,
+    meta: { role: "parameter", parameter: name },
+    x: points.map((p) => p.gamma), y: points.map((p) => p.theta[name]), marker: { size: 4 },
+    hovertemplate: `${name}<br>γ = %{x}<br>%{y}<extra></extra>`,
+  }));
+  const layout = baseLayout(uirevision, {
+    xaxis: { title: { text: gammaUnit ? `γ (${gammaUnit})` : "γ" } }, yaxis: { title: { text: "value" } },
+    // on a phone the legend goes below, two names a row
+    legend: narrow ? { orientation: "h", y: -0.25, font: { size: 10 } } : { orientation: "v", font: { size: 10 } },
+    height: narrow ? 340 + 11 * data.length : 420,
+  });
+  return { data, layout };
+}

@@ -1,0 +1,60 @@
+// Pure formatting helpers: numbers, ages, progress fractions.
+
+export const ACTIVE_STATES = ["queued", "running"];
+
+export function isActive(state) {
+  return ACTIVE_STATES.includes(state);
+}
+
+export function clamp01(x) {
+  return Number.isFinite(x) ? Math.min(1, Math.max(0, x)) : 0;
+}
+
+/** A short number: 3 significant digits, no exponent for everyday sizes. */
+export function fmt(x, digits = 3) {
+  if (x === null || x === undefined || Number.isNaN(x)) return "–";
+  if (!Number.isFinite(x)) return x > 0 ? "∞" : "−∞";
+  if (x === 0) return "0";
+  const a = Math.abs(x);
+  if (a >= 1e5 || a < 1e-3) return x.toExponential(digits - 1);
+  return String(Number(x.toPrecision(digits)));
+}
+
+export function fmtGamma(g, unit) {
+  if (g === null || g === undefined) return "–";
+  return unit ? `${fmt(g)} ${unit}` : fmt(g);
+}
+
+export function formatAge(seconds) {
+  if (!Number.isFinite(seconds) || seconds < 0) return "–";
+  if (seconds < 60) return `${Math.floor(seconds)} s`;
+  if (seconds < 3600) return `${Math.floor(seconds / 60)} min`;
+  if (seconds < 86400) return `${Math.floor(seconds / 3600)} h`;
+  return `${Math.floor(seconds / 86400)} d`;
+}
+
+/** Seconds since an ISO time, by the clock `now` (ms). */
+export function ageOf(iso, now = Date.now()) {
+  const t = Date.parse(iso);
+  return Number.isFinite(t) ? (now - t) / 1000 : NaN;
+}
+
+/** How far a job has come from gamma0 towards its target, in [0, 1] (either direction). */
+export function gammaFraction(job) {
+  if (job.gamma_reached === null || job.gamma_reached === undefined) return 0;
+  const span = job.gamma_target - job.gamma0;
+  if (span === 0) return 1;
+  return clamp01((job.gamma_reached - job.gamma0) / span);
+}
+
+export function evalFraction(job) {
+  return job.budget > 0 ? clamp01(job.evaluations / job.budget) : 0;
+}
+
+export function progressTexts(job) {
+  const unit = job.gamma_unit;
+  return {
+    gamma: `γ ${fmtGamma(job.gamma_reached ?? job.gamma0, unit)} of ${fmt(job.gamma_target)}`,
+    evals: `${job.evaluations} of ${job.budget} evals`,
+  };
+}

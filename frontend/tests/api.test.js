@@ -1,0 +1,48 @@
+import { test } from "node:test";
+import assert from "node:assert/strict";
+import { ApiError, createApi, pointsAfter } from "../js/api.js";
+
+const respond = (status, body) => async () => ({ ok: status < 400, status, text: async () => JSON.stringify(body) });
+
+test("a 422 keeps the API's detail for the form", async () => {
+  const detail = [{ loc: ["body", "budget"], msg: "Input should be greater than or equal to 1" }];
+  const api = createApi({ fetchImpl: respond(422, { detail }), storage: null });
+  const err = await api.createJob({}).catch((e) => e);
+  assert.ok(err instanceof ApiError);
+  assert.equal(err.status, 422);
+  assert.deepEqual(err.detail, detail);
+  assert.equal(err.message, "Input should be greater than or equal to 1");
+});
+
+test("an unreachable server is status 0 and is reported", async () => {
+  const seen = [];
+  const api = createApi({ base: "http://x", fetchImpl: async () => { throw new TypeError("fetch failed"); },
+    storage: null, onReachable: (ok) => seen.push(ok) });
+  await assert.rejects(api.tasks(), (err) => err.status === 0 && /No answer from http:\/\/x/.test(err.message));
+  assert.deepEqual(seen, [false]);
+});
+
+test("requests carry the token and JSON bodies; queries skip empty filters", async () => {
+  const calls = [];
+  const store = new Map([["stepstone.token", "s3cret"]]);
+  const storage = { getItem: (k) => store.get(k) ?? null };
+  const api = createApi({ storage, fetchImpl: async (url, init) => { calls.push([url, init]); return respond(200, { data: [] })(); } });
+  await api.jobs({ state: "running", task: "", method: null, limit: 50 });
+  await api.createExperiment({ task: "HILL" });
+  assert.equal(calls[0][0], "/api/jobs?state=running&limit=50");
+  assert.equal(calls[1][1].headers.Authorization, "Bearer s3cret");
+  assert.equal(calls[1][1].body, '{"task":"HILL"}');
+  assert.equal(api.eventsUrl("experiments", 4), "/api/experiments/4/events");
+  assert.equal(api.eventsUrl("jobs", 4, 17), "/api/jobs/4/events?after=17");
+});
+
+test("points are read incrementally after a seq", async () => {
+  const urls = [];
+  const api = createApi({ storage: null, fetchImpl: async (url) => {
+    urls.push(url);
+    return respond(200, { data: [{ seq: 3 }, { seq: 4 }], count: 2, last_seq: 4 })();
+  } });
+  const pts = await pointsAfter(api, 7, 2);
+  assert.deepEqual(pts.map((p) => p.seq), [3, 4]);
+  assert.deepEqual(urls, ["/api/jobs/7/points?after=2"]);
+});

@@ -1,0 +1,30 @@
+import { test } from "node:test";
+import assert from "node:assert/strict";
+import { ageOf, evalFraction, fmt, formatAge, gammaFraction, progressTexts } from "../js/format.js";
+
+test("gamma progress runs from gamma0 to the target, in either direction", () => {
+  assert.equal(gammaFraction({ gamma0: 0, gamma_target: 30, gamma_reached: 15 }), 0.5);
+  assert.equal(gammaFraction({ gamma0: 0, gamma_target: 30, gamma_reached: null }), 0);
+  assert.equal(gammaFraction({ gamma0: 0, gamma_target: 30, gamma_reached: 45 }), 1);
+  // ICE: friction falls from 0.18 to 0.08
+  assert.ok(Math.abs(gammaFraction({ gamma0: 0.18, gamma_target: 0.08, gamma_reached: 0.13 }) - 0.5) < 1e-9);
+});
+
+test("evaluation progress against the budget", () => {
+  assert.equal(evalFraction({ evaluations: 50, budget: 200 }), 0.25);
+  assert.equal(evalFraction({ evaluations: 250, budget: 200 }), 1);
+  assert.equal(evalFraction({ evaluations: 3, budget: 0 }), 0);
+});
+
+test("texts, numbers and ages", () => {
+  const t = progressTexts({ gamma0: 0, gamma_target: 30, gamma_reached: 12.345, gamma_unit: "deg", evaluations: 7, budget: 60 });
+  assert.deepEqual(t, { gamma: "γ 12.3 deg of 30", evals: "7 of 60 evals" });
+  assert.equal(fmt(0.000012), "1.20e-5");
+  assert.equal(fmt(null), "–");
+  assert.equal(fmt(1234.5), "1230");
+  assert.equal(formatAge(5.7), "5 s");
+  assert.equal(formatAge(125), "2 min");
+  assert.equal(formatAge(7300), "2 h");
+  assert.equal(formatAge(200000), "2 d");
+  assert.equal(ageOf("2026-01-01T00:00:10Z", Date.parse("2026-01-01T00:01:10Z")), 60);
+});

@@ -1,0 +1,364 @@
+"""The dashboard in a real browser (Debian's Chromium via Playwright) against a
+real server this module starts: submit an experiment from the form, watch its
+curves grow live, replay a job, download its path, cancel a running job.
+
+Screenshots go to tests/artifacts/; the live experiment page also to
+docs/img/experiment.png (linked from the README)."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+ARTIFACTS = ROOT / "tests" / "artifacts"
+DOCS_SHOT = ROOT / "docs" / "img" / "experiment.png"
+CHROMIUM = os.environ.get("STEPSTONE_CHROMIUM", "/usr/bin/chromium")
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run"]
+LAPTOP = {"width": 1280, "height": 900}
+PHONE = {"width": 390, "height": 844}
+
+pytestmark = pytest.mark.slow
+
+
+def _chromium() -> str:
+    """Chromium's path; installs it with scripts/ensure-chromium.sh when missing, skips when that fails."""
+    if not Path(CHROMIUM).exists():
+        script = ROOT / "scripts" / "ensure-chromium.sh"
+        try:
+            subprocess.run(["sh", str(script)], check=True, timeout=900, capture_output=True)
+        except (subprocess.SubprocessError, OSError) as err:
+            pytest.skip(f"browser tests skipped: {CHROMIUM} is missing and {script.name} could not install it ({err})")
+    if not Path(CHROMIUM).exists():
+        pytest.skip(f"browser tests skipped: {CHROMIUM} is missing after {script.name}")
+    return CHROMIUM
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _get(url: str, timeout: float = 5.0):
+    with urllib.request.urlopen(url, timeout=timeout) as r:
+        return json.loads(r.read())
+
+
+def _post(url: str, body: dict):
+    req = urllib.request.Request(url, data=json.dumps(body).encode(), method="POST",
+                                 headers={"Content-Type": "application/json"})
+    with urllib.request.urlopen(req, timeout=10) as r:
+        return json.loads(r.read())
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    """`stepstone serve` on a free port with the in-process evaluator and a fresh SQLite database."""
+    work = tmp_path_factory.mktemp("dashboard")
+    port = _free_port()
+    env = {**os.environ, "STEPSTONE_EVALUATOR": "local", "DATABASE_URL": f"sqlite:///{work / 'stepstone.db'}",
+           "STEPSTONE_POLL_S": "0.25",
+           # one job at a time: two jobs of one task started together share a cached mujoco Batch
+           # (simulation._BATCHES) and one of them fails at its start point
+           "STEPSTONE_RUNNER_JOBS": "1"}
+    env.pop("STEPSTONE_API_TOKEN", None)
+    stepstone = shutil.which("stepstone", path=str(Path(sys.executable).parent)) or "stepstone"
+    log = open(work / "server.log", "w")
+    proc = subprocess.Popen([stepstone, "serve", "--port", str(port)], cwd=work, env=env, stdout=log,
+                            stderr=subprocess.STDOUT)
+    base = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                if _get(f"{base}/health", timeout=1)["status"] == "ok":
+                    break
+            except OSError:
+                pass
+            if proc.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(f"the server did not start: {(work / 'server.log').read_text()[-2000:]}")
+            time.sleep(0.2)
+        yield base
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        log.close()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    path = _chromium()
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=path, args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+@pytest.fixture
+def page(browser):
+    context = browser.new_context(viewport=LAPTOP, accept_downloads=True)
+    pg = context.new_page()
+    errors = []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    pg.set_default_timeout(20_000)
+    yield pg
+    context.close()
+    assert not errors, f"JavaScript errors on the page: {errors}"
+
+
+def shot(pg, name: str, *, full_page: bool = True) -> None:
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    pg.screenshot(path=str(ARTIFACTS / f"{name}.png"), full_page=full_page)
+
+
+def curve_points(pg, plot: str = "#gamma-plot") -> int:
+    """Points the Plotly curves actually plot (not the markers)."""
+    return pg.evaluate("""(sel) => {
+        const gd = document.querySelector(sel);
+        if (!gd || !gd.data) return 0;
+        return gd.data.filter((t) => t.meta && t.meta.role === "curve").reduce((n, t) => n + t.x.length, 0);
+    }""", plot)
+
+
+def curves_with_points(pg) -> int:
+    return pg.evaluate("""() => {
+        const gd = document.querySelector('#gamma-plot');
+        return gd && gd.data ? gd.data.filter((t) => t.meta && t.meta.role === "curve" && t.x.length).length : 0;
+    }""")
+
+
+def wait_until(fn, timeout: float, what: str, interval: float = 0.25):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = fn()
+        if value:
+            return value
+        time.sleep(interval)
+    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+
+
+def wait_job(base: str, job_id: int, timeout: float = 90) -> dict:
+    return wait_until(lambda: (j := _get(f"{base}/api/jobs/{job_id}"))["state"] in ("finished", "failed", "cancelled")
+                      and j, timeout, f"job {job_id} to end", interval=0.5)
+
+
+# --- the tests, in the order they run (the first needs the empty database)
+
+def test_empty_state_unreachable_and_validation(page, server):
+    page.goto(f"{server}/#/")
+    page.get_by_text("No jobs yet.").wait_for()
+    # the API unreachable: an explicit error, with a retry button
+    page.route("**/api/jobs*", lambda route: route.abort())
+    page.reload()
+    page.get_by_text("The Stepstone server cannot be reached.").wait_for()
+    assert page.get_by_role("button", name="Try again").is_visible()
+    shot(page, "unreachable")
+    page.unroute("**/api/jobs*")
+    # a failed job shows its failure_reason (served by a stand-in: no real job fails on demand)
+    failed = {"id": 999, "experiment_id": None, "task": "HILL", "method": "GRAD", "character": "planar",
+              "budget": 50, "seed": 0, "options": {}, "state": "failed", "created_at": "2026-01-01T00:00:00Z",
+              "started_at": None, "finished_at": None, "age_s": 5.0, "gamma0": 0.0, "gamma_target": 30.0,
+              "gamma_unit": "deg", "gamma_reached": None, "evaluations": 0, "simulations": 0, "best_f": None,
+              "stop_reason": None, "failure_reason": "RuntimeError: the simulator crashed", "wall_s": 0.0,
+              "points_count": 0, "attempts": 1, "cancel_requested": False, "final": None}
+    page.route("**/api/jobs/999", lambda route: route.fulfill(json=failed))
+    page.route("**/api/jobs/999/points*", lambda route: route.fulfill(
+        json={"job_id": 999, "data": [], "count": 0, "last_seq": -1}))
+    page.goto(f"{server}/#/jobs/999")
+    page.get_by_text("Failed: RuntimeError: the simulator crashed").wait_for()
+    page.get_by_text("This job has no path points.").wait_for()
+    assert page.locator("#resume-job").is_visible()
+    shot(page, "job-failed")
+    page.unroute("**/api/jobs/999*")
+    # the API's validation message appears next to the field it names
+    page.goto(f"{server}/#/new")
+    page.fill("#f-budget", "0")
+    page.click("button[type=submit]")
+    error = page.locator("#err-budget")
+    error.filter(has_text="greater than or equal to 1").wait_for()
+    assert page.locator(".field[data-field=budget]").get_attribute("class").count("invalid") == 1
+    page.select_option("#f-task", "HILL")
+    page.locator("details.advanced summary").click()
+    page.fill("#f-options\\.delta_gamma", "-3")
+    page.fill("#f-budget", "50")
+    page.click("button[type=submit]")
+    page.locator("#err-options\\.delta_gamma").filter(has_text="sign").wait_for()
+    assert page.locator("#err-budget").inner_text() == ""
+    shot(page, "form-validation")
+
+
+def test_experiment_from_the_form_grows_live(page, server):
+    page.goto(f"{server}/#/new")
+    page.select_option("#f-task", "PUSH")  # the advanced options follow the task
+    assert page.input_value("#f-options\\.compare_gamma") == "21"
+    page.select_option("#f-task", "HILL")
+    assert page.input_value("#f-options\\.compare_gamma") == "18"
+    assert page.input_value("#f-options\\.delta_gamma") == "3"
+    for m in ("GRAD", "HYBRID", "STOC2", "STOC3"):
+        page.check(f"#f-methods input[value={m}]")
+    page.fill("#f-budget", "150")
+    page.fill("#f-seed", "1")
+    page.locator("details.advanced summary").click()
+    page.fill("#f-options\\.compare_gamma", "6")  # a gamma HYBRID reaches within the budget
+    page.fill("#f-options\\.batch_size", "4")
+    page.fill("#f-options\\.robustness_runs", "4")
+    assert "4 methods" in page.inner_text("button[type=submit]")
+    page.click("button[type=submit]")
+    page.wait_for_url("**/#/experiments/*")
+    page.locator("#gamma-plot .main-svg").first.wait_for()
+    page.evaluate("window.__stepstoneNoReload = true")
+
+    seen = [curve_points(page)]
+    zoomed = False
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        n = curve_points(page)
+        if n > seen[-1]:
+            seen.append(n)
+        if len(seen) == 3 and not zoomed:  # zoom in: live updates must keep it
+            page.evaluate("Plotly.relayout(document.querySelector('#gamma-plot'), {'xaxis.range': [0, 40]})")
+            zoomed, zoomed_at = True, len(seen)
+        ended = page.locator(".page-head .badge[data-state=finished]").count()
+        if curves_with_points(page) >= 4 and n >= 55 or ended:
+            break  # the last method well under way (or, on a fast machine, all done)
+        time.sleep(0.3)
+    assert len(seen) >= 4, f"the curves did not grow live: plotted points seen {seen}"
+    assert page.evaluate("window.__stepstoneNoReload") is True, "the page reloaded"
+    assert len(seen) > zoomed_at
+    assert page.evaluate("document.querySelector('#gamma-plot').layout.xaxis.range") == [0, 40]
+    page.evaluate("Plotly.relayout(document.querySelector('#gamma-plot'), {'xaxis.autorange': true})")
+    page.mouse.move(0, 0)  # no hover labels or mode bar in the picture
+    page.wait_for_timeout(300)
+    DOCS_SHOT.parent.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(DOCS_SHOT), full_page=True)
+    shot(page, "experiment-live")
+
+    page.locator(".page-head .badge[data-state=finished]").wait_for(timeout=120_000)
+    assert page.evaluate("window.__stepstoneNoReload") is True
+    compare = wait_until(lambda: page.evaluate("""() => {
+        const gd = document.querySelector('#compare-plot');
+        const t = gd && gd.data && gd.data[0];
+        return t && t.text.every((s) => !s.startsWith('running') && !s.startsWith('queued')) ? t : null;
+    }"""), 20, "the final comparison")
+    assert compare["y"] == ["GRAD", "HYBRID", "STOC2", "STOC3"]
+    assert all("evals" in label for label in compare["text"])
+    title = page.evaluate("document.querySelector('#compare-plot').layout.title.text")
+    hybrid = next(j for j in _get(f"{server}/api/jobs?method=HYBRID")["data"])
+    if hybrid["final"]["f_compare"] is not None:  # it reaches gamma 6 within the budget: ratios to it
+        assert compare["x"][compare["y"].index("HYBRID")] == pytest.approx(1.0)
+        assert "relative to HYBRID" in title
+    else:
+        assert "no HYBRID value" in title
+    # a red x where GRAD ended, if it stopped "failed" (with this budget it may run out first)
+    roles = page.evaluate("document.querySelector('#gamma-plot').data.map((t) => t.meta.role)")
+    grad = next(j for j in _get(f"{server}/api/jobs?method=GRAD")["data"])
+    assert ("grad-end" in roles) == (grad["stop_reason"] == "failed")
+    shot(page, "experiment-finished")
+    page.set_viewport_size(PHONE)
+    page.wait_for_timeout(500)
+    assert page.evaluate("document.documentElement.scrollWidth") <= PHONE["width"] + 1
+    shot(page, "experiment-phone")
+
+
+def _job_with_points(base: str) -> dict:
+    jobs = [j for j in _get(f"{base}/api/jobs?state=finished")["data"] if j["points_count"] >= 3]
+    if jobs:
+        return max(jobs, key=lambda j: j["points_count"])
+    made = _post(f"{base}/api/jobs", {"task": "HILL", "method": "STOC3", "budget": 60, "seed": 2,
+                                      "options": {"batch_size": 4, "robustness_runs": 0}})
+    return wait_job(base, made["id"])
+
+
+def test_job_page_replay_and_path_download(page, server):
+    job = _job_with_points(server)
+    page.goto(f"{server}/#/jobs/{job['id']}")
+    page.locator(f"#path-table tbody tr[data-seq='{job['points_count'] - 1}']").wait_for()
+    assert page.locator("#path-table tbody tr").count() == job["points_count"]
+    assert page.locator("#param-plot .main-svg").first.is_visible()
+    canvas = page.locator("#replay-canvas")
+    wait_until(lambda: int(canvas.get_attribute("data-drawn")) > 10 and canvas.get_attribute("data-gamma"),
+               30, "the replay to draw frames")
+    colours = page.evaluate("""() => {
+        const c = document.querySelector('#replay-canvas');
+        const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+        const seen = new Set();
+        for (let i = 0; i < d.length; i += 4 * 97) seen.add((d[i] << 16) | (d[i + 1] << 8) | d[i + 2]);
+        return seen.size;
+    }""")
+    assert colours > 5, "the replay canvas looks blank"
+    frame1 = int(canvas.get_attribute("data-frame"))
+    page.wait_for_timeout(300)
+    assert int(canvas.get_attribute("data-frame")) != frame1, "the replay is not animating"
+    shot(page, "job-replay")
+
+    # the slider asks for the controller interpolated at another gamma
+    lo, hi = (float(page.get_attribute("#replay-gamma", a)) for a in ("min", "max"))
+    target = lo + (hi - lo) / 2
+    with page.expect_response(lambda r: "/motion?gamma=" in r.url and r.ok) as resp:
+        page.evaluate("""(g) => {
+            const s = document.querySelector('#replay-gamma');
+            s.value = String(g);
+            s.dispatchEvent(new Event('input'));
+            s.dispatchEvent(new Event('change'));
+        }""", target)
+    asked = float(resp.value.url.split("gamma=")[1])
+    wait_until(lambda: abs(float(canvas.get_attribute("data-gamma")) - asked) < 1e-6, 20, "the new motion")
+    shown = float(re.search(r"γ = ([-\d.e]+)", page.inner_text("#replay-gamma-label")).group(1))
+    assert shown == pytest.approx(asked, rel=0.01, abs=1e-6)
+
+    with page.expect_download() as dl:
+        page.click("#download-path")
+    doc = json.loads(Path(dl.value.path()).read_text())
+    assert dl.value.suggested_filename.startswith(f"stepstone-job{job['id']}-")
+    assert doc["schema"] == "stepstone.path/1"
+    assert len(doc["points"]) == job["points_count"]
+    assert {"gamma", "theta", "f", "evaluations", "kind"} <= set(doc["points"][0])
+    page.set_viewport_size(PHONE)
+    page.wait_for_timeout(500)
+    assert page.evaluate("document.documentElement.scrollWidth") <= PHONE["width"] + 1
+    shot(page, "job-phone")
+
+
+def test_cancel_a_running_job_from_the_ui(page, server):
+    page.goto(f"{server}/#/new")
+    page.locator("#f-methods input").first.wait_for()
+    for box in page.locator("#f-methods input").all():
+        box.uncheck()
+    page.check("#f-methods input[value=STOC2]")
+    assert page.inner_text("button[type=submit]") == "Start job"
+    page.fill("#f-budget", "20000")
+    page.click("button[type=submit]")
+    page.wait_for_url("**/#/jobs/*")
+    job_id = int(page.url.rsplit("/", 1)[1])
+    page.locator(".page-head .badge[data-state=running]").wait_for(timeout=60_000)
+    page.locator("#path-table tbody tr").first.wait_for(timeout=30_000)
+    page.click("#cancel-job")
+    page.locator(".page-head .badge[data-state=cancelled]").wait_for(timeout=60_000)
+    assert _get(f"{server}/api/jobs/{job_id}")["state"] == "cancelled"
+    assert page.locator("#resume-job").is_visible()
+    assert page.locator("#cancel-job").is_disabled()
+    shot(page, "job-cancelled")
+    # the runs list shows it, and its filters work
+    page.goto(f"{server}/#/?state=cancelled")
+    page.locator(f"tr[data-job='{job_id}']").wait_for()
+    assert page.locator("tr[data-job]").count() == 1
+    page.select_option("select[name=state]", "finished")
+    page.locator(f"tr[data-job='{job_id}']").wait_for(state="detached")
+    shot(page, "runs")

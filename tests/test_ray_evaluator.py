@@ -1,0 +1,265 @@
+"""The Ray evaluator, on a real local Ray: equal to the batched evaluator bit for bit,
+thread-safe and fair between concurrent calls, exact through a killed worker, and
+usable on a separately started two-node cluster.
+
+One local Ray session serves the module (4 logical CPUs on whatever cores there
+are); the cluster test, last, shuts it down first because `ray stop --force`
+stops every Ray process on the machine.
+"""
+
+import dataclasses
+import functools
+import math
+import os
+import pickle
+import re
+import secrets
+import signal
+import socket
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+import ray
+
+from stepstone.distributed import RayEvaluator
+from stepstone.errors import InvalidInput
+from stepstone.evaluation import BatchedEvaluator, Candidate
+from stepstone.tasks import TASKS
+
+RAY_BIN = Path(sys.executable).with_name("ray")
+_SHARED: list[RayEvaluator] = []
+
+
+def _candidates(task, n, seed):
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        theta = task.clip(task.theta0() + rng.uniform(-1, 1, len(task.parameters)) * task.window())
+        out.append(Candidate(float(task.gamma0 + task.delta_gamma * rng.uniform(0, 3)), tuple(theta)))
+    return out
+
+
+def _mixed(name, n, seed):
+    """Near-theta0 candidates plus one that blows up and a repeat of the nominal one."""
+    task = TASKS[name]
+    cands = _candidates(task, n, seed)
+    cands.insert(1, Candidate(task.gamma0, tuple(task.theta0()), speed_scale=1e4))  # diverges
+    cands.append(Candidate(task.gamma0, tuple(task.theta0())))
+    return cands
+
+
+@functools.cache
+def _reference(name, n, seed):
+    cands = _mixed(name, n, seed)
+    return cands, BatchedEvaluator().evaluate(name, cands)
+
+
+def _same(a, b):
+    return (a.failed == b.failed and a.reason == b.reason and a.terms == b.terms
+            and (a.f == b.f or (math.isnan(a.f) and math.isnan(b.f)))
+            and a.step_lengths_m == b.step_lengths_m and a.steps == b.steps
+            and a.sim_time_s == b.sim_time_s and a.distance_m == b.distance_m)
+
+
+def _all_same(got, want):
+    assert len(got) == len(want)
+    return all(_same(a, b) for a, b in zip(got, want, strict=True))
+
+
+@pytest.fixture(scope="module")
+def _ray_module():
+    yield
+    ray.shutdown()
+
+
+@pytest.fixture
+def ray_session(_ray_module):
+    if not ray.is_initialized():
+        ray.init(num_cpus=4, include_dashboard=False, log_to_driver=False)
+    yield
+
+
+@pytest.fixture(scope="module")
+def shared(_ray_module):
+    """Two workers with small chunks (4 candidates), shared by the non-destructive tests."""
+    if not ray.is_initialized():
+        ray.init(num_cpus=4, include_dashboard=False, log_to_driver=False)
+    with RayEvaluator(num_workers=2, max_batch=4) as ev:
+        _SHARED.append(ev)
+        yield ev
+
+
+def test_candidates_and_results_pickle():
+    cands, results = _reference("HILL", 3, 5)
+    assert pickle.loads(pickle.dumps(cands)) == cands
+    back = pickle.loads(pickle.dumps(results))
+    assert _all_same(back, results)
+    assert any(r.failed and math.isnan(r.f) for r in back)  # the diverged one survives as nan
+
+
+@pytest.mark.parametrize("name", ["HILL", "STEPOVER"])
+def test_equals_batched_bit_for_bit(shared, name):
+    cands, want = _reference(name, 9, 11)
+    got = shared.evaluate(name, cands)
+    assert _all_same(got, want)
+    assert got[1].failed and got[1].reason == "simulation diverged"
+    assert len({r.f for r in want if not r.failed}) > 1  # the candidates really differ
+    assert shared.evaluate(TASKS[name], cands[:3]) and shared.evaluate(name, []) == []
+
+
+def test_bad_input_raises_in_the_caller_and_the_workers_survive(shared):
+    with pytest.raises(InvalidInput):
+        shared.evaluate("NOPE", [Candidate(0.0, (0.0,))])
+    with pytest.raises(InvalidInput):  # not a registered task: cannot be sent by name
+        shared.evaluate(dataclasses.replace(TASKS["HILL"], title="mine"), [Candidate(0.0, (0.0,))])
+    with pytest.raises(ValueError):  # raised inside a worker: theta of the wrong length
+        shared.evaluate("HILL", [Candidate(0.0, (1.0,))])
+    cands, want = _reference("HILL", 9, 11)
+    assert _all_same(shared.evaluate("HILL", cands), want)
+
+
+def test_concurrent_calls_get_their_own_results_in_order(shared):
+    jobs = [("HILL", 9, 11), ("STEPOVER", 9, 11), ("HILL", 5, 21), ("STEPOVER", 6, 22), ("HILL", 1, 23)]
+    refs = {job: _reference(*job) for job in jobs}
+    before = shared.stats()["evaluations"]
+    with ThreadPoolExecutor(len(jobs) * 2) as pool:
+        futures = {pool.submit(shared.evaluate, job[0], refs[job][0]): job for job in jobs * 2}
+        for fut, job in futures.items():
+            assert _all_same(fut.result(timeout=120), refs[job][1])
+    assert shared.stats()["evaluations"] - before == 2 * sum(len(r[0]) for r in refs.values())
+
+
+def test_a_small_call_is_not_stuck_behind_a_big_one(shared):
+    """Round-robin over calls: a 2-candidate call submitted while a 64-candidate call runs
+    (16 chunks on 2 workers) is served by the next free workers, so it finishes first."""
+    big, _ = _reference("STEPOVER", 62, 31)
+    small, small_want = _reference("HILL", 0, 32)
+    done = {}
+
+    def run(tag, name, cands):
+        out = shared.evaluate(name, cands)
+        done[tag] = time.monotonic()
+        return out
+
+    start = shared.stats()["chunks"]
+    with ThreadPoolExecutor(2) as pool:
+        fut_big = pool.submit(run, "big", "STEPOVER", big)
+        deadline = time.monotonic() + 60
+        while shared.stats()["chunks"] < start + 2 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        fut_small = pool.submit(run, "small", "HILL", small)
+        assert _all_same(fut_small.result(timeout=120), small_want)
+        assert len(fut_big.result(timeout=120)) == len(big)
+    assert done["small"] < done["big"]
+
+
+@pytest.mark.parametrize("ray_retries", [3, 0], ids=["ray-retries", "our-retries"])
+def test_a_killed_worker_loses_and_duplicates_nothing(ray_session, ray_retries):
+    """SIGKILL a worker process mid-batch. With Ray's task retries the restarted actor runs the
+    chunk again; with none, the chunk fails and the evaluator resubmits it itself."""
+    cands, want = _reference("STEPOVER", 46, 41)
+    with RayEvaluator(num_workers=2, max_batch=4, max_task_retries=ray_retries) as ev:
+        victim = ev.worker_pids()[0]
+        out = {}
+        th = threading.Thread(target=lambda: out.setdefault("r", ev.evaluate("STEPOVER", cands)))
+        th.start()
+        deadline = time.monotonic() + 60
+        while not (ev.stats()["chunks"] >= 2 and ev.stats()["per_worker"][0]["state"] == "busy"):
+            assert time.monotonic() < deadline
+            time.sleep(0.005)
+        os.kill(victim, signal.SIGKILL)
+        th.join(timeout=120)
+        assert not th.is_alive()
+        assert _all_same(out["r"], want)
+        stats = ev.stats()
+        assert stats["evaluations"] == len(cands)  # every candidate answered exactly once
+        assert sum(w["evaluations"] for w in stats["per_worker"]) == len(cands)
+        if ray_retries == 0:  # the chunk failed on the killed worker and was resubmitted
+            assert stats["retries"] >= 1 and stats["per_worker"][0]["failures"] >= 1
+        # the slot comes back with Ray's restarted process (the other worker may have
+        # finished the call before it did)
+        while ev.stats()["per_worker"][0]["state"] != "idle":
+            assert time.monotonic() < deadline + 60
+            time.sleep(0.05)
+        assert ev.stats()["per_worker"][0]["restarts"] >= 1 and ev.worker_pids()[0] != victim
+        # and the pool still works afterwards
+        assert _all_same(ev.evaluate("STEPOVER", cands[:5]), want[:5])
+    with pytest.raises(RuntimeError):
+        ev.evaluate("STEPOVER", cands[:1])
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _ray(*args, env, timeout=90):
+    return subprocess.run([str(RAY_BIN), *args], env=env, capture_output=True, text=True, timeout=timeout)
+
+
+def _processes_mentioning(pattern):
+    found = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            except OSError:
+                continue
+            if re.search(pattern, cmd):
+                found.append((int(d.name), cmd[:120]))
+    return found
+
+
+@pytest.mark.slow
+def test_a_separately_started_two_node_cluster(tmp_path):
+    """`ray start --head` plus a second `ray start --address` node (one CPU each), token auth on;
+    a driver subprocess connects by address, and each worker lands on its own node."""
+    for ev in _SHARED:  # `ray stop --force` below stops every Ray process on this machine
+        ev.close()
+    ray.shutdown()
+    token = tmp_path / "auth_token"
+    token.write_text(secrets.token_hex(32))
+    env = {**os.environ, "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN_PATH": str(token),
+           "RAY_USAGE_STATS_ENABLED": "0"}
+    env.pop("RAY_ADDRESS", None)
+    port = _free_port()
+    address = f"127.0.0.1:{port}"
+    cands, want = _reference("HILL", 5, 51)
+    (tmp_path / "cands.pkl").write_bytes(pickle.dumps(cands))
+    script = textwrap.dedent(f"""
+        import pickle, sys
+        from stepstone.distributed import RayEvaluator
+        cands = pickle.load(open({str(tmp_path / "cands.pkl")!r}, "rb"))
+        with RayEvaluator(address={address!r}, num_workers=2, max_batch=4, ready_timeout_s=60) as ev:
+            results = ev.evaluate("HILL", cands)
+            nodes = {{w["node_id"] for w in ev.workers()}}
+            stats = ev.stats()
+        pickle.dump((results, nodes, stats), open({str(tmp_path / "out.pkl")!r}, "wb"))
+    """)
+    try:
+        head = _ray("start", "--head", f"--port={port}", "--num-cpus=1", "--disable-usage-stats",
+                    "--include-dashboard=false", env=env)
+        assert head.returncode == 0, head.stdout + head.stderr
+        node = _ray("start", f"--address={address}", "--num-cpus=1", "--disable-usage-stats", env=env)
+        assert node.returncode == 0, node.stdout + node.stderr
+        driver = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True,
+                                timeout=180)
+        assert driver.returncode == 0, driver.stdout + driver.stderr
+    finally:
+        _ray("stop", "--force", env=env, timeout=60)
+    results, nodes, stats = pickle.loads((tmp_path / "out.pkl").read_bytes())
+    assert _all_same(results, want)
+    assert len(nodes) == 2  # one worker per node
+    assert stats["evaluations"] == len(cands) and stats["retries"] == 0
+    deadline = time.monotonic() + 20
+    while _processes_mentioning(rf":{port}\b") and time.monotonic() < deadline:
+        time.sleep(0.5)
+    assert not _processes_mentioning(rf":{port}\b"), "the cluster left processes running"

@@ -1,0 +1,486 @@
+"""A Ray-backed evaluator: the `Evaluator` protocol over a pool of worker actors.
+
+`RayEvaluator` holds `num_workers` Ray actors, each with its own
+`BatchedEvaluator`, and answers `evaluate(task, candidates)` exactly as a
+`BatchedEvaluator` would (a candidate's result does not depend on the batch it
+ran in, so splitting a batch over processes changes nothing, bit for bit).
+
+How a call is served. The candidates are cut into contiguous chunks of
+`min(max_batch, ceil(n / num_workers))`; the chunks join the call's own queue
+and the calling thread waits. One dispatcher thread per evaluator owns all Ray
+traffic: it gives every idle worker the next chunk, keeps one chunk in flight
+per worker, and puts the answers back in their places, so the caller gets one
+result per candidate, in order.
+
+Fairness. `evaluate` is thread-safe, and concurrent calls (one per running job)
+share the workers chunk by chunk: whenever a worker falls idle, it takes the
+next chunk from the next call in a round-robin over the calls that have chunks
+waiting. With J calls waiting each gets every J-th free worker, and a call that
+arrives while a big one is running is served by the next worker to finish a
+chunk; it does not wait for the big call to drain. The share is counted in
+chunks, not CPU seconds: a call with bigger chunks (more candidates per worker)
+gets more worker time per turn.
+
+Fault tolerance, in two layers. (1) Ray's: the actors are created with
+`max_restarts=-1` and `max_task_retries`, so a worker process that dies is
+restarted and the chunk it was running is run again by Ray. (2) Ours: a chunk
+that still fails with a system error (actor died or unavailable, worker
+crashed, node died, object lost, out of memory) goes back to the front of its
+call's queue and is resubmitted, at most `chunk_retries` times, to whichever
+worker is free next; the worker that failed is probed (and replaced by a fresh
+actor if Ray says it is dead for good) before it gets more work. A chunk is
+resubmitted only after its previous attempt has resolved, and each chunk fills
+its own slots of the answer, so a retry can neither lose nor duplicate a
+result: the length and order of the answer never change. An error raised by
+the evaluation itself (an unknown task, a bad candidate) is not retried; it is
+raised in the calling thread.
+
+Tasks cross the process boundary by name (a `Task` holds functions); a `Task`
+object must be one of the registered tasks. Candidates and results are frozen
+dataclasses of plain values and pickle as they are. On a cluster every node
+needs the `stepstone` package importable by Ray's workers (the same
+environment as the driver).
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import logging
+import math
+import os
+import socket
+import threading
+import time
+from collections.abc import Sequence
+
+import ray
+import ray.exceptions as rex
+
+from stepstone.errors import InvalidInput
+from stepstone.evaluation import BatchedEvaluator, Candidate, Result
+from stepstone.tasks import TASKS, Task, get_task
+
+# Errors of the machinery, not of the evaluation: the chunk is run again.
+_RETRYABLE = (rex.RayActorError, rex.WorkerCrashedError, rex.NodeDiedError, rex.ObjectLostError,
+              rex.OutOfMemoryError, rex.ActorUnschedulableError)
+
+_POLL_S = 0.02  # the dispatcher's wait for a finished chunk before it looks for new calls
+_MAX_PROBE_FAILURES = 8  # consecutive failed probes (with back-off) before a worker slot is given up
+
+
+class _Worker:
+    """One worker process: a `BatchedEvaluator` that answers chunks by task name."""
+
+    def __init__(self, character: str, max_batch: int, nthread: int):
+        self._evaluator = BatchedEvaluator(character=character, max_batch=max_batch, nthread=nthread)
+
+    def info(self) -> dict:
+        return {"pid": os.getpid(), "host": socket.gethostname(),
+                "node_id": ray.get_runtime_context().get_node_id()}
+
+    def evaluate(self, task_name: str, candidates: list[Candidate]) -> tuple[int, list[Result]]:
+        return os.getpid(), self._evaluator.evaluate(task_name, candidates)
+
+
+_RemoteWorker = ray.remote(_Worker)
+
+
+# --- a local Ray that evaluators started, shared between them, shut down by the last one
+_OWNED_LOCK = threading.Lock()
+_OWNED_USERS = 0
+
+
+def _connect(address: str | None, num_cpus: int) -> bool:
+    """Initialise Ray if needed; True when this call started a local Ray that we own."""
+    global _OWNED_USERS
+    with _OWNED_LOCK:
+        if ray.is_initialized():
+            if _OWNED_USERS:
+                _OWNED_USERS += 1
+                return True
+            return False
+        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+        address = address if address is not None else os.environ.get("RAY_ADDRESS") or None
+        quiet = {"logging_level": logging.WARNING, "log_to_driver": False}
+        if address:
+            try:
+                ray.init(address=address, **quiet)
+            except ConnectionError as err:
+                if _caused_by(err, rex.AuthenticationError):
+                    raise ConnectionError(
+                        f"{err}. The cluster at {address} uses token authentication: Ray does not send a "
+                        "token to an explicit address unless RAY_AUTH_MODE=token is set, with the token in "
+                        "RAY_AUTH_TOKEN, RAY_AUTH_TOKEN_PATH or ~/.ray/auth_token") from err
+                raise
+            return False
+        ray.init(num_cpus=num_cpus, include_dashboard=False, **quiet)
+        _OWNED_USERS = 1
+        return True
+
+
+def _caused_by(err: BaseException | None, kind: type) -> bool:
+    seen = 0
+    while err is not None and seen < 10:
+        if isinstance(err, kind):
+            return True
+        err, seen = err.__cause__ or err.__context__, seen + 1
+    return False
+
+
+def _release() -> None:
+    global _OWNED_USERS
+    with _OWNED_LOCK:
+        _OWNED_USERS -= 1
+        if _OWNED_USERS == 0 and ray.is_initialized():
+            ray.shutdown()
+
+
+@dataclasses.dataclass(eq=False)
+class _Job:
+    task_name: str
+    chunks: list[tuple[int, list[Candidate]]]  # (start index, candidates)
+    results: list[list[Result] | None]
+    pending: collections.deque  # chunk indices waiting for a worker
+    attempts: list[int]
+    left: int  # chunks not yet answered
+    done: threading.Event = dataclasses.field(default_factory=threading.Event)
+    error: BaseException | None = None
+
+
+@dataclasses.dataclass(eq=False)
+class _Slot:
+    index: int
+    actor: object
+    pid: int | None = None
+    host: str | None = None
+    node_id: str | None = None
+    state: str = "probing"  # idle | busy | probing | waiting (back-off) | dead
+    ref: object = None  # the chunk or probe in flight
+    job: _Job | None = None
+    chunk: int = -1
+    since: float = 0.0  # when `ref` was submitted, or when a back-off ends
+    probe_failures: int = 0
+    chunks: int = 0
+    evaluations: int = 0
+    failures: int = 0  # chunks that failed on this worker with a system error
+    restarts: int = 0  # process changes seen (Ray restarted the actor)
+    replacements: int = 0  # fresh actors we created for this slot
+
+
+class RayEvaluator:
+    """Evaluate candidates on Ray worker actors; see the module docstring.
+
+    `address`: a Ray cluster to join ("auto", "127.0.0.1:6379", "ray://..."); without one
+    (and without RAY_ADDRESS) a local Ray is started with max(CPUs, num_workers *
+    nthread_per_worker) CPUs. If Ray is already initialised it is used as it is. A cluster
+    with token authentication (Ray's default for `ray start --head` once ~/.ray/auth_token
+    exists) needs RAY_AUTH_MODE=token and the token (RAY_AUTH_TOKEN or RAY_AUTH_TOKEN_PATH)
+    in the environment when joined by an explicit address.
+    `num_workers`: actors (default: the CPUs Ray reports / nthread_per_worker, at least 1);
+    each reserves `nthread_per_worker` CPUs and runs a `BatchedEvaluator(character,
+    max_batch, nthread_per_worker)`. `max_task_retries`: Ray's own retries of a chunk
+    whose actor died; `chunk_retries`: our resubmissions of a chunk that failed anyway.
+    """
+
+    def __init__(self, *, address: str | None = None, num_workers: int | None = None,
+                 character: str = "planar", max_batch: int = 64, nthread_per_worker: int = 1,
+                 max_task_retries: int = 3, chunk_retries: int = 3, ready_timeout_s: float = 120.0,
+                 probe_timeout_s: float = 120.0):
+        if num_workers is not None and (int(num_workers) != num_workers or num_workers < 1):
+            raise InvalidInput(f"num_workers must be a positive integer, got {num_workers!r}")
+        if max_batch < 1 or nthread_per_worker < 1:
+            raise InvalidInput("max_batch and nthread_per_worker must be at least 1")
+        if max_task_retries < 0 or chunk_retries < 0:
+            raise InvalidInput("max_task_retries and chunk_retries must not be negative")
+        self.character = character
+        self.max_batch = int(max_batch)
+        self.nthread_per_worker = int(nthread_per_worker)
+        self.max_task_retries = int(max_task_retries)
+        self.chunk_retries = int(chunk_retries)
+        self.probe_timeout_s = float(probe_timeout_s)
+        wanted = (num_workers or 0) * self.nthread_per_worker
+        self._owns_ray = _connect(address, max(os.cpu_count() or 1, wanted))
+        self._lock = threading.Condition()
+        self._closed = False
+        self._broken: BaseException | None = None
+        self._jobs: collections.deque[_Job] = collections.deque()  # calls with chunks waiting, in turn
+        self._counts = {"calls": 0, "chunks": 0, "evaluations": 0, "retries": 0}
+        if num_workers is None:
+            cpus = float(ray.cluster_resources().get("CPU", 1))
+            num_workers = max(1, int(cpus // self.nthread_per_worker))
+        self.num_workers = int(num_workers)
+        self._slots = [_Slot(i, self._new_actor()) for i in range(self.num_workers)]
+        try:
+            infos = ray.get([s.actor.info.remote() for s in self._slots], timeout=ready_timeout_s)
+        except BaseException as err:
+            self._kill_actors()
+            if self._owns_ray:
+                _release()
+            if isinstance(err, rex.GetTimeoutError):
+                raise RuntimeError(
+                    f"{self.num_workers} Ray workers of {self.nthread_per_worker} CPU(s) did not start in "
+                    f"{ready_timeout_s:g} s; the cluster has {ray.cluster_resources().get('CPU', 0):g} "
+                    "CPUs") from None
+            raise
+        for slot, info in zip(self._slots, infos, strict=True):
+            slot.pid, slot.host, slot.node_id, slot.state = info["pid"], info["host"], info["node_id"], "idle"
+        self._dispatcher = threading.Thread(target=self._run, name="ray-evaluator-dispatch", daemon=True)
+        self._dispatcher.start()
+
+    # --- the Evaluator protocol
+    def evaluate(self, task: Task | str, candidates: Sequence[Candidate]) -> list[Result]:
+        task_name = _task_name(task)
+        candidates = list(candidates)
+        if not candidates:
+            return []
+        n = len(candidates)
+        size = max(1, min(self.max_batch, math.ceil(n / self.num_workers)))
+        chunks = [(s, candidates[s: s + size]) for s in range(0, n, size)]
+        job = _Job(task_name=task_name, chunks=chunks, results=[None] * len(chunks),
+                   pending=collections.deque(range(len(chunks))), attempts=[0] * len(chunks),
+                   left=len(chunks))
+        with self._lock:
+            self._check_open()
+            self._counts["calls"] += 1
+            self._jobs.append(job)
+            self._lock.notify_all()
+        job.done.wait()
+        if job.error is not None:
+            raise job.error
+        out = [r for part in job.results for r in part]
+        assert len(out) == n
+        return out
+
+    # --- inspection and shutdown
+    def worker_pids(self) -> list[int | None]:
+        """The process id of each worker as last seen (a restart shows up with the next answer)."""
+        with self._lock:
+            return [s.pid for s in self._slots]
+
+    def workers(self) -> list[dict]:
+        with self._lock:
+            return [{"index": s.index, "pid": s.pid, "host": s.host, "node_id": s.node_id} for s in self._slots]
+
+    def stats(self) -> dict:
+        with self._lock:
+            return {
+                "workers": self.num_workers, **self._counts,
+                "in_flight": sum(s.state == "busy" for s in self._slots),
+                "pending_chunks": sum(len(j.pending) for j in self._jobs),
+                "per_worker": [{"index": s.index, "pid": s.pid, "node_id": s.node_id, "state": s.state,
+                                "chunks": s.chunks, "evaluations": s.evaluations, "failures": s.failures,
+                                "restarts": s.restarts, "replacements": s.replacements}
+                               for s in self._slots],
+            }
+
+    def close(self) -> None:
+        """Kill the workers; calls still waiting raise RuntimeError. A local Ray we started is shut down."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            self._lock.notify_all()
+        self._dispatcher.join(timeout=30)
+        with self._lock:
+            self._fail_all(RuntimeError("RayEvaluator closed"))
+        self._kill_actors()
+        if self._owns_ray:
+            self._owns_ray = False
+            _release()
+
+    def __enter__(self) -> RayEvaluator:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # --- internals
+    def _new_actor(self):
+        return _RemoteWorker.options(
+            num_cpus=self.nthread_per_worker, max_restarts=-1, max_task_retries=self.max_task_retries,
+            scheduling_strategy="SPREAD",
+        ).remote(self.character, self.max_batch, self.nthread_per_worker)
+
+    def _kill_actors(self) -> None:
+        for slot in self._slots:
+            try:
+                ray.kill(slot.actor, no_restart=True)
+            except Exception:  # already gone, or Ray is down
+                pass
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RuntimeError("RayEvaluator is closed")
+        if self._broken is not None:
+            raise RuntimeError(f"RayEvaluator is broken: {self._broken!r}") from self._broken
+
+    def _finish(self, job: _Job, error: BaseException | None = None) -> None:
+        if job.done.is_set():
+            return
+        job.error = error
+        job.pending.clear()
+        if job in self._jobs:
+            self._jobs.remove(job)
+        job.done.set()
+
+    def _fail_all(self, error: BaseException) -> None:
+        for job in list(self._jobs):
+            self._finish(job, error)
+        for slot in self._slots:
+            if slot.job is not None:
+                self._finish(slot.job, error)
+
+    def _run(self) -> None:
+        try:
+            while True:
+                with self._lock:
+                    if self._closed:
+                        return
+                    self._dispatch()
+                    refs = [s.ref for s in self._slots if s.ref is not None]
+                    if not refs:
+                        if all(s.state == "dead" for s in self._slots):
+                            self._broken = RuntimeError("every Ray worker has failed")
+                            self._fail_all(self._broken)
+                        # nothing in flight: sleep until a call arrives (or a back-off ends)
+                        self._lock.wait(timeout=0.5 if not self._jobs else _POLL_S)
+                        continue
+                ready, _ = ray.wait(refs, num_returns=1, timeout=_POLL_S)
+                if ready:
+                    ready, _ = ray.wait(refs, num_returns=len(refs), timeout=0)
+                answers = {}
+                for ref in ready:
+                    try:
+                        answers[ref] = (True, ray.get(ref))
+                    except BaseException as err:  # noqa: BLE001 - sorted out below
+                        answers[ref] = (False, err)
+                with self._lock:
+                    for slot in self._slots:
+                        if slot.ref is not None and slot.ref in answers:
+                            self._handle(slot, *answers[slot.ref])
+                    self._check_probes()
+        except BaseException as err:  # the dispatcher must never die silently
+            with self._lock:
+                self._broken = err
+                self._fail_all(RuntimeError(f"RayEvaluator dispatcher failed: {err!r}"))
+
+    def _dispatch(self) -> None:
+        """Give each idle worker the next chunk of the next call in turn (round-robin over calls)."""
+        now = time.monotonic()
+        for slot in self._slots:
+            if slot.state == "waiting" and now >= slot.since:
+                self._probe(slot)
+        for slot in self._slots:
+            if slot.state != "idle":
+                continue
+            while self._jobs and not self._jobs[0].pending:
+                self._jobs.popleft()
+            if not self._jobs:
+                return
+            job = self._jobs.popleft()
+            i = job.pending.popleft()
+            if job.pending:
+                self._jobs.append(job)  # back of the line: the others get the next workers
+            slot.state, slot.job, slot.chunk, slot.since = "busy", job, i, time.monotonic()
+            slot.ref = slot.actor.evaluate.remote(job.task_name, job.chunks[i][1])
+
+    def _handle(self, slot: _Slot, ok: bool, value) -> None:
+        slot.ref = None
+        if slot.state == "probing":
+            if ok:
+                self._seen(slot, value["pid"])
+                slot.host, slot.node_id = value["host"], value["node_id"]
+                slot.state, slot.probe_failures = "idle", 0
+            else:
+                self._probe_failed(slot, value)
+            return
+        job, i = slot.job, slot.chunk
+        slot.job, slot.chunk = None, -1
+        if ok:
+            pid, results = value
+            self._seen(slot, pid)
+            slot.state = "idle"
+            slot.chunks += 1
+            slot.evaluations += len(results)
+            if job.done.is_set():
+                return
+            if len(results) != len(job.chunks[i][1]):
+                self._finish(job, RuntimeError(f"a worker answered {len(results)} results for "
+                                               f"{len(job.chunks[i][1])} candidates"))
+                return
+            self._counts["chunks"] += 1
+            self._counts["evaluations"] += len(results)
+            job.results[i] = results
+            job.left -= 1
+            if job.left == 0:
+                self._finish(job)
+            return
+        if isinstance(value, _RETRYABLE):
+            slot.failures += 1
+            self._probe(slot)  # the worker proves it is alive before it gets more work
+            if job.done.is_set():
+                return
+            job.attempts[i] += 1
+            if job.attempts[i] > self.chunk_retries:
+                self._finish(job, value)
+                return
+            self._counts["retries"] += 1
+            job.pending.appendleft(i)  # first in its call's queue; its call at the front of the line
+            if job in self._jobs:
+                self._jobs.remove(job)
+            self._jobs.appendleft(job)
+            return
+        # the evaluation itself raised: the worker is fine, the call fails
+        slot.state = "idle"
+        if isinstance(value, rex.RayTaskError):
+            value = value.as_instanceof_cause()
+        self._finish(job, value)
+
+    def _seen(self, slot: _Slot, pid: int) -> None:
+        if slot.pid is not None and pid != slot.pid:
+            slot.restarts += 1
+        slot.pid = pid
+
+    def _probe(self, slot: _Slot) -> None:
+        slot.state, slot.since = "probing", time.monotonic()
+        slot.ref = slot.actor.info.remote()
+
+    def _probe_failed(self, slot: _Slot, err: BaseException) -> None:
+        slot.probe_failures += 1
+        if slot.probe_failures > _MAX_PROBE_FAILURES:
+            slot.state = "dead"
+            try:
+                ray.kill(slot.actor, no_restart=True)
+            except Exception:
+                pass
+            return
+        if isinstance(err, rex.ActorDiedError) or slot.probe_failures % 3 == 0:
+            # dead for good (or not coming back): a fresh actor takes the slot
+            try:
+                ray.kill(slot.actor, no_restart=True)
+            except Exception:
+                pass
+            slot.actor = self._new_actor()
+            slot.replacements += 1
+            self._probe(slot)
+            return
+        slot.state, slot.since = "waiting", time.monotonic() + min(2.0, 0.25 * 2 ** slot.probe_failures)
+
+    def _check_probes(self) -> None:
+        now = time.monotonic()
+        for slot in self._slots:
+            if slot.state == "probing" and now - slot.since > self.probe_timeout_s:
+                slot.ref = None
+                self._probe_failed(slot, TimeoutError("worker probe timed out"))
+
+
+def _task_name(task: Task | str) -> str:
+    if isinstance(task, str):
+        return get_task(task).name
+    registered = TASKS.get(getattr(task, "name", None))
+    if registered is None or registered != task:
+        raise InvalidInput(f"RayEvaluator sends tasks by name; {getattr(task, 'name', task)!r} is not a "
+                           "registered task")
+    return registered.name
+
