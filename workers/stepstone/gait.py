@@ -103,6 +103,7 @@ def initial_controller_state(n: int, *, stance_x: float, swing_x: float):
     xs[:, ps.X_TCONTACT] = -1.0
     xs[:, ps.X_STANCE_START_X] = stance_x
     xs[:, ps.X_PREV_SWING_X] = swing_x
+    xs[:, ps.X_LAST_T] = -1.0
     return ist, xs, empty_records(n)
 
 

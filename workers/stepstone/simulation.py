@@ -2,25 +2,34 @@
 
 `run_episodes` steps a persistent `mujoco.batch.Batch` (one compiled model per
 simulation, so each may have its own gamma) with the character's compiled
-controller running across all live simulations between physics steps; a
-simulation that has finished or failed is no longer stepped. `run_serial` is
-the plain one-`MjData`-at-a-time reference; both give bit-identical results.
+controller running inside MuJoCo's step as its control callback (mjcb_control,
+installed for the duration of a run), so the batch advances CHUNK_STEPS
+milliseconds per call. A simulation that finishes or fails keeps its results
+as they were at that millisecond and is dropped after the call. `run_serial`
+is the plain one-`MjData`-at-a-time reference, with the same callback in
+mj_step; both give bit-identical results, whatever the chunk size, batch size
+or thread count.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import threading
 
 import mujoco
 import mujoco.batch
 import numpy as np
 
 from stepstone import gait
-from stepstone.characters import Character
+from stepstone.characters import Character, mjcb
 from stepstone.characters import planar_simbicon as ps
 
-_VEL = mujoco.mjtStage.mjSTAGE_VEL.value
+_NONE = mujoco.mjtStage.mjSTAGE_NONE.value
 RECORD_FPS = 30
+# Physics steps per Batch.step call. A simulation that stops inside a call is
+# stepped (uncontrolled, its results already kept) to the end of the call, so
+# larger costs more wasted steps and fewer calls; results do not depend on it.
+CHUNK_STEPS = 50
 
 
 @dataclasses.dataclass
@@ -33,7 +42,7 @@ class Episodes:
     records: np.ndarray  # (n, MAX_STEPS, N_RECORD)
     end_time_s: np.ndarray
     distance_m: np.ndarray  # pelvis travel along x
-    sim_steps: int = 0  # physics steps taken, summed over simulations
+    sim_steps: int = 0  # physics steps taken while running, summed over simulations
     frames: np.ndarray | None = None  # (n, nframe, nq) qpos at RECORD_FPS
     frame_times_s: np.ndarray | None = None
     controls: np.ndarray | None = None  # (n, nstep, nu), when asked for (the benchmark's replay)
@@ -55,17 +64,21 @@ class EpisodeInputs:
 
 
 _BATCHES: dict[tuple, mujoco.batch.Batch] = {}
+_BATCHES_LOCK = threading.Lock()
 
 
 def _batch_for(models: list[mujoco.MjModel], nthread: int) -> mujoco.batch.Batch:
-    key = (models[0].nq, models[0].nv, models[0].nu, models[0].nsensordata,
-           models[0].nbody, models[0].ngeom, len(models), nthread)
-    batch = _BATCHES.get(key)
-    if batch is None:
-        if len(_BATCHES) > 16:
-            _BATCHES.clear()
-        batch = mujoco.batch.Batch(models[0], nsim=len(models), nthread=nthread, persistent=True)
-        _BATCHES[key] = batch
+    """A cached batch for these models, the calling thread's own: runs in several
+    Python threads at once (the service's jobs) must not share one."""
+    key = (models[0].nq, models[0].nv, models[0].nu, models[0].nsensordata, models[0].nuserdata,
+           models[0].nbody, models[0].ngeom, len(models), nthread, threading.get_ident())
+    with _BATCHES_LOCK:
+        batch = _BATCHES.get(key)
+        if batch is None:
+            if len(_BATCHES) > 16:
+                _BATCHES.clear()
+            batch = mujoco.batch.Batch(models[0], nsim=len(models), nthread=nthread, persistent=True)
+            _BATCHES[key] = batch
     batch.set_models(models)
     return batch
 
@@ -80,51 +93,114 @@ def _initial_state(inputs: EpisodeInputs, model: mujoco.MjModel, i: int):
     return qpos, qvel, start
 
 
+def _callback(character: Character) -> int:
+    if character.callback_address is None:
+        raise ValueError(f"character {character.name!r} has no controller callback (callback_address)")
+    return character.callback_address()
+
+
+class _Controllers:
+    """The controller's arrays for n simulations, which `mjcb_control` reads and
+    writes through each simulation's userdata row."""
+
+    def __init__(self, inputs: EpisodeInputs, model: mujoco.MjModel, rows: slice, swing_x: float,
+                 qpos: np.ndarray):
+        n = len(qpos)
+        self.adr = np.ascontiguousarray(inputs.character.layout(model), dtype=np.int64)
+        self.ist, self.xs, self.rec = gait.initial_controller_state(n, stance_x=0.0, swing_x=swing_x)
+        self.params = np.ascontiguousarray(inputs.params[rows], dtype=np.float64)
+        self.modified = np.ascontiguousarray(inputs.modified[rows], dtype=np.float64)
+        self.nominal = np.ascontiguousarray(inputs.nominal, dtype=np.float64)
+        self.qlast = np.array(qpos, dtype=np.float64)  # qpos at the last update: where a stopped one stopped
+
+    def userdata(self, model: mujoco.MjModel) -> np.ndarray:
+        return ps.userdata_rows(model, self.ist, self.xs, self.rec, self.params, self.modified,
+                                self.nominal, self.adr, self.qlast)
+
+    def unlinked(self, ids: np.ndarray, userdata: np.ndarray) -> None:
+        """Simulations whose userdata lost its link while running: MuJoCo reset them
+        (a NaN or huge state zeroes MjData, userdata included). They diverged at
+        the step after their last update."""
+        lost = ids[(userdata[:, ps.U_MAGIC] != ps.MAGIC) & (self.ist[ids, ps.I_STATUS] == ps.RUNNING)]
+        self.ist[lost, ps.I_STATUS] = ps.DIVERGED
+        self.xs[lost, ps.X_FAIL_T] = self.xs[lost, ps.X_TIME]
+
+    def check_ran(self, ids: np.ndarray, last: np.ndarray) -> None:
+        """Raise if a running simulation was stepped without its controller (it would never end)."""
+        if ((self.ist[ids, ps.I_STATUS] == ps.RUNNING) & (self.xs[ids, ps.X_LAST_T] == last)).any():
+            raise RuntimeError("the controller callback did not run: was mjcb_control replaced during a run?")
+
+    def episodes(self, root_x0: np.ndarray, **extra) -> Episodes:
+        ist, xs = self.ist, self.xs
+        return Episodes(
+            status=ist[:, ps.I_STATUS].copy(), steps=ist[:, ps.I_STEPS].copy(),
+            invoked=ist[:, ps.I_INVOKED].copy(), records=self.rec,
+            end_time_s=np.where(xs[:, ps.X_FAIL_T] > 0, xs[:, ps.X_FAIL_T], np.maximum(xs[:, ps.X_LAST_T], 0.0)),
+            distance_m=self.qlast[:, self.adr[1]] - root_x0,
+            sim_steps=int(ist[:, ps.I_LIVE_STEPS].sum()), **extra)
+
+
+def _no_episodes() -> Episodes:
+    return Episodes(status=np.zeros(0, np.int64), steps=np.zeros(0, np.int64), invoked=np.zeros(0, np.int64),
+                    records=gait.empty_records(0), end_time_s=np.zeros(0), distance_m=np.zeros(0))
+
+
 def run_episodes(inputs: EpisodeInputs, *, nthread: int = 1, record: bool = False,
-                 record_controls: bool = False) -> Episodes:
-    """Simulate every row of `inputs` to its end, stepping them as one batch."""
+                 record_controls: bool = False, chunk_steps: int = CHUNK_STEPS) -> Episodes:
+    """Simulate every row of `inputs` to its end, stepping them as one batch.
+
+    The controller runs inside MuJoCo's step (`mjcb_control`), so the batch
+    advances `chunk_steps` physics steps per call (33, one frame, when
+    recording frames; 1 when recording controls).
+    """
     n = len(inputs)
     character = inputs.character
+    if not n:
+        return _no_episodes()
+    model0 = inputs.models[0]
     batch = _batch_for(inputs.models, nthread)
     qpos, qvel, ctrl, time = (batch.bind(f) for f in ("qpos", "qvel", "ctrl", "time"))
-    sens = batch.bind("sensordata")
-    batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE.value)
+    userdata = batch.bind("userdata")
+    batch.reset(stage=_NONE)
     for i, model in enumerate(inputs.models):
         qpos[i], qvel[i], start = _initial_state(inputs, model, i)
     time[:] = 0.0
-    batch.forward()
-    adr = character.layout(inputs.models[0])
-    ist, xs, rec = gait.initial_controller_state(n, stance_x=0.0, swing_x=start.left_foot_x)
-    params = np.ascontiguousarray(inputs.params)
+    batch.forward()  # before the userdata links: the callback leaves this one alone
+    ctl = _Controllers(inputs, model0, slice(None), start.left_foot_x, qpos)
+    root_x0 = qpos[:, ctl.adr[1]].copy()
+    userdata[:] = ctl.userdata(model0)
+    every = int(round(1.0 / (RECORD_FPS * model0.opt.timestep)))
+    chunk = 1 if record_controls else every if record else max(1, int(chunk_steps))
+    ist = ctl.ist
     ids = np.arange(n, dtype=np.int64)
     frames, frame_t, controls = [], [], []
-    every = int(round(1.0 / (RECORD_FPS * inputs.models[0].opt.timestep)))
-    root_x0 = qpos[:, adr[1]].copy()
-    sim_steps = 0
     k = 0
-    while ids.size:
-        if record and k % every == 0:
-            frames.append(qpos.copy())
-            frame_t.append(k * inputs.models[0].opt.timestep)
-        if character.control_step(ids, qpos, qvel, sens, ctrl, time, adr, inputs.nominal,
-                                  inputs.modified, params, ist, xs, rec):
-            ids = ids[ist[ids, ps.I_STATUS] == ps.RUNNING]
-            if not ids.size:
-                break
-        if record_controls:
-            controls.append(ctrl.copy())
-        try:
-            batch.step(ids, stage=_VEL)
-        except mujoco.batch.SimulationError as err:
-            ist[err.ids, ps.I_STATUS] = ps.DIVERGED
-            ids = ids[ist[ids, ps.I_STATUS] == ps.RUNNING]
-        sim_steps += ids.size
-        k += 1
-    return Episodes(
-        status=ist[:, ps.I_STATUS].copy(), steps=ist[:, ps.I_STEPS].copy(),
-        invoked=ist[:, ps.I_INVOKED].copy(), records=rec,
-        end_time_s=np.where(xs[:, ps.X_FAIL_T] > 0, xs[:, ps.X_FAIL_T], time),
-        distance_m=qpos[:, adr[1]] - root_x0, sim_steps=sim_steps,
+    try:
+        with mjcb.control_callback(_callback(character)):
+            while ids.size:
+                if record and k % every == 0:
+                    running = (ist[:, ps.I_STATUS] == ps.RUNNING)[:, None]
+                    frames.append(np.where(running, qpos, ctl.qlast))
+                    frame_t.append(k * model0.opt.timestep)
+                last = ctl.xs[ids, ps.X_LAST_T]
+                try:
+                    batch.step(ids, nstep=chunk)
+                except mujoco.batch.SimulationError as err:
+                    ist[err.ids, ps.I_STATUS] = ps.DIVERGED
+                if record_controls:
+                    controls.append(ctrl.copy())
+                ctl.unlinked(ids, userdata[ids])
+                ctl.check_ran(ids, last)
+                ids = ids[ist[ids, ps.I_STATUS] == ps.RUNNING]
+                k += chunk
+    finally:
+        userdata[:] = 0.0  # no stale links to arrays about to be freed
+    if record_controls:
+        # ctrl after step k is the control step k applied (a stopped simulation keeps its
+        # last); the replay covers the steps until the last simulation stopped
+        controls = controls[:max(1, int(ist[:, ps.I_LIVE_STEPS].max()))]
+    return ctl.episodes(
+        root_x0,
         frames=np.stack(frames, axis=1) if record else None,
         frame_times_s=np.asarray(frame_t) if record else None,
         controls=np.stack(controls, axis=1) if record_controls else None,
@@ -132,37 +208,38 @@ def run_episodes(inputs: EpisodeInputs, *, nthread: int = 1, record: bool = Fals
 
 
 def run_serial(inputs: EpisodeInputs) -> Episodes:
-    """The reference: each simulation alone in its own MjData, one at a time."""
+    """The reference: each simulation alone in its own MjData, one mj_step at a time."""
     n = len(inputs)
     character = inputs.character
     out = []
-    for i, model in enumerate(inputs.models):
-        data = mujoco.MjData(model)
-        data.qpos[:], data.qvel[:], start = _initial_state(inputs, model, i)
-        mujoco.mj_forward(model, data)
-        adr = character.layout(model)
-        ist, xs, rec = gait.initial_controller_state(1, stance_x=0.0, swing_x=start.left_foot_x)
-        ids = np.zeros(1, np.int64)
-        root_x0 = data.qpos[adr[1]]
-        sim_steps = 0
-        while True:
-            time = np.array([data.time])
-            if character.control_step(ids, data.qpos[None], data.qvel[None], data.sensordata[None],
-                                      data.ctrl[None], time, adr, inputs.nominal,
-                                      inputs.modified[i:i + 1], inputs.params[i:i + 1], ist, xs, rec):
-                break
-            mujoco.mj_step2(model, data)
-            mujoco.mj_step1(model, data)
-            sim_steps += 1
-        out.append((ist[0], xs[0], rec[0], data.time, data.qpos[adr[1]] - root_x0, sim_steps))
+    with mjcb.control_callback(_callback(character)):
+        for i, model in enumerate(inputs.models):
+            data = mujoco.MjData(model)
+            data.qpos[:], data.qvel[:], start = _initial_state(inputs, model, i)
+            mujoco.mj_forward(model, data)
+            ctl = _Controllers(inputs, model, slice(i, i + 1), start.left_foot_x, data.qpos[None])
+            root_x0 = data.qpos[ctl.adr[1]]
+            data.userdata[:] = ctl.userdata(model)[0]
+            ist, xs, userdata = ctl.ist[0], ctl.xs[0], data.userdata
+            while ist[ps.I_STATUS] == ps.RUNNING:
+                last = xs[ps.X_LAST_T]
+                mujoco.mj_step(model, data)
+                if userdata[ps.U_MAGIC] != ps.MAGIC:
+                    ctl.unlinked(np.zeros(1, np.int64), userdata[None])
+                elif xs[ps.X_LAST_T] == last:
+                    ctl.check_ran(np.zeros(1, np.int64), np.array([last]))
+            userdata[:] = 0.0
+            out.append(ctl.episodes(np.array([root_x0])))
+    if not n:
+        return _no_episodes()
     return Episodes(
-        status=np.array([o[0][ps.I_STATUS] for o in out]),
-        steps=np.array([o[0][ps.I_STEPS] for o in out]),
-        invoked=np.array([o[0][ps.I_INVOKED] for o in out]),
-        records=np.stack([o[2] for o in out]) if n else gait.empty_records(0),
-        end_time_s=np.array([o[1][ps.X_FAIL_T] if o[1][ps.X_FAIL_T] > 0 else o[3] for o in out]),
-        distance_m=np.array([o[4] for o in out]),
-        sim_steps=sum(o[5] for o in out),
+        status=np.concatenate([o.status for o in out]),
+        steps=np.concatenate([o.steps for o in out]),
+        invoked=np.concatenate([o.invoked for o in out]),
+        records=np.concatenate([o.records for o in out]),
+        end_time_s=np.concatenate([o.end_time_s for o in out]),
+        distance_m=np.concatenate([o.distance_m for o in out]),
+        sim_steps=sum(o.sim_steps for o in out),
     )
 
 

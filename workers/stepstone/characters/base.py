@@ -26,6 +26,8 @@ class Character:
     n_char_qvel: int
     torque_limits_nm: dict[str, float]
     description: str
+    # the address of the controller as a C mjcb_control (see planar_simbicon.mjcb_control)
+    callback_address: Callable[[], int] | None = None
 
 
 def _planar() -> Character:
@@ -43,6 +45,7 @@ def _planar() -> Character:
         n_char_qvel=model.nv,
         torque_limits_nm=planar.torque_limits_nm(),
         description="planar 7-link biped with waist and arms, 70 kg, SIMBICON",
+        callback_address=planar_simbicon.callback_address,
     )
 
 

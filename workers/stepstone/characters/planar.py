@@ -136,8 +136,17 @@ ARM_JOINTS = ("shoulder", "elbow")
 
 
 def make_spec() -> mujoco.MjSpec:
-    """A fresh spec of the character alone, for a scene to add terrain to."""
-    return mujoco.MjSpec.from_string(XML)
+    """A fresh spec of the character alone, for a scene to add terrain to.
+
+    Its userdata is the controller's: every model compiled from it (each task
+    scene, the flat ground) carries the row through which the controller, run
+    as MuJoCo's control callback, finds each simulation's state.
+    """
+    from stepstone.characters.planar_simbicon import N_USERDATA
+
+    spec = mujoco.MjSpec.from_string(XML)
+    spec.nuserdata = N_USERDATA
+    return spec
 
 
 def torque_limits_nm() -> dict[str, float]:
