@@ -25,3 +25,4 @@ class Settings(BaseSettings):
     max_budget: int = 100_000  # evaluations one job may ask for
     max_body_bytes: int = 65_536
     max_page: int = 200
+    examples: bool = True  # load the reproduction's paths into an empty database as example experiments

@@ -129,6 +129,35 @@ class Storage:
             ids = [self._new_job(s, task, m, budget, seed, character, options or {}, exp.id).id for m in methods]
             return self._experiment_record(exp, ids)
 
+    def import_experiment(self, *, task: str, seed: int, budget: int, character: str, options: dict,
+                          compare_gamma: float | None, jobs: Sequence[dict]) -> ExperimentRecord:
+        """Store a finished experiment from path documents (the reproduction's examples).
+        Each job dict has method, points (as stored), evaluations, simulations, stop_reason, final."""
+        with self._writing() as s:
+            now = utcnow()
+            exp = Experiment(task=task, methods=[j["method"] for j in jobs], budget=budget, seed=seed,
+                             character=character, options=options, compare_gamma=compare_gamma, created_at=now)
+            s.add(exp)
+            s.flush()
+            ids = []
+            for j in jobs:
+                pts = j["points"]
+                job = Job(task=task, method=j["method"], budget=budget, seed=seed, character=character,
+                          options=options, experiment_id=exp.id, state="finished", created_at=now, started_at=now,
+                          finished_at=now, gamma_reached=pts[-1]["gamma"] if pts else None,
+                          evaluations=j["evaluations"], simulations=j["simulations"],
+                          best_f=pts[-1]["f"] if pts else None, stop_reason=j["stop_reason"],
+                          wall_s=pts[-1]["wall_s"] if pts else 0.0, points_count=len(pts), attempts=0,
+                          cancel_requested=False, final=j.get("final"))
+                s.add(job)
+                s.flush()
+                for seq, p in enumerate(pts):
+                    s.add(Point(job_id=job.id, seq=seq, **{k: p[k] for k in (
+                        "gamma", "theta", "f", "terms", "evaluations", "simulations", "wall_s", "kind")}))
+                self._event(s, job, "state")
+                ids.append(job.id)
+            return self._experiment_record(exp, ids)
+
     # --- reading
 
     def get_job(self, job_id: int) -> JobRecord:

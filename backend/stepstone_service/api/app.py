@@ -48,6 +48,10 @@ def create_app(settings: Settings | None = None, *, storage: Storage | None = No
                               "as a service: submit jobs, watch them live, download controller paths.")
     app.state.settings = settings
     app.state.storage = storage or Storage(settings.database_url)
+    if settings.examples and storage is None:
+        from stepstone_service.examples import load_examples
+
+        load_examples(app.state.storage)
     app.state.runner = runner
     app.state.owns_runner = False
 

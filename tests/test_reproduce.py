@@ -1,0 +1,48 @@
+"""The reproduction command end to end, small: one task, two methods, a small budget."""
+
+import json
+import re
+
+from stepstone_service.examples import load_examples
+from stepstone_service.storage import Storage
+
+
+def test_reproduce_writes_a_report_that_matches_its_paths(run_cli, tmp_path):
+    out = tmp_path / "repro"
+    report = tmp_path / "REPRODUCTION.md"
+    res = run_cli("reproduce", "--task", "hill", "--methods", "hybrid", "stoc2", "--budget", "40",
+                  "--evaluator", "local", "--jobs", "1", "--out-dir", str(out), "--report", str(report), "--quiet",
+                  timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    text = report.read_text()
+    assert text.startswith("# Reproduction") and "## HILL" in text
+    assert (out / "figures" / "hill.png").stat().st_size > 10_000
+    assert (out / "figures" / "hill.html").exists() and (out / "figures" / "plotly.min.js").exists()
+    docs = {json.loads(f.read_text())["method"]: json.loads(f.read_text()) for f in (out / "paths").glob("*.json")}
+    assert set(docs) == {"HYBRID", "STOC2"}
+    for method, doc in docs.items():
+        row = next(line for line in text.splitlines() if line.startswith(f"| {method} |"))
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        assert float(cells[2]) == float(f"{doc['gamma_reached']:.3g}")  # gamma reached, as the path says
+        assert cells[3] == doc["stop_reason"] and int(cells[4]) == doc["evaluations"] <= 40
+    assert re.search(r"in \d+\.\d minutes", text)
+
+
+def test_stored_paths_load_as_example_experiments(tmp_path):
+    folder = tmp_path / "paths"
+    folder.mkdir()
+    doc = {"schema": "stepstone.path/1", "task": "HILL", "method": "STOC2", "seed": 0, "budget": 10,
+           "parameters": [{"name": "a"}], "theta0": {"a": 0.0}, "evaluations": 3, "simulations": 4,
+           "stop_reason": "budget spent", "options": {"compare_gamma": 1.0}, "final": {"f_compare": 0.1},
+           "points": [{"gamma": g, "theta": {"a": g}, "f": 0.1, "terms": {}, "evaluations": i, "simulations": i,
+                       "wall_s": 0.0, "kind": "advance"} for i, g in enumerate((0.0, 0.5, 1.0))]}
+    (folder / "hill-stoc2-seed0.json").write_text(json.dumps(doc))
+    (folder / "hill-hybrid-seed0.json").write_text(json.dumps({**doc, "method": "HYBRID"}))
+    storage = Storage(f"sqlite:///{tmp_path / 'x.db'}")
+    assert load_examples(storage, folder) == 1
+    assert load_examples(storage, folder) == 0  # only into an empty database
+    exp = storage.list_experiments()[0][0]
+    jobs = [storage.get_job(i) for i in exp.job_ids]
+    assert {j.method for j in jobs} == {"STOC2", "HYBRID"} and all(j.state == "finished" for j in jobs)
+    assert [p.gamma for p in storage.points(jobs[0].id)] == [0.0, 0.5, 1.0]
+    storage.close()
