@@ -70,9 +70,8 @@ def server(tmp_path_factory):
     port = _free_port()
     env = {**os.environ, "STEPSTONE_EVALUATOR": "local", "DATABASE_URL": f"sqlite:///{work / 'stepstone.db'}",
            "STEPSTONE_POLL_S": "0.25",
-           # one job at a time: two jobs of one task started together share a cached mujoco Batch
-           # (simulation._BATCHES) and one of them fails at its start point
-           "STEPSTONE_RUNNER_JOBS": "1"}
+           # an empty database: the empty state is part of what the test checks
+           "STEPSTONE_EXAMPLES": "false"}
     env.pop("STEPSTONE_API_TOKEN", None)
     stepstone = shutil.which("stepstone", path=str(Path(sys.executable).parent)) or "stepstone"
     log = open(work / "server.log", "w")
