@@ -10,7 +10,8 @@ the point itself, fails. HYBRID starts from the linear prediction through the
 last two path points, picks the largest failure-free advance among regular
 samples of delta in [0.2, 2] delta_gamma, and if every sample fails advances
 by 0.2 delta_gamma and searches theta stochastically for a point that does not
-fail (the red circle).
+fail (the red circle): draws alternate between the prediction and the last good
+theta, in a window that widens from one to four windows as draws fail.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ MAX_OUTER = 5
 HYBRID_ADVANCES = tuple(0.2 * k for k in range(1, 11))  # 0.2, 0.4, ..., 2.0 delta_gamma
 FALLBACK_ADVANCE = 0.2
 FALLBACK_SAMPLES = 400
+FALLBACK_WIDEN = 100  # fallback draws before its window doubles
 MIN_IMPROVEMENT = 1e-9
 
 
@@ -111,7 +113,7 @@ class Hybrid(Method):
         else:
             gamma = p.clamp_gamma(g_i + FALLBACK_ADVANCE * p.delta_gamma)
             self.event("stochastic fallback", gamma)
-            found = self._stochastic_search(gamma, self.predict(gamma))
+            found = self._stochastic_search(gamma, self.predict(gamma), self.theta())
             if found is None:
                 return
             theta, outcome = found
@@ -120,9 +122,16 @@ class Hybrid(Method):
         theta, outcome, _ = descend(self, gamma, theta, outcome)
         self.refine(theta, outcome)
 
-    def _stochastic_search(self, gamma: float, centre: np.ndarray):
-        """The first failure-free theta, in draw order, within the window of centre."""
+    def _fallback_draw(self, step: int, k: int, predicted: np.ndarray, last: np.ndarray) -> np.ndarray:
+        """Draw k of the fallback: around the prediction and the last good theta in turn,
+        in a window that doubles every FALLBACK_WIDEN draws (up to 4 windows)."""
         p = self.problem
+        centre = predicted if k % 2 == 0 else last
+        scale = min(4.0, 2.0 ** (k // FALLBACK_WIDEN))
+        return p.clip(centre + keyed_rng(self.seed, step, k).uniform(-1, 1, len(centre)) * p.window * scale)
+
+    def _stochastic_search(self, gamma: float, predicted: np.ndarray, last: np.ndarray):
+        """The first failure-free theta, in draw order, near the prediction or the last good theta."""
         step = self.state["step"]
         drawn = 0
         while drawn < FALLBACK_SAMPLES:
@@ -130,8 +139,7 @@ class Hybrid(Method):
             if k <= 0:
                 self.stop("budget spent")
                 return None
-            cands = [p.clip(centre + keyed_rng(self.seed, step, drawn + j).uniform(-1, 1, len(centre)) * p.window)
-                     for j in range(k)]
+            cands = [self._fallback_draw(step, drawn + j, predicted, last) for j in range(k)]
             res = self.evaluate([(gamma, c) for c in cands], count=False)
             for j, r in enumerate(res):
                 if not r.failed:
