@@ -28,21 +28,22 @@ def test_reproduce_writes_a_report_that_matches_its_paths(run_cli, tmp_path):
     assert re.search(r"in \d+\.\d minutes", text)
 
 
-def test_stored_paths_load_as_example_experiments(tmp_path):
+def test_stored_paths_load_as_example_experiments(tmp_path, database_url):
     folder = tmp_path / "paths"
     folder.mkdir()
     doc = {"schema": "stepstone.path/1", "task": "HILL", "method": "STOC2", "seed": 0, "budget": 10,
            "parameters": [{"name": "a"}], "theta0": {"a": 0.0}, "evaluations": 3, "simulations": 4,
-           "stop_reason": "budget spent", "options": {"compare_gamma": 1.0}, "final": {"f_compare": 0.1},
+           "stop_reason": "budget spent", "options": {"compare_gamma": 1.0}, "final": {"f_compare": float("nan")},
            "points": [{"gamma": g, "theta": {"a": g}, "f": 0.1, "terms": {}, "evaluations": i, "simulations": i,
                        "wall_s": 0.0, "kind": "advance"} for i, g in enumerate((0.0, 0.5, 1.0))]}
     (folder / "hill-stoc2-seed0.json").write_text(json.dumps(doc))
     (folder / "hill-hybrid-seed0.json").write_text(json.dumps({**doc, "method": "HYBRID"}))
-    storage = Storage(f"sqlite:///{tmp_path / 'x.db'}")
+    storage = Storage(database_url)
     assert load_examples(storage, folder) == 1
     assert load_examples(storage, folder) == 0  # only into an empty database
     exp = storage.list_experiments()[0][0]
     jobs = [storage.get_job(i) for i in exp.job_ids]
     assert {j.method for j in jobs} == {"STOC2", "HYBRID"} and all(j.state == "finished" for j in jobs)
     assert [p.gamma for p in storage.points(jobs[0].id)] == [0.0, 0.5, 1.0]
+    assert jobs[0].final == {"f_compare": None}  # NaN is not JSON: PostgreSQL refuses it
     storage.close()

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 from collections import defaultdict
 from pathlib import Path
 
@@ -14,6 +15,17 @@ log = logging.getLogger("stepstone.examples")
 EXAMPLES = Path(__file__).resolve().parents[2] / "docs" / "reproduction" / "paths"
 
 
+def _no_nan(obj):
+    """JSON without NaN (PostgreSQL's json type refuses it): NaN becomes null."""
+    if isinstance(obj, float) and math.isnan(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _no_nan(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_no_nan(v) for v in obj]
+    return obj
+
+
 def load_examples(storage: Storage, folder: Path = EXAMPLES) -> int:
     """Import every (task, seed) group of path files as one finished experiment, once:
     only into a database that has no experiments yet. Returns how many were made."""
@@ -21,7 +33,7 @@ def load_examples(storage: Storage, folder: Path = EXAMPLES) -> int:
         return 0
     groups: dict[tuple[str, int], list[dict]] = defaultdict(list)
     for f in sorted(folder.glob("*.json")):
-        doc = json.loads(f.read_text())
+        doc = _no_nan(json.loads(f.read_text()))
         groups[(doc["task"], doc["seed"])].append(doc)
     made = 0
     for (task, seed), docs in sorted(groups.items()):

@@ -14,6 +14,7 @@ at the next continuation step.
 from __future__ import annotations
 
 import logging
+import math
 import os
 import socket
 import threading
@@ -66,8 +67,9 @@ def final_report(job: JobRecord, method: Method, evaluator: Evaluator) -> dict:
         compare = task.compare_gamma
     out["compare_gamma"] = compare
     reached = compare is not None and task.advance(path.gamma_reached) >= task.advance(compare) - 1e-12
-    out["f_compare"] = (continuation.quality(task, evaluator, compare, path.theta_at(compare))
-                        if reached else None)
+    f_compare = continuation.quality(task, evaluator, compare, path.theta_at(compare)) if reached else None
+    out["f_compare"] = None if f_compare is None or math.isnan(f_compare) else f_compare  # nan: it fails there
+    out["fails_at_compare"] = reached and out["f_compare"] is None
     runs = int(job.options.get("robustness_runs", 16))
     if runs > 0:
         out["robustness"] = continuation.robustness(task, evaluator, path.gamma_reached,

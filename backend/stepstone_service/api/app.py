@@ -51,7 +51,10 @@ def create_app(settings: Settings | None = None, *, storage: Storage | None = No
     if settings.examples and storage is None:
         from stepstone_service.examples import load_examples
 
-        load_examples(app.state.storage)
+        try:
+            load_examples(app.state.storage)
+        except Exception:  # examples are a convenience: never a reason not to serve
+            log.exception("loading the example experiments failed")
     app.state.runner = runner
     app.state.owns_runner = False
 

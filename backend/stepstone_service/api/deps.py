@@ -37,3 +37,6 @@ MAX_ID = 2**63 - 1
 JobId = Annotated[int, Path(ge=1, le=MAX_ID, description="a job's id")]
 ExperimentId = Annotated[int, Path(ge=1, le=MAX_ID, description="an experiment's id")]
 ExperimentFilter = Annotated[int | None, Query(ge=1, le=MAX_ID)]
+Offset = Annotated[int, Query(ge=0, le=MAX_ID)]
+EventsAfter = Annotated[int, Query(ge=0, le=MAX_ID, description="the last event id seen")]
+PointsAfter = Annotated[int, Query(ge=-1, le=MAX_ID, description="the last point seq seen")]

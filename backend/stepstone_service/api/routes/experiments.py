@@ -3,7 +3,7 @@ from typing import Annotated
 from fastapi import APIRouter, Query, Request
 
 from stepstone_service.api.convert import experiment_public
-from stepstone_service.api.deps import ExperimentId, Guard, SettingsDep, StorageDep
+from stepstone_service.api.deps import EventsAfter, ExperimentId, Guard, Offset, SettingsDep, StorageDep
 from stepstone_service.api.events import stream
 from stepstone_service.api.routes.jobs import checked_run
 from stepstone_service.api.schemas import ExperimentCreate, ExperimentPublic, ExperimentsPublic
@@ -27,7 +27,7 @@ def create_experiment(body: ExperimentCreate, storage: StorageDep, settings: Set
 
 @router.get("")
 def list_experiments(storage: StorageDep, limit: Annotated[int, Query(ge=1, le=200)] = 50,
-                     offset: Annotated[int, Query(ge=0)] = 0) -> ExperimentsPublic:
+                     offset: Offset = 0) -> ExperimentsPublic:
     exps, total = storage.list_experiments(limit=limit, offset=offset)
     return ExperimentsPublic(data=[_public(storage, e) for e in exps], count=total, limit=limit, offset=offset)
 
@@ -39,7 +39,7 @@ def get_experiment(experiment_id: ExperimentId, storage: StorageDep) -> Experime
 
 @router.get("/{experiment_id}/events")
 async def experiment_events(experiment_id: ExperimentId, request: Request, storage: StorageDep, settings: SettingsDep,
-                            after: Annotated[int, Query(ge=0)] = 0):
+                            after: EventsAfter = 0):
     """Server-sent events of every job of the experiment, resumable with Last-Event-ID."""
     storage.get_experiment(experiment_id)
     return stream(request, storage, settings, experiment_id=experiment_id, after=after)

@@ -6,7 +6,16 @@ from fastapi.responses import JSONResponse
 
 from stepstone_service import catalogue, motion, paths
 from stepstone_service.api.convert import invalid, job_public, point_public
-from stepstone_service.api.deps import ExperimentFilter, Guard, JobId, SettingsDep, StorageDep
+from stepstone_service.api.deps import (
+    EventsAfter,
+    ExperimentFilter,
+    Guard,
+    JobId,
+    Offset,
+    PointsAfter,
+    SettingsDep,
+    StorageDep,
+)
 from stepstone_service.api.events import stream
 from stepstone_service.api.schemas import (
     ControllerPublic,
@@ -63,7 +72,7 @@ def create_job(body: JobCreate, storage: StorageDep, settings: SettingsDep) -> J
 @router.get("")
 def list_jobs(storage: StorageDep, settings: SettingsDep, state: str | None = None, task: str | None = None,
               method: str | None = None, experiment_id: ExperimentFilter = None,
-              limit: Annotated[int, Query(ge=1, le=200)] = 50, offset: Annotated[int, Query(ge=0)] = 0) -> JobsPublic:
+              limit: Annotated[int, Query(ge=1, le=200)] = 50, offset: Offset = 0) -> JobsPublic:
     """Newest first; filter by state, task, method or experiment."""
     jobs, total = storage.list_jobs(state=state, task=task.upper() if task else None,
                                     method=method.upper() if method else None, experiment_id=experiment_id,
@@ -90,7 +99,7 @@ def resume_job(job_id: JobId, storage: StorageDep, body: ResumeRequest | None = 
 
 
 @router.get("/{job_id}/points")
-def job_points(job_id: JobId, storage: StorageDep, after: Annotated[int, Query(ge=-1)] = -1,
+def job_points(job_id: JobId, storage: StorageDep, after: PointsAfter = -1,
                limit: Annotated[int, Query(ge=1, le=10_000)] = 10_000) -> PointsPublic:
     """Path points with seq > after, for incremental reads."""
     pts = storage.points(job_id, after=after, limit=limit)
@@ -137,7 +146,7 @@ async def job_motion(job_id: JobId, gamma: Gamma, storage: StorageDep) -> dict:
 
 @router.get("/{job_id}/events")
 async def job_events(job_id: JobId, request: Request, storage: StorageDep, settings: SettingsDep,
-                     after: Annotated[int, Query(ge=0)] = 0):
+                     after: EventsAfter = 0):
     """Server-sent events (state, point, progress), resumable with Last-Event-ID."""
     storage.get_job(job_id)
     return stream(request, storage, settings, job_id=job_id, after=after)
