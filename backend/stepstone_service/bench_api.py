@@ -120,7 +120,7 @@ def run() -> dict:
     storage = Storage(url)
     ids = _populate(storage)
     port = _free_port()
-    env = {**os.environ, "DATABASE_URL": url, "STEPSTONE_POLL_S": "0.25"}
+    env = {**os.environ, "DATABASE_URL": url, "STEPSTONE_POLL_S": "0.25", "STEPSTONE_EXAMPLES": "false"}
     server = subprocess.Popen([sys.executable, "-m", "stepstone", "serve", "--no-runner", "--port", str(port)],
                               env=env, cwd=tmp, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     base = f"http://127.0.0.1:{port}"
