@@ -2,20 +2,11 @@
 
 import math
 
-import numpy as np
 import pytest
+from candidates import near_theta0
 
 from stepstone.evaluation import BatchedEvaluator, Candidate, SerialEvaluator
 from stepstone.tasks import TASKS
-
-
-def _candidates(task, n, seed):
-    rng = np.random.default_rng(seed)
-    out = []
-    for _ in range(n):
-        theta = task.clip(task.theta0() + rng.uniform(-1, 1, len(task.parameters)) * task.window())
-        out.append(Candidate(float(task.gamma0 + task.delta_gamma * rng.uniform(0, 3)), tuple(theta)))
-    return out
 
 
 def _same(a, b):
@@ -27,7 +18,7 @@ def _same(a, b):
 @pytest.mark.parametrize("name", list(TASKS))
 def test_serial_equals_batched_bit_for_bit(name):
     task = TASKS[name]
-    cands = _candidates(task, 5, seed=7)
+    cands = near_theta0(task, 5, seed=7)
     batched = BatchedEvaluator().evaluate(task, cands)
     serial = SerialEvaluator().evaluate(task, cands)
     assert all(_same(a, b) for a, b in zip(batched, serial, strict=True))
@@ -35,7 +26,7 @@ def test_serial_equals_batched_bit_for_bit(name):
 
 def test_result_does_not_depend_on_batch_or_threads():
     task = TASKS["STEPOVER"]
-    cands = _candidates(task, 7, seed=3)
+    cands = near_theta0(task, 7, seed=3)
     whole = BatchedEvaluator(max_batch=64).evaluate(task, cands)
     pieces = BatchedEvaluator(max_batch=3, nthread=2).evaluate(task, cands[::-1])[::-1]
     assert all(_same(a, b) for a, b in zip(whole, pieces, strict=True))

@@ -24,9 +24,9 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-import numpy as np
 import pytest
 import ray
+from candidates import near_theta0
 
 from stepstone.distributed import RayEvaluator
 from stepstone.errors import InvalidInput
@@ -37,19 +37,10 @@ RAY_BIN = Path(sys.executable).with_name("ray")
 _SHARED: list[RayEvaluator] = []
 
 
-def _candidates(task, n, seed):
-    rng = np.random.default_rng(seed)
-    out = []
-    for _ in range(n):
-        theta = task.clip(task.theta0() + rng.uniform(-1, 1, len(task.parameters)) * task.window())
-        out.append(Candidate(float(task.gamma0 + task.delta_gamma * rng.uniform(0, 3)), tuple(theta)))
-    return out
-
-
 def _mixed(name, n, seed):
     """Near-theta0 candidates plus one that blows up and a repeat of the nominal one."""
     task = TASKS[name]
-    cands = _candidates(task, n, seed)
+    cands = near_theta0(task, n, seed)
     cands.insert(1, Candidate(task.gamma0, tuple(task.theta0()), speed_scale=1e4))  # diverges
     cands.append(Candidate(task.gamma0, tuple(task.theta0())))
     return cands

@@ -54,43 +54,26 @@ def address_of(typingctx, ptr):
     return types.int64(types.voidptr), codegen
 
 
-@intrinsic
-def f64_ptr(typingctx, addr):
-    """A float64 pointer at an int64 address, for numba.carray."""
-    if not isinstance(addr, types.Integer):
-        return None
-    ptr_type = types.CPointer(types.float64)
+def _typed_pointer(element, doc):
+    """An intrinsic: the `element` pointer at an int64 address, for numba.carray."""
+    ptr_type = types.CPointer(element)
 
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(ptr_type))
+    def pointer(typingctx, addr):
+        if not isinstance(addr, types.Integer):
+            return None
 
-    return ptr_type(types.int64), codegen
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], context.get_value_type(ptr_type))
 
+        return ptr_type(types.int64), codegen
 
-@intrinsic
-def i32_ptr(typingctx, addr):
-    """An int32 pointer at an int64 address, for numba.carray."""
-    if not isinstance(addr, types.Integer):
-        return None
-    ptr_type = types.CPointer(types.int32)
-
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(ptr_type))
-
-    return ptr_type(types.int64), codegen
+    pointer.__doc__ = doc
+    return intrinsic(pointer)
 
 
-@intrinsic
-def i64_ptr(typingctx, addr):
-    """An int64 pointer at an int64 address, for numba.carray."""
-    if not isinstance(addr, types.Integer):
-        return None
-    ptr_type = types.CPointer(types.int64)
-
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(ptr_type))
-
-    return ptr_type(types.int64), codegen
+f64_ptr = _typed_pointer(types.float64, "A float64 pointer at an int64 address, for numba.carray.")
+i32_ptr = _typed_pointer(types.int32, "An int32 pointer at an int64 address, for numba.carray.")
+i64_ptr = _typed_pointer(types.int64, "An int64 pointer at an int64 address, for numba.carray.")
 
 
 # --- the layout check
