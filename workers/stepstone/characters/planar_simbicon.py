@@ -79,14 +79,15 @@ STATUS_REASON = {DONE: None, FELL: "fell", STALLED: "stalled",
 # I_LIVE_STEPS counts the physics steps taken while running (the callback's).
 I_FSM, I_STEPS, I_INVOKED, I_ACTIVE, I_STATUS, I_EDGE_DONE, I_LIVE_STEPS = range(7)
 N_ISTATE = 7
-(X_TSTATE, X_TCONTACT, X_TIME, X_STANCE_X0, X_STANCE_START_X, X_PREV_SWING_X,
- X_FAIL_T, X_LAST_TOUCH, X_LAST_T) = range(9)
-N_XSTATE = 9  # X_LAST_T: the time of the callback's last update (-1 before the first)
+(X_TSTATE, X_TCONTACT, X_TIME, X_STANCE_START_X, X_PREV_SWING_X,
+ X_FAIL_T, X_LAST_TOUCH, X_LAST_T) = range(8)
+N_XSTATE = 8  # X_LAST_T: the time of the callback's last update (-1 before the first)
 
 # Per-simulation scene inputs (floats), set by the task.
-(P_EDGE_X, P_GROUND_X0, P_STEP_H, P_TAN_SLOPE, P_N_WARM, P_N_TASK, P_N_ACTIVE,
- P_INVOKE_ON_HAND, P_T_MAX, P_LOSE_CONTACT_S) = range(10)
-N_PARAMS = 10
+# P_ALONG_SLOPE: 1 when step lengths count along the ground (an incline), 0 horizontally.
+(P_EDGE_X, P_ALONG_SLOPE, P_N_WARM, P_N_TASK, P_N_ACTIVE,
+ P_INVOKE_ON_HAND, P_T_MAX, P_LOSE_CONTACT_S) = range(8)
+N_PARAMS = 8
 
 # Records per step, indexed by the step's footfall number since the start.
 MAX_STEPS = 64
@@ -224,7 +225,7 @@ def _step_one(qpos, qvel, sens, ctrl, time, adr, nominal, modified, par, ist, xs
             if k < MAX_STEPS:
                 dx = foot_x_sw - foot_x_st
                 dz = foot_z_sw - foot_z_st
-                rec[k, R_LEN] = np.sqrt(dx * dx + dz * dz) if par[P_TAN_SLOPE] != 0.0 else dx
+                rec[k, R_LEN] = np.sqrt(dx * dx + dz * dz) if par[P_ALONG_SLOPE] != 0.0 else dx
                 if dx < 0.0:
                     rec[k, R_LEN] = -abs(rec[k, R_LEN])
                 rec[k, R_LAND_X] = foot_x_sw

@@ -37,8 +37,7 @@ def _build(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
 
 
 def _row(gamma: float, layout: Layout) -> dict:
-    # a nonzero slope makes step lengths count along the incline
-    return {ps.P_GROUND_X0: incline_x(layout), ps.P_TAN_SLOPE: math.tan(math.radians(gamma)) or 1e-12}
+    return {ps.P_ALONG_SLOPE: 1.0}  # step lengths count along the incline
 
 
 def _style(records: np.ndarray, k0: int, gamma: float) -> dict[str, float]:
