@@ -9,7 +9,7 @@ import math
 from stepstone.characters import character_names
 from stepstone.errors import InvalidInput
 from stepstone.methods import METHODS, PAPER_METHODS
-from stepstone.tasks import TASKS, get_task
+from stepstone.tasks import get_task, tasks_for
 
 METHOD_NOTES = {
     "GRAD": "fixed advance, then centred finite-difference gradient descent with a line search",
@@ -22,18 +22,18 @@ METHOD_NOTES = {
 }
 
 
-def tasks_public() -> list[dict]:
-    return [t.public() for t in TASKS.values()]
+def tasks_public(character: str = "planar") -> list[dict]:
+    return [t.public() for t in tasks_for(check_character(character)).values()]
 
 
 @functools.cache
-def _task_public(name: str) -> dict:
-    return get_task(name).public()
+def _task_public(name: str, character: str) -> dict:
+    return get_task(name, character).public()
 
 
-def task_public(name: str) -> dict:
-    """A task's public description (shared: do not modify it)."""
-    return _task_public(task_name(name))
+def task_public(name: str, character: str = "planar") -> dict:
+    """A task's public description for a character (shared: do not modify it)."""
+    return _task_public(task_name(name), check_character(character))
 
 
 def methods_public() -> list[dict]:
@@ -51,6 +51,13 @@ def method_name(name: str) -> str:
     return key
 
 
+def characters_public() -> list[dict]:
+    from stepstone.characters import get_character
+
+    return [{"name": n, "description": get_character(n).description,
+             "torque_limits_nm": get_character(n).torque_limits_nm} for n in character_names()]
+
+
 def check_character(name: str) -> str:
     key = str(name).lower()
     if key not in character_names():
@@ -58,9 +65,9 @@ def check_character(name: str) -> str:
     return key
 
 
-def check_options(task: str, options: dict) -> list[tuple[str, str]]:
+def check_options(task: str, options: dict, character: str = "planar") -> list[tuple[str, str]]:
     """Problems with a job's options for its task, as (field, reason) pairs."""
-    t = get_task(task)
+    t = get_task(task, character)
     errors: list[tuple[str, str]] = []
     lo, hi = sorted((t.gamma0, t.gamma_limit))
     dg = options.get("delta_gamma")

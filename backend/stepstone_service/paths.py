@@ -10,7 +10,7 @@ from stepstone_service.records import JobRecord, PointRecord
 
 
 def job_path(job: JobRecord, points: list[PointRecord]) -> Path:
-    task = get_task(job.task)
+    task = get_task(job.task, job.character)
     names = task.parameter_names
     return Path(task=job.task, method=job.method, parameter_names=names,
                 theta0=tuple(float(v) for v in task.theta0()),
@@ -22,7 +22,7 @@ def job_path(job: JobRecord, points: list[PointRecord]) -> Path:
 
 
 def job_path_json(job: JobRecord, points: list[PointRecord]) -> dict:
-    task = get_task(job.task)
+    task = get_task(job.task, job.character)
     path = job_path(job, points)
     path.meta.update({
         "parameters": [p.public() for p in task.parameters], "character": job.character,
@@ -36,7 +36,7 @@ def job_path_json(job: JobRecord, points: list[PointRecord]) -> dict:
 
 
 def controller_at(job: JobRecord, points: list[PointRecord], gamma: float) -> dict:
-    task = get_task(job.task)
+    task = get_task(job.task, job.character)
     path = job_path(job, points)
     theta = path.theta_at(gamma)
     return {"job_id": job.id, "task": job.task, "gamma": gamma, "gamma_unit": task.gamma_unit,

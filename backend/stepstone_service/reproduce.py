@@ -94,14 +94,14 @@ def interpolation_check(doc: dict, evaluator) -> dict:
     if not mids:
         return {"share": None, "samples": 0}
     picks = [mids[int(i)] for i in np.linspace(0, len(mids) - 1, min(INTERPOLATION_SAMPLES, len(mids)))]
-    task = get_task(doc["task"])
+    task = get_task(doc["task"], doc.get("character", "planar"))
     results = evaluator.evaluate(task, [Candidate(g, tuple(path.theta_at(g))) for g in picks])
     walked = sum(not r.failed for r in results)
     return {"share": walked / len(picks), "walked": walked, "samples": len(picks)}
 
 
 def landmark_evaluations(doc: dict, landmark: float) -> int | None:
-    task = get_task(doc["task"])
+    task = get_task(doc["task"], doc.get("character", "planar"))
     for p in doc["points"]:
         if task.advance(p["gamma"]) >= task.advance(landmark) - 1e-9:
             return p["evaluations"]

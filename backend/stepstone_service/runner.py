@@ -59,7 +59,7 @@ def final_report(job: JobRecord, method: Method, evaluator: Evaluator) -> dict:
     """Post-run checks, not counted in the method's evaluations: f at the comparison
     gamma (the interpolated controller, no c_gamma term) and the robustness of the
     final controller."""
-    task = get_task(job.task)
+    task = get_task(job.task, job.character)
     path = method.path()
     out: dict = {"gamma": path.gamma_reached, "f": path.points[-1].f}
     compare = job.options.get("compare_gamma")
@@ -179,7 +179,8 @@ class Runner:
 
     def _execute(self, job: JobRecord, checkpoint: dict | None) -> None:
         options = run_options(job)
-        method = continuation.make_method(job.task, job.method, options, self.evaluator, checkpoint=checkpoint)
+        method = continuation.make_method(job.task, job.method, options, self.evaluator, checkpoint=checkpoint,
+                                            character=job.character)
         if checkpoint is not None and method.budget != job.budget:  # resumed with a larger budget
             method.budget = job.budget
             if method.state["stop_reason"] == "budget spent" and method.remaining() > 0:

@@ -16,7 +16,8 @@ import mujoco
 import numpy as np
 
 from stepstone import evaluation, simulation
-from stepstone.tasks import TASKS, Task
+from stepstone.characters import character_names
+from stepstone.tasks import TASK_NAMES, Task, get_task
 
 _CTRL = mujoco.mjtState.mjSTATE_CTRL.value
 
@@ -46,7 +47,7 @@ def bench_task(task: Task, *, batch: int = 32, repeats: int = 3, serial_n: int =
     inputs = evaluation.episode_inputs(task, cands)
     episodes = simulation.run_episodes(inputs, record_controls=True)  # also warms the caches
     sim_steps = episodes.sim_steps
-    out: dict = {"task": task.name, "batch": batch,
+    out: dict = {"character": task.character, "task": task.name, "batch": batch,
                  "failed": int(sum(r.failed for r in evaluation.score(task, cands, episodes))),
                  "sim_s_per_evaluation": float(np.mean(episodes.end_time_s))}
     for nthread in (1, 2):
@@ -82,8 +83,10 @@ def bench_task(task: Task, *, batch: int = 32, repeats: int = 3, serial_n: int =
     return out
 
 
-def run(*, tasks: list[str] | None = None, batch: int = 32, repeats: int = 3) -> dict:
-    rows = [bench_task(TASKS[name], batch=batch, repeats=repeats) for name in (tasks or list(TASKS))]
+def run(*, tasks: list[str] | None = None, batch: int = 32, repeats: int = 3,
+        characters: list[str] | None = None) -> dict:
+    rows = [bench_task(get_task(name, character), batch=batch, repeats=repeats)
+            for character in (characters or character_names()) for name in (tasks or TASK_NAMES)]
     return {
         "machine": {"platform": platform.platform(), "python": platform.python_version(),
                     "mujoco": mujoco.__version__, "cpus": __import__("os").cpu_count()},
@@ -93,10 +96,11 @@ def run(*, tasks: list[str] | None = None, batch: int = 32, repeats: int = 3) ->
 
 
 def table(result: dict) -> str:
-    head = ("| task | sim s/eval | evals/s/core 1t | evals/s/core 2t | µs/step 1t | floor µs/step "
-            "| ratio to floor | speed-up over serial |\n|---|---|---|---|---|---|---|---|\n")
+    head = ("| character | task | sim s/eval | evals/s/core 1t | evals/s/core 2t | µs/step 1t | floor µs/step "
+            "| ratio to floor | speed-up over serial |\n|---|---|---|---|---|---|---|---|---|\n")
     lines = [
-        f"| {r['task']} | {r['sim_s_per_evaluation']:.2f} | {r['evals_per_s_per_core_1t']:.1f} | "
+        f"| {r.get('character', 'planar')} | {r['task']} | {r['sim_s_per_evaluation']:.2f} | "
+        f"{r['evals_per_s_per_core_1t']:.1f} | "
         f"{r['evals_per_s_per_core_2t']:.1f} | {r['us_per_sim_step_1t']:.2f} | "
         f"{r['floor_us_per_sim_step']:.2f} | {r['ratio_to_floor_1t']:.2f} | "
         f"{r['speedup_over_serial_1t']:.2f}× |"

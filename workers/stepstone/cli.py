@@ -12,7 +12,7 @@ import math
 import sys
 from pathlib import Path
 
-from stepstone.tasks import TASKS, InvalidInput, get_task
+from stepstone.tasks import TASK_NAMES, InvalidInput, get_task, tasks_for
 
 
 class UsageError(Exception):
@@ -55,11 +55,12 @@ def _emit(obj, as_json: bool, text: str) -> None:
 # --- commands
 
 def cmd_tasks(args) -> int:
-    rows = [t.public() for t in TASKS.values()]
+    tasks = tasks_for(args.character)
+    rows = [t.public() for t in tasks.values()]
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
-    for t in TASKS.values():
+    for t in tasks.values():
         print(f"{t.name:9s} {t.title}: gamma in {t.gamma_unit}, gamma0 {t.gamma0:g}, "
               f"delta {t.delta_gamma:g}, target {t.gamma_target:g}, {len(t.parameters)} parameters")
         for p in t.parameters:
@@ -85,7 +86,7 @@ def cmd_walk(args) -> int:
                   "fell": status == ps.FELL, "reason": reason,
                   "distance_m": float(ep.distance_m[0]), "sim_time_s": float(ep.end_time_s[0])}
     else:
-        task = get_task(args.task)
+        task = get_task(args.task, args.character)
         gamma = task.check_gamma(task.gamma0 if args.gamma is None else args.gamma)
         result = evaluation.BatchedEvaluator(character=args.character).evaluate(
             task, [evaluation.Candidate(gamma, tuple(task.theta0()))])[0]
@@ -108,7 +109,7 @@ def cmd_walk(args) -> int:
 def cmd_evaluate(args) -> int:
     from stepstone import evaluation
 
-    task = get_task(args.task)
+    task = get_task(args.task, args.character)
     gamma = task.check_gamma(args.gamma)
     theta = task.theta0()
     if args.params:
@@ -145,7 +146,7 @@ def cmd_continue(args) -> int:
     from stepstone import continuation
     from stepstone.evaluation import BatchedEvaluator
 
-    task = get_task(args.task)
+    task = get_task(args.task, args.character)
     options = continuation.Options(budget=args.budget, seed=args.seed, delta_gamma=args.delta_gamma,
                                    gamma_target=args.gamma_target, c0=args.c0,
                                    window_scale=args.window_scale, batch_size=args.batch_size)
@@ -180,7 +181,7 @@ def cmd_bench(args) -> int:
     from stepstone import bench
 
     tasks = [get_task(t).name for t in args.task] if args.task else None
-    result = bench.run(tasks=tasks, batch=args.batch, repeats=args.repeats)
+    result = bench.run(tasks=tasks, batch=args.batch, repeats=args.repeats, characters=args.character)
     if args.out:
         out = Path(args.out)
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -193,6 +194,18 @@ def cmd_bench(args) -> int:
             f"Machine: {result['machine']}\n")
     _emit(result, args.json, bench.table(result))
     return 0
+
+
+_CHARACTER_HELP = "the walker: planar (default) or 3d"
+
+
+def _character(value: str) -> str:
+    from stepstone.characters import character_names
+
+    key = value.lower()
+    if key not in character_names():
+        raise argparse.ArgumentTypeError(f"unknown character {value!r}; known: {', '.join(character_names())}")
+    return key
 
 
 class _Parser(argparse.ArgumentParser):
@@ -249,7 +262,7 @@ def cmd_reproduce(args) -> int:
     from stepstone_service.settings import Settings
     from stepstone_service.storage import Storage
 
-    tasks = [get_task(t).name for t in args.task] if args.task else list(TASKS)
+    tasks = [get_task(t).name for t in args.task] if args.task else list(TASK_NAMES)
     methods = [get_method(m).name for m in args.methods] if args.methods else list(PAPER_METHODS)
     if args.with_cma and "CMA" not in methods:
         methods.append("CMA")
@@ -292,6 +305,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("tasks", help="the task catalogue")
+    p.add_argument("--character", type=_character, default="planar", help=_CHARACTER_HELP)
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=cmd_tasks)
 
@@ -299,7 +313,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--task", help="a task (any case); flat ground when omitted")
     p.add_argument("--gamma", type=_gamma, help="the task's continuation parameter (default gamma0)")
     p.add_argument("--steps", type=_positive_int, default=30, help="footfalls on flat ground")
-    p.add_argument("--character", default="planar")
+    p.add_argument("--character", type=_character, default="planar", help=_CHARACTER_HELP)
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=cmd_walk)
 
@@ -308,7 +322,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gamma", type=_gamma, required=True)
     p.add_argument("--params", help="JSON object of parameter values, or a path file")
     p.add_argument("--at-gamma", type=_gamma, help="with a path file: the controller interpolated there")
-    p.add_argument("--character", default="planar")
+    p.add_argument("--character", type=_character, default="planar", help=_CHARACTER_HELP)
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=cmd_evaluate)
 
@@ -324,7 +338,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--window-scale", type=_gamma, default=1.0)
     p.add_argument("--batch-size", type=_positive_int, default=16)
     p.add_argument("--no-robustness", action="store_true", help="skip the robustness check of the result")
-    p.add_argument("--character", default="planar")
+    p.add_argument("--character", type=_character, default="planar", help=_CHARACTER_HELP)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=cmd_continue)
@@ -358,6 +372,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--task", action="append", help="limit to a task (repeatable)")
     p.add_argument("--batch", type=_positive_int, default=32)
     p.add_argument("--repeats", type=_positive_int, default=3)
+    p.add_argument("--character", type=_character, action="append",
+                   help="limit to a character (repeatable; default: every character)")
     p.add_argument("--out", help="write JSON here and a Markdown table beside it")
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=cmd_bench)

@@ -68,18 +68,20 @@ def make_problem(task: Task, evaluator: Evaluator, options: Options) -> Problem:
 
 
 def make_method(task_name: str, method_name: str, options: Options, evaluator: Evaluator | None = None,
-                checkpoint: dict | None = None) -> Method:
-    task = get_task(task_name)
+                checkpoint: dict | None = None, character: str | None = None) -> Method:
+    """The method on `character`'s version of the task (default: the evaluator's character)."""
+    character = character or getattr(evaluator, "character", "planar")
+    task = get_task(task_name, character)
     options.check(task)
     cls = get_method(method_name)
-    problem = make_problem(task, evaluator or BatchedEvaluator(), options)
+    problem = make_problem(task, evaluator or BatchedEvaluator(character=character), options)
     if checkpoint is not None:
         return cls.restore(problem, checkpoint)
     return cls(problem, seed=options.seed, budget=options.budget, batch_size=options.batch_size)
 
 
 def path_json(method: Method, task_name: str, options: Options, character: str = "planar") -> dict:
-    task = get_task(task_name)
+    task = get_task(task_name, character)
     path = method.path()
     path.meta.update({
         "parameters": [p.public() for p in task.parameters],

@@ -59,7 +59,7 @@ import ray.exceptions as rex
 
 from stepstone.errors import InvalidInput
 from stepstone.evaluation import BatchedEvaluator, Candidate, Result
-from stepstone.tasks import TASKS, Task, get_task
+from stepstone.tasks import Task, get_task
 
 # Errors of the machinery, not of the evaluation: the chunk is run again.
 _RETRYABLE = (rex.RayActorError, rex.WorkerCrashedError, rex.NodeDiedError, rex.ObjectLostError,
@@ -79,8 +79,9 @@ class _Worker:
         return {"pid": os.getpid(), "host": socket.gethostname(),
                 "node_id": ray.get_runtime_context().get_node_id()}
 
-    def evaluate(self, task_name: str, candidates: list[Candidate]) -> tuple[int, list[Result]]:
-        return os.getpid(), self._evaluator.evaluate(task_name, candidates)
+    def evaluate(self, task_name: str, candidates: list[Candidate], character: str = "planar"
+                 ) -> tuple[int, list[Result]]:
+        return os.getpid(), self._evaluator.evaluate(get_task(task_name, character), candidates)
 
 
 _RemoteWorker = ray.remote(_Worker)
@@ -139,6 +140,7 @@ def _release() -> None:
 @dataclasses.dataclass(eq=False)
 class _Job:
     task_name: str
+    character: str
     chunks: list[tuple[int, list[Candidate]]]  # (start index, candidates)
     results: list[list[Result] | None]
     pending: collections.deque  # chunk indices waiting for a worker
@@ -230,14 +232,14 @@ class RayEvaluator:
 
     # --- the Evaluator protocol
     def evaluate(self, task: Task | str, candidates: Sequence[Candidate]) -> list[Result]:
-        task_name = _task_name(task)
+        task_name, character = _task_key(task, self.character)
         candidates = list(candidates)
         if not candidates:
             return []
         n = len(candidates)
         size = max(1, min(self.max_batch, math.ceil(n / self.num_workers)))
         chunks = [(s, candidates[s: s + size]) for s in range(0, n, size)]
-        job = _Job(task_name=task_name, chunks=chunks, results=[None] * len(chunks),
+        job = _Job(task_name=task_name, character=character, chunks=chunks, results=[None] * len(chunks),
                    pending=collections.deque(range(len(chunks))), attempts=[0] * len(chunks),
                    left=len(chunks))
         with self._lock:
@@ -383,7 +385,7 @@ class RayEvaluator:
             if job.pending:
                 self._jobs.append(job)  # back of the line: the others get the next workers
             slot.state, slot.job, slot.chunk, slot.since = "busy", job, i, time.monotonic()
-            slot.ref = slot.actor.evaluate.remote(job.task_name, job.chunks[i][1])
+            slot.ref = slot.actor.evaluate.remote(job.task_name, job.chunks[i][1], job.character)
 
     def _handle(self, slot: _Slot, ok: bool, value) -> None:
         slot.ref = None
@@ -475,12 +477,16 @@ class RayEvaluator:
                 self._probe_failed(slot, TimeoutError("worker probe timed out"))
 
 
-def _task_name(task: Task | str) -> str:
+def _task_key(task: Task | str, character: str) -> tuple[str, str]:
+    """(task name, character): how a task travels to the workers."""
     if isinstance(task, str):
-        return get_task(task).name
-    registered = TASKS.get(getattr(task, "name", None))
+        return get_task(task, character).name, character
+    try:
+        registered = get_task(getattr(task, "name", ""), getattr(task, "character", character))
+    except InvalidInput:
+        registered = None
     if registered is None or registered != task:
         raise InvalidInput(f"RayEvaluator sends tasks by name; {getattr(task, 'name', task)!r} is not a "
                            "registered task")
-    return registered.name
+    return registered.name, registered.character
 

@@ -66,7 +66,7 @@ class Evaluator(Protocol):
 @functools.lru_cache(maxsize=1024)
 def scene_model(task_name: str, character_name: str, gamma: float, shift_m: float = 0.0) -> mujoco.MjModel:
     """The compiled scene of a task at gamma (one model per gamma keeps contacts exact)."""
-    task = get_task(task_name)
+    task = get_task(task_name, character_name)
     spec = get_character(character_name).make_spec()
     task.build_scene(spec, gamma, layout(character_name, shift_m))
     return spec.compile()
@@ -77,8 +77,9 @@ def layout(character_name: str, shift_m: float = 0.0) -> Layout:
     return Layout(tuple(x + shift_m for x in gait.nominal_footfalls_x(character_name)))
 
 
-def episode_inputs(task: Task, candidates: Sequence[Candidate], character_name: str = "planar"
+def episode_inputs(task: Task, candidates: Sequence[Candidate], character_name: str | None = None
                    ) -> simulation.EpisodeInputs:
+    character_name = _check_character(task, character_name)
     character = get_character(character_name)
     nominal = task.nominal_table(character)
     models, rows, tables = [], [], []
@@ -100,6 +101,17 @@ def episode_inputs(task: Task, candidates: Sequence[Candidate], character_name: 
         modified=np.asarray(tables).reshape(len(candidates), *nominal.shape),
         params=np.asarray(rows).reshape(len(candidates), ps.N_PARAMS),
         speed_scale=np.array([c.speed_scale for c in candidates], dtype=float))
+
+
+def _check_character(task: Task, character_name: str | None) -> str:
+    if character_name is not None and get_character(character_name).name != task.character:
+        raise ValueError(f"task {task.name} is {task.character}'s, not {character_name}'s")
+    return task.character
+
+
+def _task(task: Task | str, character: str) -> Task:
+    """A task given by name is this character's; a Task object carries its own."""
+    return get_task(task, character) if isinstance(task, str) else task
 
 
 def score(task: Task, candidates: Sequence[Candidate], episodes: simulation.Episodes) -> list[Result]:
@@ -145,7 +157,10 @@ def score(task: Task, candidates: Sequence[Candidate], episodes: simulation.Epis
 
 
 class BatchedEvaluator:
-    """Steps up to `max_batch` candidates at once on `nthread` threads."""
+    """Steps up to `max_batch` candidates at once on `nthread` threads.
+
+    A task given as a `Task` runs with its own character; `character` is the
+    one a task given by name means."""
 
     def __init__(self, *, character: str = "planar", max_batch: int = 64, nthread: int = 1):
         self.character = character
@@ -155,7 +170,7 @@ class BatchedEvaluator:
         self.sim_steps = 0
 
     def evaluate(self, task: Task | str, candidates: Sequence[Candidate]) -> list[Result]:
-        task = get_task(task) if isinstance(task, str) else task
+        task = _task(task, self.character)
         out: list[Result] = []
         for start in range(0, len(candidates), self.max_batch):
             chunk = list(candidates[start: start + self.max_batch])
@@ -175,7 +190,7 @@ class SerialEvaluator:
         self.evaluations = 0
 
     def evaluate(self, task: Task | str, candidates: Sequence[Candidate]) -> list[Result]:
-        task = get_task(task) if isinstance(task, str) else task
+        task = _task(task, self.character)
         inputs = episode_inputs(task, list(candidates), self.character)
         self.evaluations += len(candidates)
         return score(task, list(candidates), simulation.run_serial(inputs))

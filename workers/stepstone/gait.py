@@ -19,7 +19,6 @@ from stepstone.characters import planar_simbicon as ps
 
 FLOOR_FRICTION = 0.8
 _WARMUP_STEPS = 12
-_START_SPEED_M_S = 0.6
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,8 +57,7 @@ def start_state(character_name: str = "planar") -> StartState:
     nominal = character.nominal_table()
     params = open_ended_params(1)
     ist, xs, rec = initial_controller_state(1, stance_x=0.0, swing_x=-0.3)
-    data.qvel[adr[1]] = _START_SPEED_M_S
-    data.qpos[adr[18 + 1]] = -0.3  # left hip back
+    character.start_pose(model, data, adr)
     mujoco.mj_forward(model, data)
     ids = np.zeros(1, np.int64)
     prev_fsm = 0

@@ -29,7 +29,7 @@ def record_motion(task_name: str, gamma: float, theta: Sequence[float], *, chara
     j-th moving geom. A capsule spans +-size[1] along its local z axis, which
     points along (sin pitch, cos pitch) in the x-z plane.
     """
-    task = get_task(task_name)
+    task = get_task(task_name, character)
     cand = evaluation.Candidate(float(gamma), tuple(float(t) for t in theta))
     inputs = evaluation.episode_inputs(task, [cand], character)
     episodes = simulation.run_episodes(inputs, record=True)

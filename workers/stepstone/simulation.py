@@ -106,6 +106,7 @@ class _Controllers:
     def __init__(self, inputs: EpisodeInputs, model: mujoco.MjModel, rows: slice, swing_x: float,
                  qpos: np.ndarray):
         n = len(qpos)
+        self.character = inputs.character
         self.adr = np.ascontiguousarray(inputs.character.layout(model), dtype=np.int64)
         self.ist, self.xs, self.rec = gait.initial_controller_state(n, stance_x=0.0, swing_x=swing_x)
         self.params = np.ascontiguousarray(inputs.params[rows], dtype=np.float64)
@@ -114,8 +115,8 @@ class _Controllers:
         self.qlast = np.array(qpos, dtype=np.float64)  # qpos at the last update: where a stopped one stopped
 
     def userdata(self, model: mujoco.MjModel) -> np.ndarray:
-        return ps.userdata_rows(model, self.ist, self.xs, self.rec, self.params, self.modified,
-                                self.nominal, self.adr, self.qlast)
+        return self.character.userdata_rows(model, self.ist, self.xs, self.rec, self.params, self.modified,
+                                            self.nominal, self.adr, self.qlast)
 
     def unlinked(self, ids: np.ndarray, userdata: np.ndarray) -> None:
         """Simulations whose userdata lost its link while running: MuJoCo reset them

@@ -28,6 +28,15 @@ class Character:
     description: str
     # the address of the controller as a C mjcb_control (see planar_simbicon.mjcb_control)
     callback_address: Callable[[], int] | None = None
+    # (model, istate, xstate, records, params, modified, nominal, adr, qlast) -> userdata rows
+    userdata_rows: Callable[..., np.ndarray] | None = None
+    # (model, data, adr) -> None: the pose and speed a warm-up walk from rest starts from
+    start_pose: Callable[[mujoco.MjModel, mujoco.MjData, np.ndarray], None] | None = None
+
+    @property
+    def field_index(self) -> dict[str, int]:
+        """Column of each FSM table field."""
+        return {name: i for i, name in enumerate(self.fields)}
 
 
 def _planar() -> Character:
@@ -46,6 +55,8 @@ def _planar() -> Character:
         torque_limits_nm=planar.torque_limits_nm(),
         description="planar 7-link biped with waist and arms, 70 kg, SIMBICON",
         callback_address=planar_simbicon.callback_address,
+        userdata_rows=planar_simbicon.userdata_rows,
+        start_pose=planar_simbicon.start_pose,
     )
 
 

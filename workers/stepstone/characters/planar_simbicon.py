@@ -361,19 +361,27 @@ def userdata_rows(model, istate, xstate, records, params, modified, nominal, adr
 
     The arrays must stay alive, C-contiguous and unmoved while the simulations step.
     """
+    return checked_userdata_rows(model, istate, xstate, records, params, modified, nominal, adr, qlast,
+                                 n_fields=N_FIELDS, n_adr=N_ADR, n_userdata=N_USERDATA)
+
+
+def checked_userdata_rows(model, istate, xstate, records, params, modified, nominal, adr, qlast, *,
+                          n_fields: int, n_adr: int, n_userdata: int) -> np.ndarray:
+    """`userdata_rows` for any controller that shares this module's state rows and
+    userdata scheme (the 3D one does), with its own table width and layout size."""
     n = len(istate)
     checks = ((istate, np.int64, (n, N_ISTATE)), (xstate, np.float64, (n, N_XSTATE)),
               (records, np.float64, (n, MAX_STEPS, N_RECORD)), (params, np.float64, (n, N_PARAMS)),
-              (modified, np.float64, (n, N_STATES, N_FIELDS)), (nominal, np.float64, (N_STATES, N_FIELDS)),
-              (adr, np.int64, (N_ADR,)), (qlast, np.float64, (n, model.nq)))
+              (modified, np.float64, (n, N_STATES, n_fields)), (nominal, np.float64, (N_STATES, n_fields)),
+              (adr, np.int64, (n_adr,)), (qlast, np.float64, (n, model.nq)))
     for a, dtype, shape in checks:
         if a.dtype != dtype or a.shape != shape or not a.flags.c_contiguous:
             raise ValueError(f"controller array {a.dtype}{a.shape} is not C-contiguous {np.dtype(dtype)}{shape}")
-    if model.nuserdata != N_USERDATA:
-        raise ValueError(f"the model has nuserdata {model.nuserdata}, the controller needs {N_USERDATA}")
+    if model.nuserdata != n_userdata:
+        raise ValueError(f"the model has nuserdata {model.nuserdata}, the controller needs {n_userdata}")
     if model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_ACTUATION:
         raise ValueError("the model disables actuation, and with it mjcb_control: the controller would never run")
-    rows = np.zeros((n, N_USERDATA))
+    rows = np.zeros((n, n_userdata))
     i = np.arange(n)
 
     def each(a):  # the address of each simulation's row
@@ -396,8 +404,21 @@ def userdata_rows(model, istate, xstate, records, params, modified, nominal, adr
     return rows
 
 
+def start_pose(model, data, adr) -> None:
+    """Where the warm-up walk from rest starts: moving forward, left hip back."""
+    data.qvel[adr[1]] = _START_SPEED_M_S
+    data.qpos[adr[18 + 1]] = -0.3
+
+
+_START_SPEED_M_S = 0.6
+
+
 def layout(model) -> np.ndarray:
-    """Model addresses `control_step` reads, as one int array."""
+    """Model addresses `control_step` reads, as one int array.
+
+    Entries 1 (the root's x, in qpos and qvel alike) and 12, 13 (the sensor
+    addresses of the right and left foot's x) mean the same for every
+    character: the simulation layer reads them."""
 
     def jq(name):
         return model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)]

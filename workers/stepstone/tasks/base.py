@@ -47,6 +47,7 @@ class Layout:
 @dataclasses.dataclass(frozen=True)
 class Task:
     name: str
+    character: str  # the character whose controller the parameters belong to
     title: str
     gamma_unit: str
     gamma0: float
@@ -134,15 +135,18 @@ class Task:
 
     def table(self, nominal: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """The modifiable controller's FSM table: nominal, with theta written in."""
+        from stepstone.characters import get_character
+
+        column = get_character(self.character).field_index
         table = nominal.copy()
         for p, value in zip(self.parameters, theta, strict=True):
             for s in p.states:
-                table[s, ps.F[p.field]] = value
+                table[s, column[p.field]] = value
         return table
 
     def public(self) -> dict:
         return {
-            "name": self.name, "title": self.title, "gamma_unit": self.gamma_unit,
+            "name": self.name, "character": self.character, "title": self.title, "gamma_unit": self.gamma_unit,
             "gamma0": self.gamma0, "delta_gamma": self.delta_gamma,
             "gamma_target": self.gamma_target, "gamma_limit": self.gamma_limit,
             "compare_gamma": self.compare_gamma, "c0": self.c0, "w_theta": self.w_theta,
@@ -160,20 +164,25 @@ _DWELL_WINDOW_S = 0.02
 # angles in the world frame), so no target asks for a pose the joint cannot reach.
 _FIELD_RANGE_RAD = {"swing_hip": (-1.5, 2.2), "swing_knee": (-2.5, 0.0), "stance_knee": (-2.5, 0.0),
                     "swing_ankle": (-0.9, 0.9), "stance_ankle": (-0.9, 0.9), "waist": (-0.9, 0.9),
-                    "torso": (-0.8, 0.8), "shoulder": (-3.0, 3.0), "elbow": (-2.5, 0.0)}
+                    "torso": (-0.8, 0.8), "shoulder": (-3.0, 3.0), "elbow": (-2.5, 0.0),
+                    "swing_hip_lat": (-0.6, 0.8)}
 
 
 def state_parameters(nominal: np.ndarray, fields: Sequence[str],
-                     state_groups: Sequence[tuple[int, ...]]) -> tuple[Parameter, ...]:
+                     state_groups: Sequence[tuple[int, ...]], character: str = "planar"
+                     ) -> tuple[Parameter, ...]:
     """Parameters `s{state}_{field}` for each group of states (a group of two
     states is one left-right symmetric parameter)."""
+    from stepstone.characters import get_character
+
+    column = get_character(character).field_index
     out = []
     for group in state_groups:
         for field in fields:
-            value = float(nominal[group[0], ps.F[field]])
+            value = float(nominal[group[0], column[field]])
             if field == "dwell":
                 unit, lo, hi, win = "s", 0.0, max(0.6, value + 0.3), _DWELL_WINDOW_S
-            elif field == "cd":
+            elif field in ("cd", "cd_lat"):
                 unit, lo, hi, win = "rad/m", value - 3.0, value + 3.0, _CD_WINDOW
             else:
                 lo, hi = _FIELD_RANGE_RAD[field]

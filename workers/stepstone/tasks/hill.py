@@ -45,17 +45,15 @@ def _style(records: np.ndarray, k0: int, gamma: float) -> dict[str, float]:
     return {"step_length": float(np.sum((_L_HAT_M - lengths) ** 2))}
 
 
-def _make() -> Task:
+def make(character: str = "planar") -> Task:
     from stepstone.characters import get_character
 
-    nominal = get_character("planar").nominal_table()
+    nominal = get_character(character).nominal_table()
     return Task(
-        name="HILL", title="a steep hill", gamma_unit="deg", gamma0=0.0, delta_gamma=3.0,
+        name="HILL", character=character, title="a steep hill", gamma_unit="deg", gamma0=0.0, delta_gamma=3.0,
         gamma_target=30.0, gamma_limit=40.0, compare_gamma=18.0, c0=0.01, w_theta=0.05,
-        parameters=state_parameters(nominal, _FIELDS, [(0, 2), (1, 3)]),
+        parameters=state_parameters(nominal, _FIELDS, [(0, 2), (1, 3)], character),
         n_warm=_N_WARM, n_task=8, n_active=10**6, invoke_on_hand=False, horizon_s=12.0,
         build_scene=_build, scene_row=_row, style=_style,
     )
 
-
-HILL = _make()

@@ -19,8 +19,11 @@ _ICE_AHEAD_M = 0.25  # the ice's edge, ahead of the invoking footfall
 _L_HAT_M = 0.2
 _IMPRATIO = 10.0
 _MAX_SLIP_M = 0.03  # more in one step is lost footing (0.008 m is the foot's roll)
-_FIELDS = ("stance_ankle", "swing_ankle", "stance_knee", "swing_knee", "swing_hip", "waist",
-           "dwell")
+# STEPUP's without cd (the 3D character keeps its lateral swing hip)
+_FIELDS = {"planar": ("stance_ankle", "swing_ankle", "stance_knee", "swing_knee", "swing_hip", "waist",
+                      "dwell"),
+           "3d": ("stance_ankle", "swing_ankle", "stance_knee", "swing_knee", "swing_hip", "waist",
+                  "swing_hip_lat", "dwell")}
 
 
 def ice_x(layout: Layout) -> float:
@@ -50,19 +53,17 @@ def _style(records: np.ndarray, k0: int, gamma: float) -> dict[str, float]:
             "slip": float(np.sum(slips ** 2))}
 
 
-def _make() -> Task:
+def make(character: str = "planar") -> Task:
     from stepstone.characters import get_character
 
-    nominal = get_character("planar").nominal_table()
+    nominal = get_character(character).nominal_table()
     return Task(
-        name="ICE", title="walking on ice", gamma_unit="friction coefficient", gamma0=0.18,
+        name="ICE", character=character, title="walking on ice", gamma_unit="friction coefficient", gamma0=0.18,
         delta_gamma=-0.03, gamma_target=0.08, gamma_limit=0.04, compare_gamma=0.11,
         c0=1.0, w_theta=0.05,
-        parameters=state_parameters(nominal, _FIELDS, [(0,), (1,), (2,), (3,)]),
+        parameters=state_parameters(nominal, _FIELDS[character], [(0,), (1,), (2,), (3,)], character),
         n_warm=_N_WARM, n_task=8, n_active=10**6, invoke_on_hand=False, horizon_s=12.0,
         build_scene=_build, scene_row=_row, style=_style, min_speed_m_s=0.4,
         max_slip_m=_MAX_SLIP_M,
     )
 
-
-ICE = _make()

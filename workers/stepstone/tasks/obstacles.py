@@ -14,8 +14,12 @@ _SILL_WIDTH_M = 0.04
 _W1, _W2 = 10.0, 0.1  # contact and later-step weights (SPEC §3)
 _L_HAT_M = (0.4, 0.1, 0.2, 0.2, 0.2, 0.2)
 _H_CLEARANCE_M = 0.2  # h-hat = gamma + 0.2 m
-_FIELDS = ("stance_ankle", "swing_ankle", "stance_knee", "swing_knee", "swing_hip", "waist",
-           "cd", "dwell")
+# per state (SPEC §2): sagittal targets, cd, dwell; the 3D character adds the
+# lateral swing hip and lateral cd (10 per state, 40 in all)
+_FIELDS = {"planar": ("stance_ankle", "swing_ankle", "stance_knee", "swing_knee", "swing_hip", "waist",
+                      "cd", "dwell"),
+           "3d": ("stance_ankle", "swing_ankle", "stance_knee", "swing_knee", "swing_hip", "waist",
+                  "cd", "cd_lat", "swing_hip_lat", "dwell")}
 _N_WARM = 1
 
 
@@ -58,19 +62,23 @@ def _style(records: np.ndarray, k0: int, gamma: float) -> dict[str, float]:
     }
 
 
-def _make(name: str, title: str, target: float, build) -> Task:
+def _make(name: str, title: str, target: float, build, character: str) -> Task:
     from stepstone.characters import get_character
 
-    nominal = get_character("planar").nominal_table()
+    nominal = get_character(character).nominal_table()
     return Task(
-        name=name, title=title, gamma_unit="m", gamma0=0.0, delta_gamma=0.02,
+        name=name, character=character, title=title, gamma_unit="m", gamma0=0.0, delta_gamma=0.02,
         gamma_target=target, gamma_limit=target + 0.15, compare_gamma=round(target * 0.6, 2),
         c0=1.0, w_theta=0.05,
-        parameters=state_parameters(nominal, _FIELDS, [(0,), (1,), (2,), (3,)]),
+        parameters=state_parameters(nominal, _FIELDS[character], [(0,), (1,), (2,), (3,)], character),
         n_warm=_N_WARM, n_task=6, n_active=2, invoke_on_hand=False, horizon_s=8.0,
         build_scene=build, scene_row=_row, style=_style,
     )
 
 
-STEPUP = _make("STEPUP", "a large step up", 0.65, _build_step)
-STEPOVER = _make("STEPOVER", "stepping over a tall sill", 0.55, _build_sill)
+def stepup(character: str = "planar") -> Task:
+    return _make("STEPUP", "a large step up", 0.65, _build_step, character)
+
+
+def stepover(character: str = "planar") -> Task:
+    return _make("STEPOVER", "stepping over a tall sill", 0.55, _build_sill, character)

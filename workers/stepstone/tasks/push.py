@@ -20,7 +20,7 @@ _FRICTION = 0.8
 _LOSE_CONTACT_S = 1.5  # hands off the box this long after the push began: lost it
 _L_HAT_M = 0.2
 _FIELDS = ("stance_ankle", "swing_ankle", "stance_knee", "swing_knee", "swing_hip", "waist",
-           "dwell", "elbow")
+           "dwell", "elbow")  # both characters: STEPUP's minus cd and lateral hip, plus the elbow
 
 
 def box_mass_kg(gamma: float) -> float:
@@ -47,20 +47,18 @@ def _style(records: np.ndarray, k0: int, gamma: float) -> dict[str, float]:
     return {"step_length": float(np.sum((_L_HAT_M - lengths) ** 2))}
 
 
-def _make() -> Task:
+def make(character: str = "planar") -> Task:
     from stepstone.characters import get_character
 
     arm_pose = (0.9, -0.3)
-    nominal = get_character("planar").nominal_table(shoulder=arm_pose[0], elbow=arm_pose[1])
+    nominal = get_character(character).nominal_table(shoulder=arm_pose[0], elbow=arm_pose[1])
     return Task(
-        name="PUSH", title="pushing a heavy box", gamma_unit="kg/m^3", gamma0=0.0,
+        name="PUSH", character=character, title="pushing a heavy box", gamma_unit="kg/m^3", gamma0=0.0,
         delta_gamma=3.0, gamma_target=28.0, gamma_limit=60.0, compare_gamma=21.0,
         c0=0.003, w_theta=0.05,
-        parameters=state_parameters(nominal, _FIELDS, [(0, 2), (1, 3)]),
+        parameters=state_parameters(nominal, _FIELDS, [(0, 2), (1, 3)], character),
         n_warm=10**6, n_task=8, n_active=10**6, invoke_on_hand=True, horizon_s=14.0,
         build_scene=_build, scene_row=_row, style=_style, arm_pose=arm_pose,
         min_speed_m_s=0.2,
     )
 
-
-PUSH = _make()

@@ -1,24 +1,44 @@
-from fastapi import APIRouter
+from typing import Annotated
+
+from fastapi import APIRouter, Query
 
 from stepstone.errors import InvalidInput
 from stepstone_service import catalogue
+from stepstone_service.api.convert import invalid
 from stepstone_service.storage import NotFound
 
 router = APIRouter(prefix="/api", tags=["catalogue"])
 
 
+CharacterQuery = Annotated[str, Query(min_length=1, max_length=32,
+                                       description="the walker whose parameter sets to list: planar or 3d")]
+
+
 @router.get("/tasks")
-def list_tasks() -> list[dict]:
+def list_tasks(character: CharacterQuery = "planar") -> list[dict]:
     """The five tasks: gamma0, delta_gamma, gamma_target, units, parameter spaces and defaults."""
-    return catalogue.tasks_public()
+    try:
+        return catalogue.tasks_public(character)
+    except InvalidInput as err:
+        raise invalid((("query", "character"), str(err))) from None
 
 
 @router.get("/tasks/{name}")
-def get_task(name: str) -> dict:
+def get_task(name: str, character: CharacterQuery = "planar") -> dict:
     try:
-        return catalogue.task_public(name)
+        catalogue.check_character(character)
+    except InvalidInput as err:
+        raise invalid((("query", "character"), str(err))) from None
+    try:
+        return catalogue.task_public(name, character)
     except InvalidInput as err:
         raise NotFound(str(err)) from None
+
+
+@router.get("/characters")
+def list_characters() -> list[dict]:
+    """The walkers a job can run: name and a one-line description."""
+    return catalogue.characters_public()
 
 
 @router.get("/methods")

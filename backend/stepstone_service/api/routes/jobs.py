@@ -48,13 +48,15 @@ def checked_run(body, settings, methods: list[str]) -> tuple[str, list[str], str
         character = catalogue.check_character(body.character)
     except ValueError as err:
         errors.append((("body", "character"), str(err)))
-        character = body.character
+        character = None
     if body.budget > settings.max_budget:
         errors.append((("body", "budget"), f"must be at most {settings.max_budget} evaluations"))
     options = body.options.model_dump()
-    errors += [(("body", "options", f), msg) for f, msg in catalogue.check_options(task, options)]
-    if options["compare_gamma"] is None:  # stored, so every job of an experiment compares at one gamma
-        options["compare_gamma"] = catalogue.task_public(task)["compare_gamma"]
+    if character is not None:
+        errors += [(("body", "options", f), msg)
+                   for f, msg in catalogue.check_options(task, options, character)]
+        if options["compare_gamma"] is None:  # stored, so every job of an experiment compares at one gamma
+            options["compare_gamma"] = catalogue.task_public(task, character)["compare_gamma"]
     if errors:
         raise invalid(*errors)
     return task, names, character, options
