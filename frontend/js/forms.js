@@ -41,7 +41,7 @@ export function parseNumber(text) {
 }
 
 /**
- * values = {task, methods: [...], budget, seed, options: {key: text}}.
+ * values = {task, character?, methods: [...], budget, seed, options: {key: text}}.
  * One method makes a job, several an experiment.
  */
 export function buildRun(values) {
@@ -51,6 +51,7 @@ export function buildRun(values) {
     if (v !== null) options[f.key] = v;
   }
   const base = { task: values.task, budget: parseNumber(values.budget), seed: parseNumber(values.seed), options };
+  if (values.character) base.character = values.character;
   for (const k of ["budget", "seed"]) if (base[k] === null) delete base[k];
   const methods = values.methods || [];
   if (methods.length === 1) return { kind: "job", url: "/api/jobs", body: { ...base, method: methods[0] } };

@@ -29,8 +29,13 @@ function setReachable(ok) {
 const api = createApi({ onReachable: setReachable });
 
 async function loadCatalogue() {
-  const [tasks, methods, openapi] = await Promise.all([api.tasks(), api.methods(), api.openapi().catch(() => null)]);
-  return { tasks, methods, defaults: schemaDefaults(openapi) };
+  const [characters, methods, openapi] = await Promise.all([
+    api.characters().catch(() => [{ name: "planar" }]), api.methods(), api.openapi().catch(() => null)]);
+  // each character has its own parameter sets (and may have its own task defaults)
+  const lists = await Promise.all(characters.map((c) => api.tasks(c.name)));
+  const tasksByCharacter = Object.fromEntries(characters.map((c, i) => [c.name, lists[i]]));
+  return { tasks: tasksByCharacter.planar || lists[0], tasksByCharacter, characters, methods,
+    defaults: schemaDefaults(openapi) };
 }
 
 const PAGES = {

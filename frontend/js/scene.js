@@ -75,3 +75,114 @@ export function camera(focus, width, height, viewHeight = 2.6) {
     xRange: [cx - width / 2 / scale, cx + width / 2 / scale],
   };
 }
+
+// --- 3D: a 3D motion's poses are (x, y, z, qw, qx, qy, qz); any motion can be
+// drawn from a turned camera. A view is { azimuth, elevation } in radians:
+// azimuth 0 looks along +y (the side view: x right, z up), azimuth π/2 looks
+// along -x (the front view: the walker comes towards you, its right on your
+// left); elevation tilts the camera down.
+
+const dot = (a, b) => a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+
+/** A pose as a position and a rotation matrix (rows), whatever its form. */
+export function pose3(pose) {
+  if (pose.length === 3) {  // (x, z, pitch) in the sagittal plane: a rotation about +y
+    const [x, z, p] = pose;
+    const c = Math.cos(p), s = Math.sin(p);
+    return { p: [x, 0, z], R: [[c, 0, s], [0, 1, 0], [-s, 0, c]] };
+  }
+  const [x, y, z, w, qx, qy, qz] = pose;
+  return {
+    p: [x, y, z],
+    R: [[1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - w * qz), 2 * (qx * qz + w * qy)],
+      [2 * (qx * qy + w * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - w * qx)],
+      [2 * (qx * qz - w * qy), 2 * (qy * qz + w * qx), 1 - 2 * (qx * qx + qy * qy)]],
+  };
+}
+
+/** The camera's right, up and forward (into the screen) unit vectors. */
+export function viewBasis({ azimuth = 0, elevation = 0 } = {}) {
+  const ca = Math.cos(azimuth), sa = Math.sin(azimuth), ce = Math.cos(elevation), se = Math.sin(elevation);
+  const f0 = [-sa, ca, 0];
+  return { right: [ca, sa, 0], up: [f0[0] * se, f0[1] * se, ce], fwd: [f0[0] * ce, f0[1] * ce, -se] };
+}
+
+const local = (q, R, v) => [q.p[0] + dot(R[0], v), q.p[1] + dot(R[1], v), q.p[2] + dot(R[2], v)];
+
+function hull(pts) {  // convex hull, monotone chain
+  const s = [...pts].sort((a, b) => a[0] - b[0] || a[1] - b[1]);
+  const cross = (o, a, b) => (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+  const half = (list) => {
+    const out = [];
+    for (const p of list) {
+      while (out.length >= 2 && cross(out[out.length - 2], out[out.length - 1], p) <= 0) out.pop();
+      out.push(p);
+    }
+    out.pop();
+    return out;
+  };
+  return [...half(s), ...half([...s].reverse())];
+}
+
+/** One geom at one pose, seen from `view`, as a shape in screen-plane metres (u right, v up). */
+export function geomShape3(geom, pose, view, shade = 1) {
+  const b = viewBasis(view);
+  const q = pose3(pose);
+  const uv = (w) => [dot(w, b.right), dot(w, b.up)];
+  const color = cssColor(geom.rgba, shade);
+  const s = geom.size;
+  const depth = dot(q.p, b.fwd);
+  switch (geom.type) {
+    case "capsule":
+      return { kind: "capsule", a: uv(local(q, q.R, [0, 0, -s[1]])), b: uv(local(q, q.R, [0, 0, s[1]])), r: s[0],
+        color, name: geom.name, depth };
+    case "sphere":
+      return { kind: "circle", c: uv(q.p), r: s[0], color, name: geom.name, depth };
+    case "box":
+    case "plane": {
+      const h = geom.type === "plane" ? [s[0] > 0 ? Math.min(s[0], 60) : 60, s[1] > 0 ? Math.min(s[1], 60) : 60, 0] : s;
+      const normal = [q.R[0][2], q.R[1][2], q.R[2][2]];
+      if (geom.type === "plane" && Math.abs(dot(normal, b.fwd)) < 1e-6) {  // edge on: the ground line
+        const ax = Math.abs(dot([q.R[0][0], q.R[1][0], q.R[2][0]], b.fwd)) < 0.5 ? [1, 0, 0] : [0, 1, 0];
+        return { kind: "ground", a: uv(local(q, q.R, ax.map((v, i) => -v * h[i]))),
+          b: uv(local(q, q.R, ax.map((v, i) => v * h[i]))), color, name: geom.name, depth };
+      }
+      const corners = [];
+      for (const i of [-1, 1]) for (const j of [-1, 1]) for (const k of [-1, 1]) corners.push(uv(local(q, q.R, [i * h[0], j * h[1], k * h[2]])));
+      return { kind: "polygon", pts: hull(corners), color, name: geom.name, depth };
+    }
+    default:
+      return null;
+  }
+}
+
+/** Frame k seen from `view`: the static scene first (far to near), then the moving geoms far to near. */
+export function frameShapes3(motion, k, view) {
+  const poses = posesAt(motion, k);
+  const b = viewBasis(view);
+  const items = motion.geoms.map((g, i) => ({ g, pose: poses[i] })).filter((it) => it.pose);
+  const shapes = items.map((it) => {
+    const near = dot(pose3(it.pose).p, b.fwd);
+    return { it, near };
+  });
+  shapes.sort((p, q) => (p.it.g.static === q.it.g.static ? q.near - p.near : p.it.g.static ? -1 : 1));
+  const focus = focus3(motion, k);
+  return shapes.map(({ it, near }) => {
+    const far = !it.g.static && near > dot(focus, b.fwd) + 0.02;
+    return geomShape3(it.g, it.pose, view, far ? 0.78 : 1);
+  }).filter(Boolean);
+}
+
+function focus3(motion, k) {
+  const poses = posesAt(motion, k);
+  let gi = motion.geoms.findIndex((g) => g.name === "pelvis");
+  if (gi < 0) gi = (motion.moving || [])[0];
+  return poses[gi] ? pose3(poses[gi]).p : [0, 0, 1];
+}
+
+/** Where a turned camera looks in frame k, in screen-plane metres. */
+export function focusAt3(motion, k, view) {
+  const b = viewBasis(view);
+  const p = focus3(motion, k);
+  return [dot(p, b.right), dot(p, b.up)];
+}

@@ -54,3 +54,36 @@ test("the camera follows the pelvis and maps metres to pixels", () => {
   assert.ok(close(cam.toPx([1.5, 0.8]), [500, 130]));
   assert.ok(close(cam.xRange, [-3.5, 4.5]));
 });
+
+import { focusAt3, frameShapes3, geomShape3, pose3, viewBasis } from "../js/scene.js";
+
+test("a 3D pose and a sagittal pose agree in the side view", () => {
+  const g = MOTION.geoms[2];
+  const side = { azimuth: 0, elevation: 0 };
+  const a = geomShape(g, [0.3, 0.7, 0.4]);
+  // pitch 0.4 about +y as a quaternion (w, x, y, z)
+  const b = geomShape3(g, [0.3, 0, 0.7, Math.cos(0.2), 0, Math.sin(0.2), 0], side);
+  assert.ok(close(a.a, b.a) && close(a.b, b.b));
+  const c = geomShape3(g, [0.3, 0.7, 0.4], side);
+  assert.ok(close(a.a, c.a) && close(a.b, c.b));
+});
+
+test("the front view shows lateral offsets; the side view hides them", () => {
+  const g = MOTION.geoms[3];
+  const left = [0, 0.1, 1, 1, 0, 0, 0];
+  assert.ok(close(geomShape3(g, left, { azimuth: 0 }).c, [0, 1]));
+  // front: looking along -x, the walker's left (+y) is on the viewer's right... seen from ahead it is on screen left
+  const front = geomShape3(g, left, { azimuth: Math.PI / 2 }).c;
+  assert.ok(Math.abs(Math.abs(front[0]) - 0.1) < 1e-9 && Math.abs(front[1] - 1) < 1e-9);
+  const b = viewBasis({ azimuth: 0.7, elevation: 0.3 });
+  for (const v of [b.right, b.up, b.fwd]) assert.ok(Math.abs(v[0] ** 2 + v[1] ** 2 + v[2] ** 2 - 1) < 1e-12);
+  assert.ok(Math.abs(pose3([0, 0, 0, 1, 0, 0, 0]).R[0][0] - 1) < 1e-12);
+});
+
+test("a turned view draws the floor as an area and the far leg first", () => {
+  const shapes = frameShapes3(MOTION, 0, { azimuth: 0.5, elevation: 0.3 });
+  assert.equal(shapes[0].name, "floor");
+  assert.equal(shapes[0].kind, "polygon");
+  assert.equal(frameShapes3(MOTION, 0, { azimuth: 0, elevation: 0 })[0].kind, "ground");
+  assert.ok(close(focusAt3(MOTION, 1, { azimuth: 0 }), [0.5, 1]));
+});

@@ -1,5 +1,6 @@
 """Motion for replay: one simulation recorded at 30 fps, as the poses of every
-geom in the sagittal plane (x, z, pitch), plus the static scene."""
+geom, plus the static scene. A planar character's poses are sagittal (x, z,
+pitch; "view": "side"); any other's are 3D (x, y, z, qw, qx, qy, qz; "view": "3d")."""
 
 from __future__ import annotations
 
@@ -22,6 +23,12 @@ def _pose(data: mujoco.MjData, g: int) -> list[float]:
     return [round(float(x), 4), round(float(z), 4), round(math.atan2(r[0, 2], r[0, 0]), 4)]
 
 
+def _pose3(data: mujoco.MjData, g: int) -> list[float]:
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, data.geom_xmat[g])
+    return [round(float(v), 4) for v in (*data.geom_xpos[g], *quat)]
+
+
 def record_motion(task_name: str, gamma: float, theta: Sequence[float], *, character: str = "planar") -> dict:
     """Simulate theta at gamma and return what a viewer needs to draw it.
 
@@ -35,6 +42,7 @@ def record_motion(task_name: str, gamma: float, theta: Sequence[float], *, chara
     episodes = simulation.run_episodes(inputs, record=True)
     result = evaluation.score(task, [cand], episodes)[0]
     model = inputs.models[0]
+    pose = _pose if inputs.character.planar else _pose3
     data = mujoco.MjData(model)
     data.qpos[:] = episodes.frames[0, 0]
     mujoco.mj_kinematics(model, data)
@@ -48,7 +56,7 @@ def record_motion(task_name: str, gamma: float, theta: Sequence[float], *, chara
         geom = {"name": mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}", "type": kind,
                 "size": size, "rgba": [round(float(c), 3) for c in model.geom_rgba[g]], "static": bool(static)}
         if static:
-            geom["pose"] = _pose(data, g)
+            geom["pose"] = pose(data, g)
         else:
             moving.append(g)
         geoms.append(geom)
@@ -56,8 +64,9 @@ def record_motion(task_name: str, gamma: float, theta: Sequence[float], *, chara
     for qpos in episodes.frames[0]:
         data.qpos[:] = qpos
         mujoco.mj_kinematics(model, data)
-        frames.append([_pose(data, g) for g in moving])
+        frames.append([pose(data, g) for g in moving])
     return {"task": task.name, "gamma": float(gamma), "character": character, "fps": simulation.RECORD_FPS,
-            "geoms": geoms, "moving": [i for i, g in enumerate(geoms) if not g["static"]],
+            "view": "side" if inputs.character.planar else "3d", "geoms": geoms,
+            "moving": [i for i, g in enumerate(geoms) if not g["static"]],
             "frames": frames, "result": result.public(),
             "frame_times_s": [round(float(t), 4) for t in np.asarray(episodes.frame_times_s)]}

@@ -122,7 +122,7 @@ class _Controllers:
         """Simulations whose userdata lost its link while running: MuJoCo reset them
         (a NaN or huge state zeroes MjData, userdata included). They diverged at
         the step after their last update."""
-        lost = ids[(userdata[:, ps.U_MAGIC] != ps.MAGIC) & (self.ist[ids, ps.I_STATUS] == ps.RUNNING)]
+        lost = ids[(userdata[:, ps.U_MAGIC] != self.character.magic) & (self.ist[ids, ps.I_STATUS] == ps.RUNNING)]
         self.ist[lost, ps.I_STATUS] = ps.DIVERGED
         self.xs[lost, ps.X_FAIL_T] = self.xs[lost, ps.X_TIME]
 
@@ -225,7 +225,7 @@ def run_serial(inputs: EpisodeInputs) -> Episodes:
             while ist[ps.I_STATUS] == ps.RUNNING:
                 last = xs[ps.X_LAST_T]
                 mujoco.mj_step(model, data)
-                if userdata[ps.U_MAGIC] != ps.MAGIC:
+                if userdata[ps.U_MAGIC] != character.magic:
                     ctl.unlinked(np.zeros(1, np.int64), userdata[None])
                 elif xs[ps.X_LAST_T] == last:
                     ctl.check_ran(np.zeros(1, np.int64), np.array([last]))

@@ -83,7 +83,7 @@ export function mountJobPage(el, { api, id, catalogue }) {
     if (stopped) return;
     const j = job();
     const pts = points();
-    clear(head).append(h("h1", {}, `Job #${j.id}: ${j.task} · ${j.method}`), stateBadge(j.state), liveNote);
+    clear(head).append(h("h1", {}, `Job #${j.id}: ${j.task} · ${j.method}${j.character && j.character !== "planar" ? ` · ${j.character}` : ""}`), stateBadge(j.state), liveNote);
     if (j.experiment_id) head.append(h("a", { class: "muted", href: experimentHref(j.experiment_id) }, `experiment #${j.experiment_id}`));
     clear(card).append(jobCard(j, { link: false }));
     renderActions(j);

@@ -6,7 +6,7 @@ import { buildRun, fieldErrors, OPTION_FIELDS, optionDefaults } from "../forms.j
 import { experimentHref, jobHref } from "../router.js";
 import { clear, h } from "../dom.js";
 
-const FIELDS = ["task", "methods", "budget", "seed", ...OPTION_FIELDS.map((f) => `options.${f.key}`)];
+const FIELDS = ["task", "character", "methods", "budget", "seed", ...OPTION_FIELDS.map((f) => `options.${f.key}`)];
 
 function field(name, label, input, hint = null) {
   return h("div", { class: "field", dataset: { field: name } },
@@ -21,7 +21,14 @@ function numberInput(name, value, step = "any") {
 }
 
 export function mountNewRun(el, { api, catalogue, params, navigate }) {
-  const { tasks, methods, defaults } = catalogue;
+  const { methods, defaults } = catalogue;
+  const characters = catalogue.characters || [{ name: "planar" }];
+  const byCharacter = catalogue.tasksByCharacter || { planar: catalogue.tasks };
+  const characterSelect = h("select", { id: "f-character", name: "character" },
+    characters.map((c) => h("option", { value: c.name, selected: c.name === (params.character || "planar"),
+      title: c.description || "" }, c.name === "3d" ? "3D biped" : c.name)));
+  const tasksOf = () => byCharacter[characterSelect.value] || catalogue.tasks;
+  let tasks = tasksOf();
   const chosen = new Set((params.methods || "STOC2,HYBRID,GRAD").split(",").filter((m) => methods.some((x) => x.name === m)));
   const taskSelect = h("select", { id: "f-task", name: "task" },
     tasks.map((t) => h("option", { value: t.name, selected: t.name === (params.task || "HILL") }, `${t.name} — ${t.title}`)));
@@ -71,7 +78,7 @@ export function mountNewRun(el, { api, catalogue, params, navigate }) {
 
   async function onSubmit(e) {
     e.preventDefault();
-    const values = { task: taskSelect.value, methods: selectedMethods(), budget: form.budget.value, seed: form.seed.value,
+    const values = { task: taskSelect.value, character: characterSelect.value, methods: selectedMethods(), budget: form.budget.value, seed: form.seed.value,
       options: Object.fromEntries(OPTION_FIELDS.map((f) => [f.key, optionInputs[f.key].value])) };
     const run = buildRun(values);
     submit.disabled = true;
@@ -89,11 +96,13 @@ export function mountNewRun(el, { api, catalogue, params, navigate }) {
   const form = h("form", { class: "new-run", novalidate: true, onsubmit: onSubmit },
     h("div", { class: "grid" },
       field("task", "Task", taskSelect),
+      field("character", "Character", characterSelect),
       field("budget", "Budget (evaluations per method)", numberInput("budget", params.budget || "200")),
       field("seed", "Seed", numberInput("seed", params.seed || "0"))),
     field("methods", "Methods (several make an experiment, one of the paper's figures)", methodBoxes),
     advanced, general, h("div", { class: "actions" }, submit));
   taskSelect.addEventListener("change", fillDefaults);
+  characterSelect.addEventListener("change", () => { tasks = tasksOf(); fillDefaults(); });
   methodBoxes.addEventListener("change", updateSubmit);
   fillDefaults();
   updateSubmit();

@@ -1,7 +1,8 @@
 // Motion replay: the character at a chosen gamma (the interpolated controller),
-// simulated by the server and drawn side-on on a canvas.
+// simulated by the server and drawn on a canvas: side-on, from the front, or
+// from a camera the user turns by dragging (3D characters start turned).
 
-import { camera, focusAt, frameShapes } from "../scene.js";
+import { camera, focusAt, focusAt3, frameShapes, frameShapes3 } from "../scene.js";
 import { fmt } from "../format.js";
 import { clear, h } from "../dom.js";
 
@@ -32,11 +33,19 @@ function drawShape(ctx, s, cam) {
   }
 }
 
-/** Draws frame k of `motion` on the canvas; returns nothing. */
-export function drawFrame(canvas, motion, k) {
+export const VIEWS = {
+  side: { azimuth: 0, elevation: 0 },
+  front: { azimuth: Math.PI / 2, elevation: 0 },
+  turned: { azimuth: -0.6, elevation: 0.3 },
+};
+
+/** Draws frame k of `motion` on the canvas, seen from `view` (default: the side); returns nothing. */
+export function drawFrame(canvas, motion, k, view = null) {
   const ctx = canvas.getContext("2d");
   const { width, height } = canvas;
-  const cam = camera(focusAt(motion, k), width, height);
+  const legacy = !view && motion.view !== "3d";  // the sagittal drawing of a planar motion
+  const v = view || VIEWS.side;
+  const cam = camera(legacy ? focusAt(motion, k) : focusAt3(motion, k, v), width, height);
   ctx.fillStyle = SKY;
   ctx.fillRect(0, 0, width, height);
   ctx.strokeStyle = "#dde3ea";
@@ -45,7 +54,7 @@ export function drawFrame(canvas, motion, k) {
     const [sx] = cam.toPx([x, 0]);
     ctx.beginPath(); ctx.moveTo(sx, 0); ctx.lineTo(sx, height); ctx.stroke();
   }
-  for (const s of frameShapes(motion, k)) drawShape(ctx, s, cam);
+  for (const s of (legacy ? frameShapes(motion, k) : frameShapes3(motion, k, v))) drawShape(ctx, s, cam);
 }
 
 export function mountReplay(el, { api, job, points }) {
@@ -69,6 +78,21 @@ export function mountReplay(el, { api, job, points }) {
   const status = h("p", { class: "replay-status", id: "replay-status", role: "status" });
   const play = h("button", { type: "button", onclick: () => { playing = !playing; play.textContent = playing ? "Pause" : "Play"; } }, "Pause");
   const unit = job.gamma_unit || "";
+  let view = job.character === "3d" ? { ...VIEWS.turned } : null;
+  const viewButtons = Object.keys(VIEWS).map((name) => h("button", {
+    type: "button", class: "replay-view", dataset: { view: name },
+    onclick: () => { view = { ...VIEWS[name] }; canvas.dataset.view = name; },
+  }, name === "turned" ? "3D" : name[0].toUpperCase() + name.slice(1)));
+  canvas.dataset.view = view ? "turned" : "side";
+  let drag = null;
+  canvas.addEventListener("pointerdown", (e) => { drag = { x: e.clientX, y: e.clientY, v: { ...(view || VIEWS.side) } }; });
+  window.addEventListener("pointerup", () => { drag = null; });
+  canvas.addEventListener("pointermove", (e) => {
+    if (!drag) return;
+    const el2 = Math.max(-0.2, Math.min(1.4, drag.v.elevation + (e.clientY - drag.y) * 0.01));
+    view = { azimuth: drag.v.azimuth - (e.clientX - drag.x) * 0.01, elevation: el2 };
+    canvas.dataset.view = "turned";
+  });
 
   function resize() {
     const w = Math.max(200, Math.round(canvas.clientWidth * (window.devicePixelRatio || 1)));
@@ -88,7 +112,7 @@ export function mountReplay(el, { api, job, points }) {
       frame = (frame + 1) % motion.frames.length;
     }
     resize();
-    drawFrame(canvas, motion, frame);
+    drawFrame(canvas, motion, frame, view);
     canvas.dataset.frame = String(frame);
     canvas.dataset.drawn = String(Number(canvas.dataset.drawn) + 1);
   }
@@ -118,7 +142,8 @@ export function mountReplay(el, { api, job, points }) {
   slider.addEventListener("input", () => { gammaLabel.textContent = `γ = ${fmt(Number(slider.value))} ${unit}`; });
   slider.addEventListener("change", () => load(Number(slider.value)));
   clear(el).append(h("div", { class: "replay" }, canvas,
-    h("div", { class: "replay-controls" }, play, h("label", { class: "slider" }, "γ", slider), gammaLabel), status));
+    h("div", { class: "replay-controls" }, play, h("label", { class: "slider" }, "γ", slider), gammaLabel,
+      h("span", { class: "replay-views", role: "group", "aria-label": "camera" }, ...viewButtons)), status));
   raf = requestAnimationFrame(tick);
   load(end);
   const destroy = () => {

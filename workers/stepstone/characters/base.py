@@ -32,6 +32,9 @@ class Character:
     userdata_rows: Callable[..., np.ndarray] | None = None
     # (model, data, adr) -> None: the pose and speed a warm-up walk from rest starts from
     start_pose: Callable[[mujoco.MjModel, mujoco.MjData, np.ndarray], None] | None = None
+    # the first userdata slot of this character's simulations: each callback runs only its own
+    magic: float = 2718281.8284590452
+    planar: bool = True  # moves in the x-z plane only (replays as sagittal poses)
 
     @property
     def field_index(self) -> dict[str, int]:
@@ -57,6 +60,7 @@ def _planar() -> Character:
         callback_address=planar_simbicon.callback_address,
         userdata_rows=planar_simbicon.userdata_rows,
         start_pose=planar_simbicon.start_pose,
+        magic=planar_simbicon.MAGIC,
     )
 
 
