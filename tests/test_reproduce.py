@@ -25,7 +25,7 @@ def test_reproduce_writes_a_report_that_matches_its_paths(run_cli, tmp_path):
         cells = [c.strip() for c in row.strip("|").split("|")]
         assert float(cells[2]) == float(f"{doc['gamma_reached']:.3g}")  # gamma reached, as the path says
         assert cells[3] == doc["stop_reason"] and int(cells[4]) == doc["evaluations"] <= 40
-    assert re.search(r"in \d+\.\d minutes", text)
+    assert re.search(r"planar: `stepstone reproduce .*`, \d+\.\d minutes", text)
 
 
 def test_stored_paths_load_as_example_experiments(tmp_path, database_url):

@@ -12,7 +12,9 @@ from pathlib import Path
 from stepstone_service.storage import Storage
 
 log = logging.getLogger("stepstone.examples")
-EXAMPLES = Path(__file__).resolve().parents[2] / "docs" / "reproduction" / "paths"
+_REPRODUCTION = Path(__file__).resolve().parents[2] / "docs" / "reproduction"
+EXAMPLES = _REPRODUCTION / "paths"
+EXAMPLES_3D = _REPRODUCTION / "3d" / "paths"
 
 
 def _no_nan(obj):
@@ -26,25 +28,26 @@ def _no_nan(obj):
     return obj
 
 
-def load_examples(storage: Storage, folder: Path = EXAMPLES) -> int:
-    """Import every (task, seed) group of path files as one finished experiment, once:
-    only into a database that has no experiments yet. Returns how many were made."""
-    if not folder.is_dir() or storage.list_experiments(limit=1)[1] > 0:
+def load_examples(storage: Storage, folder: Path | tuple[Path, ...] = (EXAMPLES, EXAMPLES_3D)) -> int:
+    """Import every (character, task, seed) group of path files as one finished experiment,
+    once: only into a database that has no experiments yet. Returns how many were made."""
+    folders = [folder] if isinstance(folder, Path) else list(folder)
+    if not any(f.is_dir() for f in folders) or storage.list_experiments(limit=1)[1] > 0:
         return 0
-    groups: dict[tuple[str, int], list[dict]] = defaultdict(list)
-    for f in sorted(folder.glob("*.json")):
+    groups: dict[tuple[str, str, int], list[dict]] = defaultdict(list)
+    for f in sorted(p for d in folders if d.is_dir() for p in d.glob("*.json")):
         doc = _no_nan(json.loads(f.read_text()))
-        groups[(doc["task"], doc["seed"])].append(doc)
+        groups[(doc.get("character", "planar"), doc["task"], doc["seed"])].append(doc)
     made = 0
-    for (task, seed), docs in sorted(groups.items()):
+    for (character, task, seed), docs in sorted(groups.items()):
         first = docs[0]
         storage.import_experiment(
-            task=task, seed=seed, budget=first["budget"], character=first.get("character", "planar"),
+            task=task, seed=seed, budget=first["budget"], character=character,
             options={**first.get("options", {}), "example": True},
             compare_gamma=(first.get("options") or {}).get("compare_gamma"),
             jobs=[{"method": d["method"], "points": [{**p, "theta": p["theta"]} for p in d["points"]],
                    "evaluations": d["evaluations"], "simulations": d["simulations"],
                    "stop_reason": d["stop_reason"], "final": d.get("final")} for d in docs])
         made += 1
-    log.info("loaded %d example experiments from %s", made, folder)
+    log.info("loaded %d example experiments from %s", made, ", ".join(str(f) for f in folders))
     return made

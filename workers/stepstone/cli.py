@@ -262,13 +262,14 @@ def cmd_reproduce(args) -> int:
     from stepstone_service.settings import Settings
     from stepstone_service.storage import Storage
 
-    tasks = [get_task(t).name for t in args.task] if args.task else list(TASK_NAMES)
+    tasks = [get_task(t, args.character).name for t in args.task] if args.task else list(TASK_NAMES)
     methods = [get_method(m).name for m in args.methods] if args.methods else list(PAPER_METHODS)
     if args.with_cma and "CMA" not in methods:
         methods.append("CMA")
     if "HYBRID" not in methods:
         raise UsageError("the comparison needs HYBRID among the methods")
-    out_dir = Path(args.out_dir)
+    root = Path(args.out_dir)
+    out_dir = reproduce.character_folder(root, args.character)
     db = out_dir / "runs.db"
     out_dir.mkdir(parents=True, exist_ok=True)
     for stale in (db, out_dir / "paths"):
@@ -276,7 +277,7 @@ def cmd_reproduce(args) -> int:
             shutil.rmtree(stale)
         elif stale.exists():
             stale.unlink()
-    runs = reproduce.plan(tasks, methods, args.budget, args.seed, args.seeds)
+    runs = reproduce.plan(tasks, methods, args.budget, args.seed, args.seeds, args.character)
     evaluator = make_evaluator(Settings(evaluator=args.evaluator))
     storage = Storage(f"sqlite:///{db.resolve()}")
     total = sum(r["budget"] * len(r["methods"]) for r in runs)
@@ -291,9 +292,10 @@ def cmd_reproduce(args) -> int:
     files = reproduce.export(storage, ids, out_dir / "paths")
     summary = reproduce.summarise(files, evaluator)
     wall = time.perf_counter() - t0
-    (out_dir / "summary.json").write_text(json.dumps({"wall_s": wall, "tasks": summary}, indent=1) + "\n")
     command = " ".join(["stepstone", *sys.argv[1:]]) if sys.argv[1:2] == ["reproduce"] else "stepstone reproduce"
-    reproduce.report(summary, folder=out_dir, out=Path(args.report), command=command, wall_s=wall)
+    (out_dir / "summary.json").write_text(json.dumps(
+        {"character": args.character, "command": command, "wall_s": wall, "tasks": summary}, indent=1) + "\n")
+    reproduce.report(reproduce.load_summaries(root), root=root, out=Path(args.report))
     storage.close()
     _emit({"report": args.report, "paths": [str(f) for f in files], "wall_s": wall}, args.json,
           f"wrote {args.report} and {len(files)} paths in {out_dir}/paths ({wall / 60:.1f} min)")
@@ -362,7 +364,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=_positive_int, default=3, help="seeds on STEPUP")
     p.add_argument("--jobs", type=_positive_int, default=2, help="runs at once")
     p.add_argument("--evaluator", choices=("ray", "local"), default="ray")
-    p.add_argument("--out-dir", default="docs/reproduction")
+    p.add_argument("--character", type=_character, default="planar", help=_CHARACTER_HELP)
+    p.add_argument("--out-dir", default="docs/reproduction",
+                   help="the reproduction folder (the 3d character's runs go in its 3d/ subfolder)")
     p.add_argument("--report", default="REPRODUCTION.md")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--json", action="store_true")
