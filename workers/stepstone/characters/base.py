@@ -64,7 +64,13 @@ def _planar() -> Character:
     )
 
 
-_REGISTRY: dict[str, Callable[[], Character]] = {"planar": _planar}
+def _3d() -> Character:
+    from stepstone.characters import simbicon3d
+
+    return simbicon3d.character()
+
+
+_REGISTRY: dict[str, Callable[[], Character]] = {"planar": _planar, "3d": _3d}
 
 
 def character_names() -> list[str]:

@@ -151,6 +151,7 @@ _TORSO_LEAN_RAD = -0.15  # forward (upright, it walks in place)
 _KP, _KD = 300.0, 30.0
 _KP_TORSO, _KD_TORSO = 1000.0, 100.0
 _KP_ARM, _KD_ARM = 100.0, 10.0
+_KP_STANCE_ROLL, _KD_STANCE_ROLL = 30.0, 3.0  # the stance ankle's roll
 
 _FELL_PELVIS_ABOVE_FOOT_M = 0.45
 _FELL_TILT_COS = float(np.cos(1.2))  # the pelvis's up axis more than 1.2 rad from vertical
@@ -250,8 +251,10 @@ def _torques(qpos, qvel, sens, ctrl, adr, row, stance):
     ctrl[ac[swing]] = _pd(_KP, _KD, row[_SWING_ANKLE], qpos[aq[swing]], qvel[av[swing]])
     ctrl[ac[stance]] = _pd(_KP, _KD, row[_STANCE_ANKLE], qpos[aq[stance]], qvel[av[stance]])
     ctrl[rc[swing]] = _pd(_KP, _KD, 0.0, qpos[rq[swing]], qvel[rv[swing]])
-    # inversion raises the outer edge: +x roll for the left foot, -x for the right
-    ctrl[rc[stance]] = _pd(_KP, _KD, -sgn_sw * row[_STANCE_ANKLE_LAT], qpos[rq[stance]], qvel[rv[stance]])
+    # inversion raises the outer edge: +x roll for the left foot, -x for the right; soft, so
+    # that the sole lies flat (on an edge or a corner, a foot spins under the hip's yaw torque)
+    ctrl[rc[stance]] = _pd(_KP_STANCE_ROLL, _KD_STANCE_ROLL, -sgn_sw * row[_STANCE_ANKLE_LAT],
+                           qpos[rq[stance]], qvel[rv[stance]])
     tau_waist = _pd(_KP, _KD, row[_WAIST], qpos[adr[A_WAIST_Q]], qvel[adr[A_WAIST_V]])
     ctrl[adr[A_C_WAIST]] = tau_waist
     for side in range(2):
@@ -536,6 +539,7 @@ _START_SWING_HIP_RAD = -0.3  # left hip back
 def start_pose(model, data, adr) -> None:
     """Where the warm-up walk from rest starts: moving forward, left hip back."""
     data.qvel[adr[A_ROOT_X]] = _START_SPEED_M_S
+    data.qpos[adr[A_ROOT_X] + 2] -= 0.0055  # the right sole on the ground: a foot in the air spins
     h = adr[A_HIP_Q + 1]
     half = 0.5 * _START_SWING_HIP_RAD  # about -y
     data.qpos[h:h + 4] = (np.cos(half), 0.0, -np.sin(half), 0.0)
@@ -603,4 +607,6 @@ def character():
         callback_address=callback_address,
         userdata_rows=userdata_rows,
         start_pose=start_pose,
+        magic=MAGIC,
+        planar=False,
     )

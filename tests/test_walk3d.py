@@ -1,0 +1,109 @@
+"""The 3D character: it walks straight under 3D SIMBICON, deterministically, the same in batch and alone."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from stepstone import gait, simulation
+from stepstone.characters import get_character, mjcb
+from stepstone.characters import planar_simbicon as ps
+from stepstone.characters import simbicon3d as s3
+
+
+def _yaw(quat: np.ndarray) -> np.ndarray:
+    w, x, y, z = quat.T
+    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+@pytest.fixture(scope="module")
+def walk60():
+    return simulation.walk_flat(character_name="3d", steps=60, record=True)
+
+
+def test_3d_walks_60_steps_straight_on_flat_ground(walk60):
+    ep = walk60
+    assert ep.status[0] == ps.DONE and ep.steps[0] >= 60
+    frames = ep.frames[0]
+    assert frames.shape[0] > 30 * 15
+    heading = _yaw(frames[:, 3:7])
+    assert np.abs(heading - heading[0]).max() < 0.1
+    assert np.abs(frames[:, 1] - frames[0, 1]).max() < 0.5  # lateral drift of the pelvis
+    speed = ep.distance_m[0] / ep.end_time_s[0]
+    assert 0.5 < speed < 0.9
+    lengths = ep.records[0, 1:60, ps.R_LEN]
+    assert 0.2 < lengths.mean() < 0.35
+    assert np.all((lengths > 0.15) & (lengths < 0.45))
+    # the pelvis stays upright and at walking height
+    assert frames[:, 2].min() > 0.85
+
+
+def test_3d_walk_is_bit_identical_run_to_run(walk60):
+    again = simulation.walk_flat(character_name="3d", steps=60, record=True)
+    assert np.array_equal(again.frames, walk60.frames)
+    assert np.array_equal(again.records, walk60.records, equal_nan=True)
+
+
+def _inputs(n: int, t_max_s: float) -> simulation.EpisodeInputs:
+    character = get_character("3d")
+    nominal = character.nominal_table()
+    rng = np.random.default_rng(3)
+    modified = np.repeat(nominal[None], n, 0)
+    modified[:, :, s3.F["swing_hip"]] += rng.uniform(-0.1, 0.1, (n, 1))
+    modified[:, :, s3.F["cv_lat"]] += rng.uniform(-0.1, 0.1, (n, 1))
+    params = gait.open_ended_params(n, t_max_s=t_max_s)
+    params[:, ps.P_N_WARM] = 2
+    params[:, ps.P_N_TASK] = 6
+    params[:, ps.P_N_ACTIVE] = 3
+    speed = rng.uniform(0.8, 1.2, n)
+    speed[-1] = 1e4  # diverges at once
+    return simulation.EpisodeInputs(character=character, models=[gait.flat_model(character)] * n,
+                                    nominal=nominal, modified=modified, params=params, speed_scale=speed)
+
+
+def test_3d_serial_equals_batched_bit_for_bit():
+    inputs = _inputs(4, t_max_s=4.0)
+    batched = simulation.run_episodes(inputs, chunk_steps=7, nthread=2)
+    serial = simulation.run_serial(inputs)
+    for field in ("status", "steps", "invoked", "records", "end_time_s", "distance_m"):
+        a, b = getattr(batched, field), getattr(serial, field)
+        assert a.shape == b.shape and np.array_equal(a, b, equal_nan=True), field
+    assert batched.sim_steps == serial.sim_steps
+    assert batched.status[-1] == ps.DIVERGED
+    assert (batched.status[:-1] == ps.DONE).all() and (batched.steps[:-1] == 8).all()
+    # the modifiable table ran for the scored steps: the records differ from row to row
+    assert len({tuple(r) for r in batched.records[:-1, 3, :2]}) == 3
+
+
+def test_each_callback_runs_only_its_own_character():
+    assert s3.MAGIC != ps.MAGIC and get_character("3d").magic == s3.MAGIC
+    for mine, other in (("3d", "planar"), ("planar", "3d")):
+        character = get_character(other)
+        model = gait.flat_model(character)
+        data = mujoco.MjData(model)
+        nominal = character.nominal_table()
+        ist, xs, rec = gait.initial_controller_state(1, stance_x=0.0, swing_x=-0.3)
+        params = gait.open_ended_params(1)
+        adr = character.layout(model)
+        qlast = data.qpos[None].copy()
+        data.userdata[:] = character.userdata_rows(model, ist, xs, rec, params, nominal[None].copy(), nominal,
+                                                   adr, qlast)[0]
+        with mjcb.control_callback(get_character(mine).callback_address()):
+            for _ in range(5):
+                mujoco.mj_step(model, data)
+        assert not data.ctrl.any() and xs[0, ps.X_LAST_T] == -1.0 and ist[0, ps.I_LIVE_STEPS] == 0
+
+
+def test_3d_layout_shares_the_entries_the_simulation_layer_reads():
+    character = get_character("3d")
+    model = gait.flat_model(character)
+    data = mujoco.MjData(model)
+    adr = character.layout(model)
+    assert adr.dtype == np.int64 and adr.shape == (s3.N_ADR,)
+    data.qpos[adr[1]] = 0.7
+    mujoco.mj_forward(model, data)
+    assert data.qpos[0] == 0.7 and model.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
+    assert data.sensordata[adr[12]] == data.site("r_foot").xpos[0]
+    assert data.sensordata[adr[13]] == data.site("l_foot").xpos[0]
+    assert character.n_char_qpos == model.nq and character.n_char_qvel == model.nv
+    assert set(ps.FIELDS) <= set(s3.FIELDS) and s3.FIELDS[:len(ps.FIELDS)] == ps.FIELDS
+    assert model.nuserdata == ps.N_USERDATA and (model.dof_armature[6:] == 0.01).all()
