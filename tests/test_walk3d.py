@@ -37,6 +37,26 @@ def test_3d_walks_60_steps_straight_on_flat_ground(walk60):
     assert frames[:, 2].min() > 0.85
 
 
+def test_3d_stance_foot_keeps_its_footing_on_flat_ground(walk60):
+    # the slip record (the stance foot's centre, x and y, from its touch-down to the next):
+    # about 1 cm a step, well under the 3 cm at which ICE counts a step as slipped
+    slips = walk60.records[0, 1:60, ps.R_SLIP]
+    assert slips.max() < 0.02
+
+
+@pytest.mark.parametrize("name", ["PUSH", "ICE"])
+def test_3d_push_and_ice_are_continuation_problems(name):
+    from stepstone.evaluation import BatchedEvaluator, Candidate
+    from stepstone.tasks import get_task
+
+    task = get_task(name, "3d")
+    ev = BatchedEvaluator(character="3d")
+    at0, at_target = ev.evaluate(task, [Candidate(g, tuple(task.theta0()))
+                                        for g in (task.gamma0, task.gamma_target)])
+    assert not at0.failed, at0.reason
+    assert at_target.failed
+
+
 def test_3d_walk_is_bit_identical_run_to_run(walk60):
     again = simulation.walk_flat(character_name="3d", steps=60, record=True)
     assert np.array_equal(again.frames, walk60.frames)

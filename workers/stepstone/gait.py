@@ -18,6 +18,15 @@ from stepstone.characters import Character, get_character
 from stepstone.characters import planar_simbicon as ps
 
 FLOOR_FRICTION = 0.8
+# Torsional friction (a foot turning on the ground) is the sliding coefficient times the
+# radius of the sole's contact patch; only contacts with condim >= 4 (the 3D feet) use it.
+TORSION_PATCH_M = 0.06
+
+
+def surface(mu: float) -> list[float]:
+    """A world geom's MuJoCo friction for sliding coefficient mu: sliding, torsional, rolling."""
+    return [float(mu), TORSION_PATCH_M * float(mu), 0.0001]
+
 _WARMUP_STEPS = 12
 
 
@@ -31,7 +40,7 @@ class StartState:
 def add_floor(spec: mujoco.MjSpec, *, friction: float = FLOOR_FRICTION, name: str = "floor") -> None:
     spec.worldbody.add_geom(
         name=name, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[200, 5, 0.1],
-        friction=[friction, 0.005, 0.0001], contype=1, conaffinity=2, rgba=[0.85, 0.85, 0.8, 1],
+        friction=surface(friction), contype=1, conaffinity=2, rgba=[0.85, 0.85, 0.8, 1],
     )
 
 

@@ -51,7 +51,7 @@ def _leg(side: str, y: float) -> str:
           <body name="{side}_foot" pos="0 0 -{_SHANK_M}">
             <joint name="{side}_ankle" range="-1 1"/>
             <joint name="{side}_ankle_roll" axis="1 0 0" range="-0.6 0.6"/>
-            <geom name="{side}_foot" type="box" size="0.11 0.05 {half}" mass="1" pos="0.05 0 -{half}"/>
+            <geom name="{side}_foot" type="box" size="0.11 0.05 {half}" mass="1" pos="0.05 0 -{half}" condim="4"/>
             <site name="{side}_foot" type="sphere" pos="0.05 0 -{half}" size="0.01"/>
             <site name="{side}_sole" pos="0.05 0 -{half}" size="0.12 0.06 {half + 0.01}"/>
           </body>
@@ -102,7 +102,7 @@ def _xml() -> str:
   <option timestep="{_TIMESTEP_S}" integrator="Euler"/>
   <default>
     <joint type="hinge" axis="0 -1 0" armature="0.01" damping="0.5"/>
-    <geom contype="2" conaffinity="1" friction="0.01 0.005 0.0001" rgba="0.8 0.6 0.4 1"/>
+    <geom contype="2" conaffinity="1" friction="0.01 0.0001 0.0001" rgba="0.8 0.6 0.4 1"/>
     <site type="box" rgba="0 0 0 0"/>
   </default>
   <worldbody>

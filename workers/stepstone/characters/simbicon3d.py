@@ -17,6 +17,14 @@ the waist's reaction on the pelvis) as 3-vectors; each ball hip's three motors
 get the torque in the thigh's frame. Knees, ankles (pitch and roll), the waist
 and the arms are PD-servoed locally.
 
+States 1 and 3 take the swing leg over from states 0 and 2 gradually: its
+targets (hip pitch, knee, ankle) move linearly from the previous state's to
+their own over `_BLEND_S`. Switched at once, the swing hip's jump from 0.5 to
+-0.1 rad (and the knee's from -1.1 to -0.05) loads the stance hip, whose
+torque is the swing hip's reaction, and the stance foot slid 1-1.5 cm per step
+on sound ground, up to the friction limit on ice (ratio of ground shear to load
+0.4-0.6 at that instant, measured with mj_contactForce).
+
 Signs are the planar character's: hip flexion +, knee flexion -, ankle toe-up
 +, a positive torso angle tilts the torso backwards (so a forward lean is
 negative). Lateral fields are mirrored by side: `swing_hip_lat` > 0 abducts the
@@ -131,12 +139,13 @@ _SWING_HIP_LAT, _CD_LAT, _CV_LAT, _TORSO_LAT, _STANCE_ANKLE_LAT = range(12, 17)
 
 
 def nominal_table(*, shoulder: float = 0.0, elbow: float = -0.2) -> np.ndarray:
-    """The 3D Table-1 walk (SPEC §1b) with a forward torso lean, both stances alike."""
+    """The 3D Table-1 walk (SPEC §1b) with a forward torso lean, both stances alike
+    (state 1's swing ankle lowered to land the foot flat, see _S1_SWING_ANKLE_RAD)."""
     common = dict(torso=_TORSO_LEAN_RAD, waist=0.0, cd=0.5, cv=0.2, shoulder=shoulder, elbow=elbow,
                   swing_hip_lat=0.0, cd_lat=0.5, cv_lat=0.3, torso_lat=0.0, stance_ankle_lat=0.0)
     s0 = dict(common, swing_hip=0.5, swing_knee=-1.1, swing_ankle=0.6, stance_knee=-0.05,
               stance_ankle=0.0, dwell=0.3)
-    s1 = dict(common, swing_hip=-0.1, swing_knee=-0.05, swing_ankle=0.15, stance_knee=-0.1,
+    s1 = dict(common, swing_hip=-0.1, swing_knee=-0.05, swing_ankle=_S1_SWING_ANKLE_RAD, stance_knee=-0.1,
               stance_ankle=0.0, dwell=0.01)
     table = np.zeros((N_STATES, N_FIELDS))
     for state, row in enumerate((s0, s1, s0, s1)):
@@ -145,7 +154,15 @@ def nominal_table(*, shoulder: float = 0.0, elbow: float = -0.2) -> np.ndarray:
     return table
 
 
-_TORSO_LEAN_RAD = -0.15  # forward (upright, it walks in place)
+# Forward torso lean: it sets the speed (upright, it walks in place). Measured here with the
+# blend below, on flat ground at mu 0.8: -0.08 rad walks 0.54 m/s with 0.25 m steps; -0.15
+# walked 0.85 m/s with 0.32 m steps, too fast to push a box (it fell at the 1 kg box) or to
+# hold its footing on ice (it fell at mu 0.4).
+_TORSO_LEAN_RAD = -0.08
+# The swing ankle as the foot comes down (state 1): the 3D ports' 0.15 lands it heel first,
+# toe 0.3 rad up, and its centre then rolls 1.3 cm forward onto the sole, which the slip
+# record counts; -0.1 lands it nearly flat (slip on flat ground 1.0 cm a step, was 3.2).
+_S1_SWING_ANKLE_RAD = -0.1
 
 # PD gains (N·m/rad, N·m·s/rad).
 _KP, _KD = 300.0, 30.0
@@ -163,6 +180,7 @@ _LIFTOFF_GRACE_S = 0.08
 _TOUCH_N = 1.0
 _DT_S = 0.001
 _MAX_QVEL = 200.0
+_BLEND_S = 0.1  # states 1 and 3 blend the swing targets in over this time (s); 0 switches at once
 
 # 3D's own mark in userdata[U_MAGIC] (planar's is ps.MAGIC), and its extra slots
 MAGIC = 3141592.653589793
@@ -231,9 +249,14 @@ def _pd(kp, kd, target, q, qd):
 
 
 @numba.njit(cache=True, nogil=True)
-def _torques(qpos, qvel, sens, ctrl, adr, row, stance):
-    """The SIMBICON torques into ctrl, for the given stance side (0 right, 1 left)."""
+def _torques(qpos, qvel, sens, ctrl, adr, row, prev, w, stance):
+    """The SIMBICON torques into ctrl, for the given stance side (0 right, 1 left).
+
+    The swing leg's targets are `prev`'s blended into `row`'s with weight w (0..1)."""
     swing = 1 - stance
+    swing_hip = prev[_SWING_HIP] + w * (row[_SWING_HIP] - prev[_SWING_HIP])
+    swing_knee = prev[_SWING_KNEE] + w * (row[_SWING_KNEE] - prev[_SWING_KNEE])
+    swing_ankle = prev[_SWING_ANKLE] + w * (row[_SWING_ANKLE] - prev[_SWING_ANKLE])
     sgn_sw = 1.0 if swing == 1 else -1.0  # +y is the left side
     qa = adr[A_ROOT_QUAT]
     p0, p1, p2, p3 = qpos[qa], qpos[qa + 1], qpos[qa + 2], qpos[qa + 3]
@@ -246,9 +269,9 @@ def _torques(qpos, qvel, sens, ctrl, adr, row, stance):
     kq, kv, kc = adr[A_KNEE_Q:A_KNEE_Q + 2], adr[A_KNEE_V:A_KNEE_V + 2], adr[A_C_KNEE:A_C_KNEE + 2]
     aq, av, ac = adr[A_ANKLE_Q:A_ANKLE_Q + 2], adr[A_ANKLE_V:A_ANKLE_V + 2], adr[A_C_ANKLE:A_C_ANKLE + 2]
     rq, rv, rc = adr[A_ROLL_Q:A_ROLL_Q + 2], adr[A_ROLL_V:A_ROLL_V + 2], adr[A_C_ROLL:A_C_ROLL + 2]
-    ctrl[kc[swing]] = _pd(_KP, _KD, row[_SWING_KNEE], qpos[kq[swing]], qvel[kv[swing]])
+    ctrl[kc[swing]] = _pd(_KP, _KD, swing_knee, qpos[kq[swing]], qvel[kv[swing]])
     ctrl[kc[stance]] = _pd(_KP, _KD, row[_STANCE_KNEE], qpos[kq[stance]], qvel[kv[stance]])
-    ctrl[ac[swing]] = _pd(_KP, _KD, row[_SWING_ANKLE], qpos[aq[swing]], qvel[av[swing]])
+    ctrl[ac[swing]] = _pd(_KP, _KD, swing_ankle, qpos[aq[swing]], qvel[av[swing]])
     ctrl[ac[stance]] = _pd(_KP, _KD, row[_STANCE_ANKLE], qpos[aq[stance]], qvel[av[stance]])
     ctrl[rc[swing]] = _pd(_KP, _KD, 0.0, qpos[rq[swing]], qvel[rv[swing]])
     # inversion raises the outer edge: +x roll for the left foot, -x for the right; soft, so
@@ -278,7 +301,7 @@ def _torques(qpos, qvel, sens, ctrl, adr, row, stance):
     vx, vy = sens[v], sens[v + 1]
     d_fwd, d_lat = cyaw * dx + syaw * dy, cyaw * dy - syaw * dx
     v_fwd, v_lat = cyaw * vx + syaw * vy, cyaw * vy - syaw * vx
-    pitch = row[_SWING_HIP] + row[_CD] * d_fwd + row[_CV] * v_fwd
+    pitch = swing_hip + row[_CD] * d_fwd + row[_CV] * v_fwd
     roll = sgn_sw * row[_SWING_HIP_LAT] + row[_CD_LAT] * d_lat + row[_CV_LAT] * v_lat
     d0, d1, d2, d3 = _heading_roll_pitch(yaw, roll, pitch)
     hq = adr[A_HIP_Q + swing]
@@ -311,7 +334,8 @@ def _step_one(qpos, qvel, sens, ctrl, time, adr, nominal, modified, par, ist, xs
     s = ist[I_FSM]
     stance = 0 if s < 2 else 1
     swing = 1 - stance
-    row = modified[s] if ist[I_ACTIVE] == 1 else nominal[s]
+    table = modified if ist[I_ACTIVE] == 1 else nominal
+    row = table[s]
 
     # --- failure checks on the state as it is now
     status = RUNNING
@@ -361,7 +385,13 @@ def _step_one(qpos, qvel, sens, ctrl, time, adr, nominal, modified, par, ist, xs
         ext[1] = 1.0
     k = ist[I_STEPS]
 
-    _torques(qpos, qvel, sens, ctrl, adr, row, stance)
+    # states 1 and 3 take over the swing leg from states 0 and 2 gradually
+    w = 1.0
+    prev = row
+    if (s == 1 or s == 3) and _BLEND_S > 0.0:
+        prev = table[s - 1]
+        w = min(1.0, xs[X_TSTATE] / _BLEND_S)
+    _torques(qpos, qvel, sens, ctrl, adr, row, prev, w, stance)
 
     # --- bookkeeping for the objective
     if k < MAX_STEPS:

@@ -32,7 +32,7 @@ def _build(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
     spec.worldbody.add_geom(
         name="ramp", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(_RAMP_HALF_M), pos=centre,
         quat=[math.cos(-a / 2), 0, math.sin(-a / 2), 0],
-        friction=[gait.FLOOR_FRICTION, 0.005, 0.0001], contype=1, conaffinity=2,
+        friction=gait.surface(gait.FLOOR_FRICTION), contype=1, conaffinity=2,
         rgba=[0.5, 0.65, 0.45, 1])
 
 

@@ -38,8 +38,14 @@ def _build(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
                                    ("ice", x0, x0 + 40.0, gamma, [0.75, 0.9, 1.0, 1])):
         spec.worldbody.add_geom(
             name=name, type=mujoco.mjtGeom.mjGEOM_BOX, size=[(hi - lo) / 2, 2.0, 0.5],
-            pos=[(hi + lo) / 2, 0, -0.5], friction=[mu, 0.005, 0.0001], contype=1,
+            pos=[(hi + lo) / 2, 0, -0.5], friction=gait.surface(mu), contype=1,
             conaffinity=2, rgba=rgba)
+
+
+# gamma0: the lowest friction the nominal gait supports. The paper's 0.18 is its own gait's;
+# the 3D gait (simbicon3d's nominal table) walks onto the ice at every mu from 0.8 down to
+# 0.30 in steps of 0.02 and fails (falls or stalls) at 0.28 and below, as measured here.
+_GAMMA0 = {"planar": 0.18, "3d": 0.3}
 
 
 def _row(gamma: float, layout: Layout) -> dict:
@@ -58,8 +64,8 @@ def make(character: str = "planar") -> Task:
 
     nominal = get_character(character).nominal_table()
     return Task(
-        name="ICE", character=character, title="walking on ice", gamma_unit="friction coefficient", gamma0=0.18,
-        delta_gamma=-0.03, gamma_target=0.08, gamma_limit=0.04, compare_gamma=0.11,
+        name="ICE", character=character, title="walking on ice", gamma_unit="friction coefficient",
+        gamma0=_GAMMA0[character], delta_gamma=-0.03, gamma_target=0.08, gamma_limit=0.04, compare_gamma=0.11,
         c0=1.0, w_theta=0.05,
         parameters=state_parameters(nominal, _FIELDS[character], [(0,), (1,), (2,), (3,)], character),
         n_warm=_N_WARM, n_task=8, n_active=10**6, invoke_on_hand=False, horizon_s=12.0,

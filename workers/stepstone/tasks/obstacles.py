@@ -32,7 +32,7 @@ def _build_step(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
     x0 = edge_x(layout)
     spec.worldbody.add_geom(
         name="step", type=mujoco.mjtGeom.mjGEOM_BOX, size=[10.0, 2.0, 0.5],
-        pos=[x0 + 10.0, 0, gamma - 0.5], friction=[gait.FLOOR_FRICTION, 0.005, 0.0001],
+        pos=[x0 + 10.0, 0, gamma - 0.5], friction=gait.surface(gait.FLOOR_FRICTION),
         contype=1, conaffinity=2, rgba=[0.55, 0.6, 0.7, 1])
 
 
@@ -41,7 +41,7 @@ def _build_sill(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
     x0 = edge_x(layout)
     spec.worldbody.add_geom(
         name="sill", type=mujoco.mjtGeom.mjGEOM_BOX, size=[_SILL_WIDTH_M / 2, 2.0, 0.05 + gamma / 2],
-        pos=[x0 + _SILL_WIDTH_M / 2, 0, gamma / 2 - 0.05], friction=[gait.FLOOR_FRICTION, 0.005, 0.0001],
+        pos=[x0 + _SILL_WIDTH_M / 2, 0, gamma / 2 - 0.05], friction=gait.surface(gait.FLOOR_FRICTION),
         contype=1, conaffinity=2, rgba=[0.7, 0.45, 0.3, 1])
 
 

@@ -34,7 +34,7 @@ def _build(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
     body.add_joint(name="box_x", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[1, 0, 0])
     body.add_joint(name="box_z", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1])
     body.add_geom(name="box", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(_BOX_HALF_M),
-                  mass=box_mass_kg(gamma), friction=[_FRICTION, 0.005, 0.0001],
+                  mass=box_mass_kg(gamma), friction=gait.surface(_FRICTION),
                   contype=3, conaffinity=3, rgba=[0.6, 0.45, 0.25, 1])
 
 
