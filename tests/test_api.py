@@ -201,3 +201,26 @@ def test_an_experiment_is_one_object(client, runner):
     assert done["state"] == "finished" and all(j["state"] == "finished" for j in done["jobs"])
     listed = client.get("/api/jobs", params={"experiment_id": exp["id"]}).json()
     assert listed["count"] == 2
+
+
+def test_a_3d_job_runs_through_the_api(client, runner):
+    """The 3D character through the same API: catalogue, a short job, its path and its 3D replay."""
+    chars = {c["name"] for c in client.get("/api/characters").json()}
+    assert chars == {"planar", "3d"}
+    hill3d = client.get("/api/tasks/hill?character=3d").json()
+    assert hill3d["character"] == "3d" and len(hill3d["parameters"]) == 12
+    assert len(client.get("/api/tasks/stepup?character=3d").json()["parameters"]) == 40
+    bad = client.get("/api/tasks?character=robot")
+    assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["query", "character"]
+    made = client.post("/api/jobs", json={"task": "HILL", "method": "STOC2", "budget": 24, "seed": 0,
+                                          "character": "3d", "options": {"robustness_runs": 2}})
+    assert made.status_code == 201, made.text
+    job = _wait(client, made.json()["id"], timeout=600)
+    assert job["state"] == "finished" and job["character"] == "3d" and job["evaluations"] <= 24
+    path = client.get(f"/api/jobs/{job['id']}/path").json()
+    assert path["character"] == "3d" and len(path["parameters"]) == 12
+    assert [p["name"] for p in path["parameters"]] == [p["name"] for p in hill3d["parameters"]]
+    motion = client.get(f"/api/jobs/{job['id']}/motion", params={"gamma": path["points"][-1]["gamma"]}).json()
+    assert motion["view"] == "3d" and motion["character"] == "3d"
+    assert all(len(pose) == 7 for pose in motion["frames"][0])  # x, y, z and a quaternion per geom
+    assert motion["result"]["failed"] is False

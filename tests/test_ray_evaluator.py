@@ -105,6 +105,17 @@ def test_equals_batched_bit_for_bit(shared, name):
     assert shared.evaluate(TASKS[name], cands[:3]) and shared.evaluate(name, []) == []
 
 
+def test_a_3d_task_runs_on_the_same_workers(shared):
+    """A task object carries its character: the planar-default pool evaluates the 3D biped too."""
+    from stepstone.tasks import get_task
+
+    task = get_task("HILL", "3d")
+    cands = near_theta0(task, 4, 5)
+    want = BatchedEvaluator(character="3d").evaluate(task, cands)
+    assert _all_same(shared.evaluate(task, cands), want)
+    assert not all(r.failed for r in want)
+
+
 def test_bad_input_raises_in_the_caller_and_the_workers_survive(shared):
     with pytest.raises(InvalidInput):
         shared.evaluate("NOPE", [Candidate(0.0, (0.0,))])

@@ -44,8 +44,9 @@ def test_3d_stance_foot_keeps_its_footing_on_flat_ground(walk60):
     assert slips.max() < 0.02
 
 
-@pytest.mark.parametrize("name", ["PUSH", "ICE"])
-def test_3d_push_and_ice_are_continuation_problems(name):
+@pytest.mark.parametrize("name", ["STEPUP", "STEPOVER", "PUSH", "HILL", "ICE"])
+def test_3d_tasks_are_continuation_problems(name):
+    """theta0 works at gamma0 and fails at the paper's target, on every task."""
     from stepstone.evaluation import BatchedEvaluator, Candidate
     from stepstone.tasks import get_task
 
@@ -127,3 +128,20 @@ def test_3d_layout_shares_the_entries_the_simulation_layer_reads():
     assert character.n_char_qpos == model.nq and character.n_char_qvel == model.nv
     assert set(ps.FIELDS) <= set(s3.FIELDS) and s3.FIELDS[:len(ps.FIELDS)] == ps.FIELDS
     assert model.nuserdata == ps.N_USERDATA and (model.dof_armature[6:] == 0.01).all()
+
+
+def test_3d_walk_and_tasks_from_the_cli(run_cli):
+    import json
+
+    out = run_cli("walk", "--character", "3d", "--json")
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout)
+    assert report["steps"] >= 60 and report["failed"] is False
+    out = run_cli("walk", "--character", "3d", "--task", "stepup", "--gamma", "0.65", "--json")
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)["failed"] is True
+    out = run_cli("tasks", "--character", "3d", "--json")
+    sizes = {t["name"]: t["n_parameters"] for t in json.loads(out.stdout)}
+    assert sizes == {"STEPUP": 40, "STEPOVER": 40, "PUSH": 16, "HILL": 12, "ICE": 32}  # SPEC §2, 3D column
+    bad = run_cli("walk", "--character", "robot")
+    assert bad.returncode == 2 and "unknown character 'robot'" in bad.stderr and "Traceback" not in bad.stderr

@@ -314,7 +314,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("walk", help="simulate the nominal controller and report what happened")
     p.add_argument("--task", help="a task (any case); flat ground when omitted")
     p.add_argument("--gamma", type=_gamma, help="the task's continuation parameter (default gamma0)")
-    p.add_argument("--steps", type=_positive_int, default=30, help="footfalls on flat ground")
+    p.add_argument("--steps", type=_positive_int, default=60, help="footfalls on flat ground")
     p.add_argument("--character", type=_character, default="planar", help=_CHARACTER_HELP)
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=cmd_walk)

@@ -174,7 +174,7 @@ class BatchedEvaluator:
         out: list[Result] = []
         for start in range(0, len(candidates), self.max_batch):
             chunk = list(candidates[start: start + self.max_batch])
-            inputs = episode_inputs(task, chunk, self.character)
+            inputs = episode_inputs(task, chunk)
             episodes = simulation.run_episodes(inputs, nthread=self.nthread)
             self.sim_steps += episodes.sim_steps
             out.extend(score(task, chunk, episodes))
@@ -191,6 +191,6 @@ class SerialEvaluator:
 
     def evaluate(self, task: Task | str, candidates: Sequence[Candidate]) -> list[Result]:
         task = _task(task, self.character)
-        inputs = episode_inputs(task, list(candidates), self.character)
+        inputs = episode_inputs(task, list(candidates))
         self.evaluations += len(candidates)
         return score(task, list(candidates), simulation.run_serial(inputs))
