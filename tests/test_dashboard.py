@@ -361,3 +361,53 @@ def test_cancel_a_running_job_from_the_ui(page, server):
     page.select_option("select[name=state]", "finished")
     page.locator(f"tr[data-job='{job_id}']").wait_for(state="detached")
     shot(page, "runs")
+
+
+def test_a_3d_job_from_the_form_replays_in_3d(page, server):
+    """Pick the 3D biped in the form, run one method, and turn the camera on its replay."""
+    page.goto(f"{server}/#/new")
+    page.locator("#f-character option[value='3d']").wait_for(state="attached")
+    page.select_option("#f-character", "3d")
+    page.select_option("#f-task", "HILL")
+    for box in page.locator("#f-methods input").all():
+        box.set_checked(box.get_attribute("value") == "STOC3")
+    page.fill("#f-budget", "30")
+    page.locator("details.advanced summary").click()
+    page.fill("#f-options\\.robustness_runs", "0")
+    page.click("button[type=submit]")
+    page.wait_for_url(re.compile(r".*#/jobs/\d+$"))
+    job_id = int(page.url.rsplit("/", 1)[1])
+    job = wait_job(server, job_id, timeout=300)
+    assert job["character"] == "3d" and job["state"] == "finished"
+    page.reload()
+    page.get_by_role("heading", name=re.compile(r"HILL · STOC3 · 3d")).wait_for()
+    canvas = page.locator("#replay-canvas")
+    wait_until(lambda: int(canvas.get_attribute("data-drawn")) > 10 and canvas.get_attribute("data-gamma"),
+               60, "the 3D replay to draw frames")
+    assert canvas.get_attribute("data-view") == "turned"  # a 3D character starts with a turned camera
+
+    def picture():
+        return page.evaluate("() => document.querySelector('#replay-canvas').toDataURL().length")
+
+    def colours():
+        return page.evaluate("""() => {
+            const c = document.querySelector('#replay-canvas');
+            const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+            const seen = new Set();
+            for (let i = 0; i < d.length; i += 4 * 97) seen.add((d[i] << 16) | (d[i + 1] << 8) | d[i + 2]);
+            return seen.size;
+        }""")
+
+    assert colours() > 5, "the 3D replay canvas looks blank"
+    shot(page, "job-replay-3d")
+    page.click("button.replay-view[data-view=front]")
+    assert canvas.get_attribute("data-view") == "front"
+    page.wait_for_timeout(200)
+    shot(page, "job-replay-3d-front")
+    box = canvas.bounding_box()
+    page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    page.mouse.down()
+    page.mouse.move(box["x"] + box["width"] / 2 + 120, box["y"] + box["height"] / 2 + 30, steps=5)
+    page.mouse.up()
+    assert canvas.get_attribute("data-view") == "turned"  # dragging orbits the camera
+    assert picture() > 1000
