@@ -8,7 +8,9 @@ GRAD advances gamma by a fixed delta_gamma from theta_i, and ends (the red x)
 when no meaningful gradient can be computed: a finite-difference sample, or
 the point itself, fails. HYBRID starts from the linear prediction through the
 last two path points, picks the largest failure-free advance among regular
-samples of delta in [0.2, 2] delta_gamma, and if every sample fails advances
+samples of delta in [0.2, 2] delta_gamma; if every sample fails it tries the
+same advances from theta_i itself (ours: the prediction overshoots after a
+refinement over a short advance), and if those fail too it advances
 by 0.2 delta_gamma and searches theta stochastically for a point that does not
 fail (the red circle): draws alternate between the prediction and the last good
 theta, in a window that widens from one to four windows as draws fail.
@@ -107,6 +109,16 @@ class Hybrid(Method):
         preds = [self.predict(g) for g in gammas]
         res = self.evaluate(list(zip(gammas, preds, strict=True)))
         ok = [k for k in range(len(gammas)) if not res[k].failed]
+        if not ok and self.state["prev"] is not None:
+            # The prediction overshoots when the last descent moved theta far over a short
+            # advance (after a fallback the slope is a refinement divided by 0.2 delta_gamma):
+            # before the stochastic search, the same advances from theta_i itself.
+            if self.remaining() < len(gammas):
+                self.stop("budget spent")
+                return
+            preds = [self.theta()] * len(gammas)
+            res = self.evaluate([(g, self.theta()) for g in gammas])
+            ok = [k for k in range(len(gammas)) if not res[k].failed]
         if ok:
             k = ok[-1]  # the largest failure-free advance
             gamma, theta, outcome, kind = gammas[k], preds[k], res[k], "advance"

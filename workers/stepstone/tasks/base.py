@@ -169,10 +169,11 @@ _FIELD_RANGE_RAD = {"swing_hip": (-1.5, 2.2), "swing_knee": (-2.5, 0.0), "stance
 
 
 def state_parameters(nominal: np.ndarray, fields: Sequence[str],
-                     state_groups: Sequence[tuple[int, ...]], character: str = "planar"
-                     ) -> tuple[Parameter, ...]:
+                     state_groups: Sequence[tuple[int, ...]], character: str = "planar",
+                     window_scale: float = 1.0) -> tuple[Parameter, ...]:
     """Parameters `s{state}_{field}` for each group of states (a group of two
-    states is one left-right symmetric parameter)."""
+    states is one left-right symmetric parameter); `window_scale` multiplies
+    the default windows (0.05 rad, 0.1 for cd, 0.02 s)."""
     from stepstone.characters import get_character
 
     column = get_character(character).field_index
@@ -188,7 +189,7 @@ def state_parameters(nominal: np.ndarray, fields: Sequence[str],
                 lo, hi = _FIELD_RANGE_RAD[field]
                 unit, win = "rad", _ANGLE_WINDOW_RAD
             out.append(Parameter(name=f"s{group[0]}_{field}", field=field, states=group,
-                                 unit=unit, nominal=value, lower=lo, upper=hi, window=win))
+                                 unit=unit, nominal=value, lower=lo, upper=hi, window=win * window_scale))
     return tuple(out)
 
 

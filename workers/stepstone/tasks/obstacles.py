@@ -62,23 +62,31 @@ def _style(records: np.ndarray, k0: int, gamma: float) -> dict[str, float]:
     }
 
 
-def _make(name: str, title: str, target: float, build, character: str) -> Task:
+def _make(name: str, title: str, target: float, build, character: str, *, c0: float,
+          window_scale: float) -> Task:
     from stepstone.characters import get_character
 
     nominal = get_character(character).nominal_table()
     return Task(
         name=name, character=character, title=title, gamma_unit="m", gamma0=0.0, delta_gamma=0.02,
         gamma_target=target, gamma_limit=target + 0.15, compare_gamma=round(target * 0.6, 2),
-        c0=1.0, w_theta=0.05,
-        parameters=state_parameters(nominal, _FIELDS[character], [(0,), (1,), (2,), (3,)], character),
+        c0=c0, w_theta=0.05,
+        parameters=state_parameters(nominal, _FIELDS[character], [(0,), (1,), (2,), (3,)], character,
+                                    window_scale),
         n_warm=_N_WARM, n_task=6, n_active=2, invoke_on_hand=False, horizon_s=8.0,
         build_scene=build, scene_row=_row, style=_style,
     )
 
 
+# Tuning, measured on the planar character (seed 0, 6000 evaluations; docs in REPRODUCTION.md):
+# STEPUP with c0 = 1 left STOC2 crawling at 0.62 m and STOC3 stalled at 0.49; c0 = 3 takes
+# STOC2 to 0.65 in 975 evaluations and STOC3 in 2436. STEPOVER's sill is cleared only with
+# wider windows: at 0.05 rad STOC2 stalled at 0.46-0.52 and HYBRID reached 0.32; at 0.1 rad
+# STOC2 reaches 0.55 in 3267 and HYBRID in 7103 (STEPUP's HYBRID does better at 0.05 rad).
 def stepup(character: str = "planar") -> Task:
-    return _make("STEPUP", "a large step up", 0.65, _build_step, character)
+    return _make("STEPUP", "a large step up", 0.65, _build_step, character, c0=3.0, window_scale=1.0)
 
 
 def stepover(character: str = "planar") -> Task:
-    return _make("STEPOVER", "stepping over a tall sill", 0.55, _build_sill, character)
+    return _make("STEPOVER", "stepping over a tall sill", 0.55, _build_sill, character, c0=1.0,
+                 window_scale=2.0)
