@@ -47,7 +47,7 @@ INTERPOLATION_SAMPLES = 8
 
 
 # The 3D character's evaluations cost ~3x the planar's (longer steps of a bigger model)
-DEFAULT_BUDGET_3D = {"STEPUP": 600, "STEPOVER": 600, "PUSH": 400, "HILL": 400, "ICE": 400}
+DEFAULT_BUDGET_3D = {"STEPUP": 1000, "STEPOVER": 1000, "PUSH": 600, "HILL": 600, "ICE": 600}
 SUBFOLDER = {"planar": "", "3d": "3d"}  # each character's runs, under the reproduction folder
 
 
