@@ -143,6 +143,17 @@ def curves_with_points(pg) -> int:
     }""")
 
 
+def canvas_colours(pg) -> int:
+    """Distinct colours on the replay canvas (a sample of its pixels): a blank canvas has one or two."""
+    return pg.evaluate("""() => {
+        const c = document.querySelector('#replay-canvas');
+        const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+        const seen = new Set();
+        for (let i = 0; i < d.length; i += 4 * 97) seen.add((d[i] << 16) | (d[i + 1] << 8) | d[i + 2]);
+        return seen.size;
+    }""")
+
+
 def wait_until(fn, timeout: float, what: str, interval: float = 0.25):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -294,14 +305,7 @@ def test_job_page_replay_and_path_download(page, server):
     canvas = page.locator("#replay-canvas")
     wait_until(lambda: int(canvas.get_attribute("data-drawn")) > 10 and canvas.get_attribute("data-gamma"),
                30, "the replay to draw frames")
-    colours = page.evaluate("""() => {
-        const c = document.querySelector('#replay-canvas');
-        const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
-        const seen = new Set();
-        for (let i = 0; i < d.length; i += 4 * 97) seen.add((d[i] << 16) | (d[i + 1] << 8) | d[i + 2]);
-        return seen.size;
-    }""")
-    assert colours > 5, "the replay canvas looks blank"
+    assert canvas_colours(page) > 5, "the replay canvas looks blank"
     frame1 = int(canvas.get_attribute("data-frame"))
     page.wait_for_timeout(300)
     assert int(canvas.get_attribute("data-frame")) != frame1, "the replay is not animating"
@@ -386,19 +390,7 @@ def test_a_3d_job_from_the_form_replays_in_3d(page, server):
                60, "the 3D replay to draw frames")
     assert canvas.get_attribute("data-view") == "turned"  # a 3D character starts with a turned camera
 
-    def picture():
-        return page.evaluate("() => document.querySelector('#replay-canvas').toDataURL().length")
-
-    def colours():
-        return page.evaluate("""() => {
-            const c = document.querySelector('#replay-canvas');
-            const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
-            const seen = new Set();
-            for (let i = 0; i < d.length; i += 4 * 97) seen.add((d[i] << 16) | (d[i + 1] << 8) | d[i + 2]);
-            return seen.size;
-        }""")
-
-    assert colours() > 5, "the 3D replay canvas looks blank"
+    assert canvas_colours(page) > 5, "the 3D replay canvas looks blank"
     shot(page, "job-replay-3d")
     page.click("button.replay-view[data-view=front]")
     assert canvas.get_attribute("data-view") == "front"
@@ -410,4 +402,5 @@ def test_a_3d_job_from_the_form_replays_in_3d(page, server):
     page.mouse.move(box["x"] + box["width"] / 2 + 120, box["y"] + box["height"] / 2 + 30, steps=5)
     page.mouse.up()
     assert canvas.get_attribute("data-view") == "turned"  # dragging orbits the camera
-    assert picture() > 1000
+    page.wait_for_timeout(200)
+    assert canvas_colours(page) > 5, "the turned replay canvas looks blank"

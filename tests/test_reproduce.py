@@ -27,6 +27,27 @@ def test_reproduce_writes_a_report_that_matches_its_paths(run_cli, tmp_path):
         assert cells[3] == doc["stop_reason"] and int(cells[4]) == doc["evaluations"] <= 40
     assert re.search(r"planar: `stepstone reproduce .*`, \d+\.\d minutes", text)
 
+    # the 3D character's runs go beside, and the report keeps the planar tables
+    res = run_cli("reproduce", "--character", "3d", "--task", "hill", "--methods", "hybrid", "stoc2",
+                  "--budget", "24", "--evaluator", "local", "--jobs", "1", "--out-dir", str(out),
+                  "--report", str(report), "--quiet", timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    both = report.read_text()
+    planar_hill = text.split("## HILL")[1].split("\n## ")[0]
+    assert planar_hill in both.split("## The 3d character")[0]  # the planar table, untouched
+    assert "## HILL" in both and "## The 3d character" in both and "### HILL" in both
+    assert re.search(r"3d: `stepstone reproduce --character 3d .*`, \d+\.\d minutes", both)
+    docs3d = [json.loads(f.read_text()) for f in (out / "3d" / "paths").glob("*.json")]
+    assert {d["character"] for d in docs3d} == {"3d"} and len(docs3d[0]["parameters"]) == 12
+    assert (out / "3d" / "figures" / "hill.png").exists() and len(list((out / "paths").glob("*.json"))) == 2
+    section = both.split("## The 3d character")[1]
+    for doc in docs3d:
+        row = next(line for line in section.splitlines() if line.startswith(f"| {doc['method']} |"))
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        planar_doc = docs[doc["method"]]
+        assert float(cells[2]) == float(f"{planar_doc['gamma_reached']:.3g}")  # the planar result beside
+        assert float(cells[3]) == float(f"{doc['gamma_reached']:.3g}") and int(cells[5]) == doc["evaluations"]
+
 
 def test_stored_paths_load_as_example_experiments(tmp_path, database_url):
     folder = tmp_path / "paths"

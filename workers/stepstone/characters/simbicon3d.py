@@ -3,7 +3,13 @@
 The state machine, the episode bookkeeping and the per-simulation state rows
 are planar_simbicon's (its I_*, X_*, P_*, R_* indices, status codes and
 userdata scheme), so the simulation layer runs this character unchanged; only
-the torques, the fall test and the table differ.
+the torques, the fall test and the table differ. The bookkeeping in `_step_one`
+and the callback's unpacking are copies of planar_simbicon's, on purpose:
+numba's on-disk cache (`cache=True`) does not notice when a jitted function in
+another module that a cached one calls is edited, so a shared helper would let
+one kernel run stale code after a change to the other. A change to the
+bookkeeping must be made in both (tests/test_callback.py checks the planar
+kernel's records, tests/test_walk3d.py the 3D one's).
 
 Torques. The torso (the pelvis, which the hips carry) is servoed in the world
 frame to the heading +x, leaning `torso` in the sagittal plane and `torso_lat`
