@@ -241,6 +241,7 @@ def _task_section(task: str, runs: dict, *, folder: Path, out: Path, level: str 
             + " | ".join(_fmt(r["landmarks"][str(g)]) for g in LANDMARKS[task])
             + f" | {_fmt(r['ratio_to_hybrid'])} | {_fmt(r['robustness'])} | "
             f"{_fmt(interp['share'])} ({interp.get('samples', 0)}) | {r['wall_s']:.0f} |")
+    lines += _terms_table(task, rows, folder / "paths")
     if len(runs) > 1:
         lines += ["", f"Seeds {', '.join(str(s) for s in sorted(runs))}: γ reached, mean ± sd (min – max)", "",
                   "| method | mean | sd | min | max |", "|---|---|---|---|---|"]
@@ -251,6 +252,33 @@ def _task_section(task: str, runs: dict, *, folder: Path, out: Path, level: str 
             lines.append(f"| {m} | {statistics.mean(gs):.3g} | {sd:.2g} | {min(gs):.3g} | {max(gs):.3g} |")
     lines.append("")
     return lines
+
+
+def _terms_table(task: str, rows: dict, paths: Path) -> list[str]:
+    """Where each method's f comes from near the comparison γ: the terms of its last path
+    point at or before it (read from the path files), so a quality ratio can be read
+    as style against distance from θ0."""
+    found = {}
+    for method in [m for m in (*PAPER_METHODS, "CMA") if m in rows]:
+        r = rows[method]
+        f = paths / r["file"]
+        if r["compare_gamma"] is None or not f.exists():
+            continue
+        doc = json.loads(f.read_text())
+        t = get_task(task, doc.get("character", "planar"))
+        before = [p for p in doc["points"] if t.advance(p["gamma"]) <= t.advance(r["compare_gamma"]) + 1e-12]
+        if before and t.advance(doc["gamma_reached"]) >= t.advance(r["compare_gamma"]) - 1e-12:
+            found[method] = before[-1]
+    if len(found) < 2:
+        return []
+    names = sorted({k for p in found.values() for k in p["terms"]}, key=lambda k: (k == "delta_theta", k))
+    out = ["", f"Terms of f at each method's last path point at or before the comparison γ "
+           f"({_fmt(next(iter(rows.values()))['compare_gamma'])}):", "",
+           "| method | γ | " + " | ".join(names) + " | f |", "|---|---|" + "---|" * len(names) + "---|"]
+    for method, p in found.items():
+        out.append(f"| {method} | {_fmt(p['gamma'])} | " + " | ".join(_fmt(p["terms"].get(k)) for k in names)
+                   + f" | {_fmt(p['f'])} |")
+    return out
 
 
 def load_summaries(root: Path) -> dict[str, dict]:
