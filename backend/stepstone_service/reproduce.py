@@ -239,7 +239,7 @@ def _task_section(task: str, runs: dict, *, folder: Path, out: Path, level: str 
             f"| {method} | {PAPER[task].get(method, '(beyond the paper)')} | {other}{_fmt(r['gamma_reached'])} | "
             f"{r['stop_reason']} | {r['evaluations']} | "
             + " | ".join(_fmt(r["landmarks"][str(g)]) for g in LANDMARKS[task])
-            + f" | {_fmt(r['ratio_to_hybrid'])} | {_fmt(r['robustness'])} | "
+            + f" | {_ratio_cell(r, folder / 'paths')} | {_fmt(r['robustness'])} | "
             f"{_fmt(interp['share'])} ({interp.get('samples', 0)}) | {r['wall_s']:.0f} |")
     lines += _terms_table(task, rows, folder / "paths")
     if len(runs) > 1:
@@ -252,6 +252,16 @@ def _task_section(task: str, runs: dict, *, folder: Path, out: Path, level: str 
             lines.append(f"| {m} | {statistics.mean(gs):.3g} | {sd:.2g} | {min(gs):.3g} | {max(gs):.3g} |")
     lines.append("")
     return lines
+
+
+def _ratio_cell(row: dict, paths: Path) -> str:
+    """The quality ratio, or why there is none: the method's interpolated controller fails at
+    the comparison γ ("fails at γc"), or it never got there (–)."""
+    if row["ratio_to_hybrid"] is not None:
+        return _fmt(row["ratio_to_hybrid"])
+    f = paths / row["file"]
+    final = (json.loads(f.read_text()).get("final") or {}) if f.exists() else {}
+    return "fails at γc" if final.get("fails_at_compare") else "–"
 
 
 def _terms_table(task: str, rows: dict, paths: Path) -> list[str]:
@@ -323,7 +333,9 @@ def report(summaries: dict[str, dict], *, root: Path, out: Path) -> str:
               "stalled, failed — GRAD's red ×).",
               "* *evals to X*: evaluations when the path first reached γ = X; – if never.",
               "* *f at compare γ / HYBRID*: f (no c_γ term) of each method's interpolated controller at the "
-              "comparison γ (the dashed line), divided by HYBRID's; – where a method did not reach it.",
+              "comparison γ (the dashed line), divided by HYBRID's; – where a method did not reach it, or where "
+              "HYBRID's own controller fails there (its cell then says *fails at γc*) and no ratio exists. "
+              "The terms table under each task shows where f comes from along each path.",
               "* *robustness*: the share of 16 perturbed runs the final controller survives "
               "(γ ± Δγ/2, starting speed ± 10 %, obstacle ± 5 cm).",
               "* *interpolated walk*: the share of controllers interpolated midway between path points that walk "

@@ -269,6 +269,10 @@ def cmd_reproduce(args) -> int:
     if "HYBRID" not in methods:
         raise UsageError("the comparison needs HYBRID among the methods")
     root = Path(args.out_dir)
+    if args.report_only:  # the report again from the stored summaries and paths, no runs
+        reproduce.report(reproduce.load_summaries(root), root=root, out=Path(args.report))
+        _emit({"report": args.report}, args.json, f"wrote {args.report} from the runs stored in {root}")
+        return 0
     out_dir = reproduce.character_folder(root, args.character)
     db = out_dir / "runs.db"
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -368,6 +372,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out-dir", default="docs/reproduction",
                    help="the reproduction folder (the 3d character's runs go in its 3d/ subfolder)")
     p.add_argument("--report", default="REPRODUCTION.md")
+    p.add_argument("--report-only", action="store_true",
+                   help="rebuild the report and figures from the stored runs without running anything")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=cmd_reproduce)
