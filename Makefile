@@ -15,13 +15,13 @@ $(STAMP): pyproject.toml
 setup: $(STAMP)
 
 test: $(STAMP)
-	$(BIN)/ruff check workers backend tests
+	$(BIN)/ruff check workers backend tests scripts
 	node --test frontend/tests/
 	sh scripts/ensure-chromium.sh
 	$(BIN)/pytest -q
 
 lint: $(STAMP)
-	$(BIN)/ruff check workers backend tests
+	$(BIN)/ruff check workers backend tests scripts
 
 bench: $(STAMP)
 	$(BIN)/stepstone bench --out docs/bench/evaluator.json

@@ -4,26 +4,39 @@ centred gradients with the method's step h and with h/2 over the probes that wal
 
     .venv/bin/python scripts/fd_probe_check.py docs/reproduction/paths/push-hybrid-seed0.json 21
 """
-import json, sys
+
+import json
+import sys
+
 import numpy as np
-from stepstone.tasks import get_task
+
 from stepstone.evaluation import BatchedEvaluator, Candidate
 from stepstone.methods.gradient import FD_STEP
-f, target = sys.argv[1], float(sys.argv[2])
-d = json.load(open(f)); t = get_task(d['task'], d.get('character', 'planar'))
-pts = [p for p in d['points'] if t.advance(p['gamma']) <= t.advance(target) + 1e-12]
-p = pts[-1]; theta = np.array([p['theta'][n] for n in t.parameter_names]); g = p['gamma']
-ev = BatchedEvaluator(character=t.character)
-n = len(theta); out = {}
-for scale in (1.0, 0.5):
-    h = FD_STEP * scale * t.window()
-    cands = [Candidate(g, tuple(t.clip(theta + h * e))) for e in np.eye(n)] + [Candidate(g, tuple(t.clip(theta - h * e))) for e in np.eye(n)]
-    r = ev.evaluate(t, cands)
-    fails = sum(x.failed for x in r)
-    grad = np.array([(r[k].f - r[n + k].f) / (2 * FD_STEP * scale) for k in range(n)])  # per window
-    out[scale] = (grad, fails)
-a, b = out[1.0][0], out[0.5][0]
-ok = np.isfinite(a) & np.isfinite(b)
-cos = float(a[ok] @ b[ok] / (np.linalg.norm(a[ok]) * np.linalg.norm(b[ok])))
-print(f"{d['task']} {d['method']} at gamma {g:.4g}: failed probes {out[1.0][1]}/{2*n} (h) {out[0.5][1]}/{2*n} (h/2); "
-      f"cosine(grad_h, grad_h/2) = {cos:.2f}; |grad| {np.linalg.norm(a[ok]):.3g} vs {np.linalg.norm(b[ok]):.3g}")
+from stepstone.tasks import get_task
+
+
+def main(path_file: str, gamma: float) -> None:
+    doc = json.load(open(path_file))
+    task = get_task(doc["task"], doc.get("character", "planar"))
+    point = [p for p in doc["points"] if task.advance(p["gamma"]) <= task.advance(gamma) + 1e-12][-1]
+    theta = np.array([point["theta"][n] for n in task.parameter_names])
+    evaluator = BatchedEvaluator(character=task.character)
+    n = len(theta)
+    grads, failed = {}, {}
+    for scale in (1.0, 0.5):
+        h = FD_STEP * scale * task.window()
+        cands = ([Candidate(point["gamma"], tuple(task.clip(theta + h * e))) for e in np.eye(n)]
+                 + [Candidate(point["gamma"], tuple(task.clip(theta - h * e))) for e in np.eye(n)])
+        res = evaluator.evaluate(task, cands)
+        failed[scale] = sum(r.failed for r in res)
+        grads[scale] = np.array([(res[k].f - res[n + k].f) / (2 * FD_STEP * scale) for k in range(n)])
+    a, b = grads[1.0], grads[0.5]
+    ok = np.isfinite(a) & np.isfinite(b)
+    cos = float(a[ok] @ b[ok] / (np.linalg.norm(a[ok]) * np.linalg.norm(b[ok]))) if ok.any() else float("nan")
+    print(f"{doc['task']} {doc['method']} at gamma {point['gamma']:.4g}: failed probes {failed[1.0]}/{2 * n} (h), "
+          f"{failed[0.5]}/{2 * n} (h/2); cosine of the two gradients over the {int(ok.sum())} parameters whose "
+          f"probes all walk: {cos:.2f}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1], float(sys.argv[2]))
