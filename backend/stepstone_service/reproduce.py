@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import statistics
 import time
 from pathlib import Path
@@ -155,8 +156,20 @@ def _fmt(x, digits=3):
     return f"{x:.{digits}g}" if isinstance(x, float) else str(x)
 
 
-def figures(task: str, rows: dict, folder: Path) -> tuple[str, str]:
-    """The paper-style figure for one run: PNG (matplotlib) and interactive HTML (plotly)."""
+def plotly_js(figures_folder: Path) -> Path:
+    """One copy of plotly.min.js (from the plotly package) that every character's HTML figures load."""
+    js = figures_folder / "plotly.min.js"
+    if not js.exists():
+        from plotly.offline import get_plotlyjs
+
+        figures_folder.mkdir(parents=True, exist_ok=True)
+        js.write_text(get_plotlyjs())
+    return js
+
+
+def figures(task: str, rows: dict, folder: Path, js: Path | None = None) -> tuple[str, str]:
+    """The paper-style figure for one run: PNG (matplotlib) and interactive HTML (plotly,
+    loading `js`, by default a plotly.min.js beside it)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -201,7 +214,8 @@ def figures(task: str, rows: dict, folder: Path) -> tuple[str, str]:
     fig.savefig(png, dpi=110)
     plt.close(fig)
     html = folder / f"{task.lower()}.html"
-    pfig.write_html(html, include_plotlyjs="directory")
+    js = plotly_js(folder) if js is None else js
+    pfig.write_html(html, include_plotlyjs=os.path.relpath(js, folder))
     return png.name, html.name
 
 
@@ -209,7 +223,7 @@ def _rel(path: Path, out: Path) -> Path:
     return path.relative_to(out.parent) if path.is_relative_to(out.parent) else path
 
 
-def _task_section(task: str, runs: dict, *, folder: Path, out: Path, level: str = "##",
+def _task_section(task: str, runs: dict, *, folder: Path, out: Path, js: Path, level: str = "##",
                   planar: dict | None = None) -> list[str]:
     """One task's table (first seed), its figure and, with several seeds, the spread.
     `planar`: the planar character's rows for the same task, shown beside a 3D table."""
@@ -217,7 +231,7 @@ def _task_section(task: str, runs: dict, *, folder: Path, out: Path, level: str 
     rows = runs[first_seed]
     character = next(iter(rows.values())).get("character", "planar")
     t = get_task(task, character)
-    png, html = figures(task, rows, folder / "figures")
+    png, html = figures(task, rows, folder / "figures", js)
     rel = _rel(folder / "figures", out)
     beside = planar is not None
     lines = [f"{level} {task}: {t.title} (γ in {t.gamma_unit}, γ0 {t.gamma0:g}, target {t.gamma_target:g}, "
@@ -306,6 +320,7 @@ def load_summaries(root: Path) -> dict[str, dict]:
 
 def report(summaries: dict[str, dict], *, root: Path, out: Path) -> str:
     """REPRODUCTION.md from each character's summary ({"tasks", "wall_s", "command"})."""
+    js = plotly_js(root / "figures")
     lines = ["# Reproduction", "", "Generated from the stored runs; do not edit by hand. Every number below is "
              "read from the path files beside each summary."]
     for character, doc in summaries.items():
@@ -316,7 +331,7 @@ def report(summaries: dict[str, dict], *, root: Path, out: Path) -> str:
     planar = summaries.get("planar")
     if planar:
         for task, runs in planar["tasks"].items():
-            lines += _task_section(task, runs, folder=root, out=out)
+            lines += _task_section(task, runs, folder=root, out=out, js=js)
     for character, doc in summaries.items():
         if character == "planar":
             continue
@@ -326,7 +341,7 @@ def report(summaries: dict[str, dict], *, root: Path, out: Path) -> str:
         for task, runs in doc["tasks"].items():
             planar_rows = (planar or {}).get("tasks", {}).get(task, {})
             first = planar_rows[sorted(planar_rows)[0]] if planar_rows else {}
-            lines += _task_section(task, runs, folder=character_folder(root, character), out=out, level="###",
+            lines += _task_section(task, runs, folder=character_folder(root, character), out=out, js=js, level="###",
                                    planar=first)
     lines += ["## Reading the tables", "",
               "* *γ reached*: the last path point; *stop*: why the run ended (reached target, budget spent, "
