@@ -30,11 +30,12 @@ export function mountExperimentPage(el, { api, id, catalogue }) {
   const jobs = () => exp.jobs.map((j) => runs.jobs[j.id]);
   const render = coalesce(() => {
     if (stopped) return;
-    const task = catalogue.tasks.find((t) => t.name === exp.task);
+    const tasks = (catalogue.tasksByCharacter || {})[exp.character] || catalogue.tasks;
+    const task = tasks.find((t) => t.name === exp.task);
     const list = jobs();
     const compareGamma = compareGammaOf(exp, task);
     const state = experimentState(list);
-    clear(head).append(h("h1", {}, `Experiment #${exp.id}: ${exp.task}`), stateBadge(state), liveNote);
+    clear(head).append(h("h1", {}, `Experiment #${exp.id}: ${exp.task}${exp.character && exp.character !== "planar" ? ` · ${exp.character}` : ""}`), stateBadge(state), liveNote);
     meta.textContent = `${exp.methods.join(", ")} · budget ${exp.budget} evaluations each · seed ${exp.seed}`
       + ` · created ${formatAge(ageOf(exp.created_at))} ago`;
     clear(cards).append(...list.map((j) => jobCard(j)));

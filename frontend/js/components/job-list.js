@@ -39,7 +39,8 @@ function experimentRow(exp) {
   return h("tr", { dataset: { experiment: exp.id } },
     h("td", {}, h("a", { href: experimentHref(exp.id) }, `exp #${exp.id}`)),
     h("td", {}, stateBadge(exp.state)),
-    h("td", {}, exp.task), h("td", {}, exp.methods.join(", ")),
+    h("td", {}, exp.character && exp.character !== "planar" ? `${exp.task} (${exp.character})` : exp.task),
+    h("td", {}, exp.methods.join(", ")),
     h("td", { class: "progress-cell" }, bar(n(gammaFraction), "γ progress (mean)", "gamma")),
     h("td", { class: "progress-cell" }, bar(evalFraction({ evaluations: evals, budget }), `${evals} of ${budget} evals`, "evals")),
     h("td", { class: "age" }, formatAge(ageOf(exp.created_at))));

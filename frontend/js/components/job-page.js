@@ -44,7 +44,8 @@ export function mountJobPage(el, { api, id, catalogue }) {
 
   const job = () => runs.jobs[id];
   const points = () => runs.points[id];
-  const task = () => catalogue.tasks.find((t) => t.name === job().task);
+  const task = () => ((catalogue.tasksByCharacter || {})[job().character] || catalogue.tasks)
+    .find((t) => t.name === job().task);
 
   async function act(label, fn) {
     message.textContent = "";
