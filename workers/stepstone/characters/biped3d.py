@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import mujoco
 
+from stepstone.characters import planar
+
 _TIMESTEP_S = 0.001
 _THIGH_M = 0.47
 _SHANK_M = 0.46
@@ -82,16 +84,6 @@ def _motors(side: str) -> str:
     return "\n    ".join(out)
 
 
-def _sensors(side: str) -> str:
-    return f"""
-    <touch name="{side}_foot_touch" site="{side}_sole"/>
-    <touch name="{side}_shank_touch" site="{side}_shank"/>
-    <touch name="{side}_hand_touch" site="{side}_hand"/>
-    <framepos name="{side}_foot_pos" objtype="site" objname="{side}_foot"/>
-    <framepos name="{side}_ankle_pos" objtype="body" objname="{side}_foot"/>
-    <framepos name="{side}_hand_pos" objtype="site" objname="{side}_hand"/>"""
-
-
 # Geoms of the character collide with the world only (contype 2, conaffinity 1);
 # world geoms use contype 1, conaffinity 2; movable props use 3 / 3.
 def _xml() -> str:
@@ -124,11 +116,7 @@ def _xml() -> str:
     <motor name="waist" joint="waist" ctrlrange="-{waist} {waist}"/>
     {"".join(_motors(side) for side in ("r", "l"))}
   </actuator>
-  <sensor>
-    <subtreecom name="com" body="pelvis"/>
-    <subtreelinvel name="com_vel" body="pelvis"/>
-    <framepos name="pelvis_pos" objtype="body" objname="pelvis"/>
-    {"".join(_sensors(side) for side in ("r", "l"))}
+  <sensor>{planar.sensors_xml()}
   </sensor>
 </mujoco>
 """

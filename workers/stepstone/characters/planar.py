@@ -56,6 +56,16 @@ def _motors(side: str) -> str:
     return "\n    ".join(out)
 
 
+def sensors_xml() -> str:
+    """The sensors every character's controller reads: the centre of mass and the pelvis, and
+    per side touch on the sole, shank and hand and the positions of foot, ankle and hand."""
+    return f"""
+    <subtreecom name="com" body="pelvis"/>
+    <subtreelinvel name="com_vel" body="pelvis"/>
+    <framepos name="pelvis_pos" objtype="body" objname="pelvis"/>
+    {"".join(_sensors(side) for side in ("r", "l"))}"""
+
+
 def _sensors(side: str) -> str:
     return f"""
     <touch name="{side}_foot_touch" site="{side}_sole"/>
@@ -115,11 +125,7 @@ def _xml() -> str:
     <motor name="waist" joint="waist" ctrlrange="-{_TORQUE_LIMIT_NM['waist']} {_TORQUE_LIMIT_NM['waist']}"/>
     {"".join(_motors(side) for side in ("r", "l"))}
   </actuator>
-  <sensor>
-    <subtreecom name="com" body="pelvis"/>
-    <subtreelinvel name="com_vel" body="pelvis"/>
-    <framepos name="pelvis_pos" objtype="body" objname="pelvis"/>
-    {"".join(_sensors(side) for side in ("r", "l"))}
+  <sensor>{sensors_xml()}
   </sensor>
 </mujoco>
 """

@@ -116,19 +116,7 @@ from stepstone.characters.planar_simbicon import (  # noqa: F401  (the shared sc
 
 # Per-state fields of the FSM table: planar's, in planar's meaning, then the lateral ones.
 # Angles in rad, gains in rad/m and rad/(m/s), dwell in s.
-FIELDS = (
-    "swing_hip",
-    "swing_knee",
-    "swing_ankle",
-    "stance_knee",
-    "stance_ankle",
-    "torso",
-    "waist",
-    "cd",
-    "cv",
-    "dwell",
-    "shoulder",
-    "elbow",
+FIELDS = ps.FIELDS + (
     "swing_hip_lat",
     "cd_lat",
     "cv_lat",
