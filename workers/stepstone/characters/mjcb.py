@@ -78,6 +78,14 @@ i64_ptr = _typed_pointer(types.int64, "An int64 pointer at an int64 address, for
 
 # --- the layout check
 
+def current_offsets() -> tuple:
+    """What a callback's `_compiled_offsets()` must return: the struct offsets above and
+    MuJoCo's warning indices, for the check that its numba cache is not stale."""
+    return (D_WARNING, D_TIME, D_QPOS, D_QVEL, D_CTRL, D_USERDATA, D_SENSORDATA, M_NUSERDATA,
+            int(mujoco.mjtWarning.mjNWARNING), int(mujoco.mjtWarning.mjWARN_BADQPOS),
+            int(mujoco.mjtWarning.mjWARN_BADQVEL), int(mujoco.mjtWarning.mjWARN_BADQACC))
+
+
 def _read(address: int, ctype):
     return ctype.from_address(address).value
 

@@ -346,11 +346,7 @@ def _compiled_offsets():
 
 def callback_address() -> int:
     """The address of `mjcb_control`, after checking it was compiled with the current offsets."""
-    now = (mjcb.D_WARNING, mjcb.D_TIME, mjcb.D_QPOS, mjcb.D_QVEL, mjcb.D_CTRL, mjcb.D_USERDATA,
-           mjcb.D_SENSORDATA, mjcb.M_NUSERDATA, int(mujoco.mjtWarning.mjNWARNING),
-           int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL),
-           int(mujoco.mjtWarning.mjWARN_BADQACC))
-    if _compiled_offsets() != now:
+    if _compiled_offsets() != mjcb.current_offsets():
         raise RuntimeError("planar_simbicon's numba cache predates mjcb.py's struct offsets: delete "
                            "stepstone/characters/__pycache__ and run again")
     return mjcb_control.address
