@@ -156,7 +156,7 @@ def test_a_job_runs_streams_and_downloads(client, runner):
     path = client.get(f"/api/jobs/{job['id']}/path")
     assert "attachment" in path.headers["content-disposition"]
     doc = path.json()
-    assert doc["schema"] == "stepstone.path/1" and doc["task"] == "HILL" and doc["method"] == "STOC2"
+    assert doc["schema"] == "stepstone.path/2" and doc["task"] == "HILL" and doc["method"] == "STOC2"
     assert len(doc["points"]) == done["points_count"] and doc["stop_reason"] == done["stop_reason"]
     assert {p["name"] for p in doc["parameters"]} == set(doc["theta0"]) and doc["versions"]["mujoco"]
 

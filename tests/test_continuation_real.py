@@ -34,7 +34,7 @@ def test_hill_passes_12_degrees_and_the_cli_path_evaluates(run_cli, tmp_path):
                   "--out", str(out_file), "--quiet", "--json")
     assert out.returncode == 0, out.stderr
     doc = json.loads(out_file.read_text())
-    assert doc["schema"] == "stepstone.path/1" and doc["task"] == "HILL" and doc["method"] == "STOC2"
+    assert doc["schema"] == "stepstone.path/2" and doc["task"] == "HILL" and doc["method"] == "STOC2"
     assert doc["gamma_reached"] > 12.0
     assert doc["evaluations"] <= 300 and doc["stop_reason"] in ("reached target", "budget spent")
     assert {p["name"]: p["unit"] for p in doc["parameters"]}["s0_swing_hip"] == "rad"

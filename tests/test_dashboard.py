@@ -330,7 +330,7 @@ def test_job_page_replay_and_path_download(page, server):
         page.click("#download-path")
     doc = json.loads(Path(dl.value.path()).read_text())
     assert dl.value.suggested_filename.startswith(f"stepstone-job{job['id']}-")
-    assert doc["schema"] == "stepstone.path/1"
+    assert doc["schema"] == "stepstone.path/2"
     assert len(doc["points"]) == job["points_count"]
     assert {"gamma", "theta", "f", "evaluations", "kind"} <= set(doc["points"][0])
     page.set_viewport_size(PHONE)

@@ -52,7 +52,7 @@ def test_reproduce_writes_a_report_that_matches_its_paths(run_cli, tmp_path):
 def test_stored_paths_load_as_example_experiments(tmp_path, database_url):
     folder = tmp_path / "paths"
     folder.mkdir()
-    doc = {"schema": "stepstone.path/1", "task": "HILL", "method": "STOC2", "seed": 0, "budget": 10,
+    doc = {"schema": "stepstone.path/2", "task": "HILL", "method": "STOC2", "seed": 0, "budget": 10,
            "parameters": [{"name": "a"}], "theta0": {"a": 0.0}, "evaluations": 3, "simulations": 4,
            "stop_reason": "budget spent", "options": {"compare_gamma": 1.0}, "final": {"f_compare": float("nan")},
            "points": [{"gamma": g, "theta": {"a": g}, "f": 0.1, "terms": {}, "evaluations": i, "simulations": i,

@@ -91,5 +91,5 @@ def test_a_job_runs_across_ray_nodes_postgres_runner_and_api(pg_database, tmp_pa
         _ray("stop", "--force", env=env)
     assert state["state"] == "finished", (state, (tmp_path / "runner.log").read_text()[-2000:])
     assert state["gamma_reached"] > 0 and state["evaluations"] <= 60
-    assert path["schema"] == "stepstone.path/1" and len(path["points"]) == state["points_count"]
+    assert path["schema"] == "stepstone.path/2" and len(path["points"]) == state["points_count"]
     assert path["final"]["robustness"]["runs"] == 4

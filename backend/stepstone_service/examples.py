@@ -9,6 +9,7 @@ import math
 from collections import defaultdict
 from pathlib import Path
 
+from stepstone.methods.path import SCHEMA as PATH_SCHEMA
 from stepstone_service.storage import Storage
 
 log = logging.getLogger("stepstone.examples")
@@ -37,6 +38,9 @@ def load_examples(storage: Storage, folder: Path | tuple[Path, ...] = (EXAMPLES,
     groups: dict[tuple[str, str, int], list[dict]] = defaultdict(list)
     for f in sorted(p for d in folders if d.is_dir() for p in d.glob("*.json")):
         doc = _no_nan(json.loads(f.read_text()))
+        if doc.get("schema") != PATH_SCHEMA:  # scored under other rules: never shown as if it were current
+            log.warning("skipping %s: schema %r, not %r", f, doc.get("schema"), PATH_SCHEMA)
+            continue
         groups[(doc.get("character", "planar"), doc["task"], doc["seed"])].append(doc)
     made = 0
     for (character, task, seed), docs in sorted(groups.items()):

@@ -16,11 +16,7 @@ import statistics
 import time
 from pathlib import Path
 
-import numpy as np
-
-from stepstone.evaluation import Candidate
 from stepstone.methods import PAPER_METHODS
-from stepstone.methods import Path as SolutionPath
 from stepstone.tasks import get_task
 from stepstone_service import paths as path_docs
 from stepstone_service.runner import Runner
@@ -44,7 +40,6 @@ LANDMARKS = {"STEPUP": (0.11, 0.27, 0.48, 0.65), "STEPOVER": (0.07, 0.14, 0.35, 
 # STEPOVER "about twice as slow" as STEPUP (the paper): twice the budget
 DEFAULT_BUDGET = {"STEPUP": 8000, "STEPOVER": 12000, "PUSH": 2500, "HILL": 2500, "ICE": 2000}
 STEPUP_SEEDS = 3
-INTERPOLATION_SAMPLES = 8
 
 
 # The 3D character's evaluations cost ~3x the planar's (longer steps of a bigger model)
@@ -100,20 +95,6 @@ def export(storage: Storage, experiment_ids: list[int], folder: Path) -> list[Pa
     return files
 
 
-def interpolation_check(doc: dict, evaluator) -> dict:
-    """Controllers interpolated at gammas between path points: the share that walks."""
-    path = SolutionPath.from_json(doc)
-    gammas = [p.gamma for p in path.points]
-    mids = [0.5 * (a + b) for a, b in zip(gammas, gammas[1:], strict=False) if a != b]
-    if not mids:
-        return {"share": None, "samples": 0}
-    picks = [mids[int(i)] for i in np.linspace(0, len(mids) - 1, min(INTERPOLATION_SAMPLES, len(mids)))]
-    task = get_task(doc["task"], doc.get("character", "planar"))
-    results = evaluator.evaluate(task, [Candidate(g, tuple(path.theta_at(g))) for g in picks])
-    walked = sum(not r.failed for r in results)
-    return {"share": walked / len(picks), "walked": walked, "samples": len(picks)}
-
-
 def landmark_evaluations(doc: dict, landmark: float) -> int | None:
     task = get_task(doc["task"], doc.get("character", "planar"))
     for p in doc["points"]:
@@ -137,7 +118,8 @@ def summarise(files: list[Path], evaluator) -> dict:
             "f_compare": final.get("f_compare"), "compare_gamma": final.get("compare_gamma"),
             "robustness": (final.get("robustness") or {}).get("share"),
             "landmarks": {str(g): landmark_evaluations(doc, g) for g in LANDMARKS[task]},
-            "interpolation": interpolation_check(doc, evaluator),
+            "interpolation": final.get("interpolation") or {"share": None, "samples": 0},
+            "walks_on": final.get("walks_on") or {}, "walks_on_compare": final.get("walks_on_compare") or {},
             "points": [(p["evaluations"], p["gamma"], p["kind"]) for p in doc["points"]],
         }
         out.setdefault(task, {}).setdefault(doc["seed"], {})[doc["method"]] = row
@@ -239,9 +221,10 @@ def _task_section(task: str, runs: dict, *, folder: Path, out: Path, js: Path, l
              f"![{task}]({rel}/{png}) — [interactive]({rel}/{html})", "",
              "| method | paper | " + ("γ reached (planar) | " if beside else "") + "γ reached (ours) | stop | "
              "evaluations | " + " | ".join(f"evals to {g:g}" for g in LANDMARKS[task])
-             + " | f at compare γ / HYBRID | robustness | interpolated walk | wall s |",
+             + " | task done | walks on (final; at compare γ) | f at compare γ / HYBRID | robustness | "
+             "interpolation done | worst joint (N·m, stop) | worst penetration (mm) | wall s |",
              "|---|---|" + ("---|" if beside else "") + "---|---|---|" + "---|" * len(LANDMARKS[task])
-             + "---|---|---|---|"]
+             + "---|---|---|---|---|---|---|---|"]
     for method in [m for m in (*PAPER_METHODS, "CMA") if m in rows]:
         r = rows[method]
         interp = r["interpolation"]
@@ -253,8 +236,10 @@ def _task_section(task: str, runs: dict, *, folder: Path, out: Path, js: Path, l
             f"| {method} | {PAPER[task].get(method, '(beyond the paper)')} | {other}{_fmt(r['gamma_reached'])} | "
             f"{r['stop_reason']} | {r['evaluations']} | "
             + " | ".join(_fmt(r["landmarks"][str(g)]) for g in LANDMARKS[task])
-            + f" | {_ratio_cell(r, folder / 'paths')} | {_fmt(r['robustness'])} | "
-            f"{_fmt(interp['share'])} ({interp.get('samples', 0)}) | {r['wall_s']:.0f} |")
+            + f" | {_done_cell(r)} | {_walk_cell(r['walks_on'])}; {_walk_cell(r['walks_on_compare'])}"
+            f" | {_ratio_cell(r, folder / 'paths')} | {_fmt(r['robustness'])} | "
+            f"{_fmt(interp['share'])} ({interp.get('samples', 0)}) | {_body_cells(r['walks_on'])} | "
+            f"{r['wall_s']:.0f} |")
     lines += _terms_table(task, rows, folder / "paths")
     if len(runs) > 1:
         lines += ["", f"Seeds {', '.join(str(s) for s in sorted(runs))}: γ reached, mean ± sd (min – max)", "",
@@ -266,6 +251,27 @@ def _task_section(task: str, runs: dict, *, folder: Path, out: Path, js: Path, l
             lines.append(f"| {m} | {statistics.mean(gs):.3g} | {sd:.2g} | {min(gs):.3g} | {max(gs):.3g} |")
     lines.append("")
     return lines
+
+
+def _done_cell(row: dict) -> str:
+    w = row["walks_on"]
+    if not w:
+        return "–"
+    return "yes" if w["done"] else f"no: {w['reason']}"
+
+
+def _walk_cell(w: dict) -> str:
+    if not w:
+        return "–"
+    return f"{w['walked_on']}/{w['of']}" if w["done"] else "fails"
+
+
+def _body_cells(w: dict) -> str:
+    m = (w or {}).get("measures") or {}
+    if "worst_joint" not in m:
+        return "– | –"
+    return (f"{m['worst_joint']} {m['worst_joint_nm']:.0f} ({m['worst_stop_any_nm']:.0f}) | "
+            f"{1000 * m['max_penetration_m']:.1f}")
 
 
 def _ratio_cell(row: dict, paths: Path) -> str:
@@ -353,8 +359,17 @@ def report(summaries: dict[str, dict], *, root: Path, out: Path) -> str:
               "The terms table under each task shows where f comes from along each path.",
               "* *robustness*: the share of 16 perturbed runs the final controller survives "
               "(γ ± Δγ/2, starting speed ± 10 %, obstacle ± 5 cm).",
-              "* *interpolated walk*: the share of controllers interpolated midway between path points that walk "
-              "(samples in brackets).", ""]
+              "* *task done*: the final controller, re-simulated, completes the task under the completion rules "
+              "(`stepstone/completion.py`: onto the step, beyond the sill, up the incline, across the ice, the "
+              "box moved by the hands; no stepping in place; no joint over its limit, stops included; no body "
+              "but the feet pressing on the scene).",
+              "* *walks on*: of 20 footfalls past the scored window, how many the final controller (and the "
+              "controller interpolated at the comparison γ) keeps walking in the new condition.",
+              "* *interpolation done*: the share of interpolated controllers, at every midpoint between "
+              "consecutive path points and at both ends, that complete the task (samples in brackets).",
+              "* *worst joint*: the joint with the largest filtered torque (motor + stop, 20 ms) in the final "
+              "controller's walk-on run, and in brackets the largest stop torque of any joint; *worst "
+              "penetration*: the deepest contact penetration in that run.", ""]
     text = "\n".join(lines)
     out.write_text(text)
     return text

@@ -57,8 +57,8 @@ def point_rows(method: Method, start: int) -> list[dict]:
 
 def final_report(job: JobRecord, method: Method, evaluator: Evaluator) -> dict:
     """Post-run checks, not counted in the method's evaluations: f at the comparison
-    gamma (the interpolated controller, no c_gamma term) and the robustness of the
-    final controller."""
+    gamma (the interpolated controller, no c_gamma term), the robustness of the
+    final controller, and the completion checks: walks on, dense interpolation."""
     task = get_task(job.task, job.character)
     path = method.path()
     out: dict = {"gamma": path.gamma_reached, "f": path.points[-1].f}
@@ -74,6 +74,7 @@ def final_report(job: JobRecord, method: Method, evaluator: Evaluator) -> dict:
     if runs > 0:
         out["robustness"] = continuation.robustness(task, evaluator, path.gamma_reached,
                                                     path.points[-1].theta, n=runs, seed=job.seed)
+    out.update(continuation.honest_report(path, task, evaluator, compare))
     return out
 
 

@@ -113,8 +113,47 @@ def robustness(task: Task, evaluator: Evaluator, gamma: float, theta: np.ndarray
             "reasons": sorted({r.reason for r in results if r.failed})}
 
 
+WALK_ON_FOOTFALLS = 20  # footfalls past the scored window a controller must keep walking
+
+
+def walks_on(task: Task, evaluator: Evaluator, gamma: float, theta: np.ndarray) -> dict:
+    """The controller at gamma, run WALK_ON_FOOTFALLS footfalls past its scored window in
+    the new condition (on the step top, up the slope, on the ice, behind the box): does it
+    complete the task, how many of those footfalls does it keep walking, and what its body
+    did (worst joint torque with stops, non-foot contact, deepest penetration)."""
+    r = evaluator.evaluate(task, [Candidate(float(gamma), tuple(float(t) for t in theta),
+                                            extra_footfalls=WALK_ON_FOOTFALLS)])[0]
+    return {"gamma": float(gamma), "done": not r.failed, "reason": r.reason,
+            "walked_on": r.walked_on if not r.failed else 0, "of": WALK_ON_FOOTFALLS, "measures": r.measures}
+
+
+def interpolation_check(path: Path, task: Task, evaluator: Evaluator) -> dict:
+    """The interpolated controller at every midpoint between consecutive path points and at
+    both end points: the share that completes the task, and where it does not."""
+    gammas = [p.gamma for p in path.points]
+    if not gammas:
+        return {"share": None, "samples": 0, "failed_at": []}
+    mids = [0.5 * (a + b) for a, b in zip(gammas, gammas[1:], strict=False) if a != b]
+    picks = [gammas[0], *mids, gammas[-1]]
+    results = evaluator.evaluate(task, [Candidate(g, tuple(path.theta_at(g))) for g in picks])
+    done = sum(not r.failed for r in results)
+    return {"share": done / len(picks), "done": done, "samples": len(picks),
+            "failed_at": [{"gamma": g, "reason": r.reason} for g, r in zip(picks, results, strict=True) if r.failed]}
+
+
+def honest_report(path: Path, task: Task, evaluator: Evaluator, compare_gamma: float | None) -> dict:
+    """What the final report adds under the completion rules: the final controller and the
+    interpolated one at the comparison gamma walking on, and the dense interpolation check."""
+    out = {"walks_on": walks_on(task, evaluator, path.gamma_reached, np.asarray(path.points[-1].theta)),
+           "interpolation": interpolation_check(path, task, evaluator)}
+    if compare_gamma is not None and task.advance(path.gamma_reached) >= task.advance(compare_gamma) - 1e-12:
+        out["walks_on_compare"] = walks_on(task, evaluator, compare_gamma, path.theta_at(compare_gamma))
+    return out
+
+
 def final_report(path: Path, task: Task, evaluator: Evaluator) -> dict:
     theta = np.asarray(path.points[-1].theta)
     return {"gamma": path.gamma_reached,
             "f": quality(task, evaluator, path.gamma_reached, theta),
-            "robustness": robustness(task, evaluator, path.gamma_reached, theta)}
+            "robustness": robustness(task, evaluator, path.gamma_reached, theta),
+            **honest_report(path, task, evaluator, task.compare_gamma)}

@@ -23,9 +23,9 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
-from stepstone import gait, simulation
+from stepstone import completion, gait, simulation
 from stepstone.characters import get_character
-from stepstone.characters import planar_simbicon as ps
+from stepstone.characters import kernel as kn
 from stepstone.tasks import Layout, Task, get_task
 
 
@@ -35,6 +35,7 @@ class Candidate:
     theta: tuple[float, ...]  # in the task's parameter order
     speed_scale: float = 1.0  # start velocity multiplier (robustness checks)
     obstacle_shift_m: float = 0.0  # moves the task's obstacle along x (robustness checks)
+    extra_footfalls: int = 0  # footfalls walked past the scored window ("walks on")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,6 +48,8 @@ class Result:
     sim_time_s: float
     distance_m: float
     step_lengths_m: tuple[float, ...]
+    measures: dict = dataclasses.field(default_factory=dict)  # what the completion checks measured
+    walked_on: int | None = None  # footfalls past the window that kept the rules (extra_footfalls > 0)
 
     @property
     def g(self) -> float:
@@ -55,7 +58,8 @@ class Result:
     def public(self) -> dict:
         return {"f": None if self.failed else self.f, "terms": self.terms, "failed": self.failed,
                 "reason": self.reason, "steps": self.steps, "sim_time_s": self.sim_time_s,
-                "distance_m": self.distance_m, "step_lengths_m": list(self.step_lengths_m)}
+                "distance_m": self.distance_m, "step_lengths_m": list(self.step_lengths_m),
+                "measures": self.measures, "walked_on": self.walked_on}
 
 
 class Evaluator(Protocol):
@@ -87,11 +91,20 @@ def episode_inputs(task: Task, candidates: Sequence[Candidate], character_name: 
         model = scene_model(task.name, character_name, float(c.gamma), float(c.obstacle_shift_m))
         models.append(model)
         lay = layout(character_name, float(c.obstacle_shift_m))
-        row = gait.open_ended_params(1, t_max_s=task.horizon_s)[0]
-        row[ps.P_N_WARM] = task.n_warm
-        row[ps.P_N_TASK] = task.n_task
-        row[ps.P_N_ACTIVE] = task.n_active
-        row[ps.P_INVOKE_ON_HAND] = float(task.invoke_on_hand)
+        extra = int(c.extra_footfalls)
+        row = kn.open_ended_params(1, t_max_s=task.horizon_s + _EXTRA_FOOTFALL_S * extra)[0]
+        row[kn.P_N_WARM] = task.n_warm
+        row[kn.P_N_TASK] = task.n_task
+        row[kn.P_N_ACTIVE] = task.n_active
+        row[kn.P_INVOKE_ON_HAND] = float(task.invoke_on_hand)
+        goal, scene = task.goal, completion_scene(task, character_name, float(c.gamma), lay)
+        row[kn.P_REGION_X] = completion.region_centre_x(goal, scene)
+        row[kn.P_N_REGION] = goal.n_region
+        # the window covers region_m along the ground: horizontally region_m cos(slope), less a footfall's slack
+        row[kn.P_REGION_DX] = goal.region_m * math.cos(scene.slope_rad) - 1e-6 if goal.region_m else 0.0
+        row[kn.P_N_EXTRA] = extra
+        row[kn.P_HANDS_FREE] = float(task.hands_free)
+        row[kn.P_MAX_BODY_IMPULSE] = task.max_body_impulse_ns
         for key, value in task.scene_row(float(c.gamma), lay).items():
             row[key] = value
         rows.append(row)
@@ -99,8 +112,33 @@ def episode_inputs(task: Task, candidates: Sequence[Candidate], character_name: 
     return simulation.EpisodeInputs(
         character=character, models=models, nominal=nominal,
         modified=np.asarray(tables).reshape(len(candidates), *nominal.shape),
-        params=np.asarray(rows).reshape(len(candidates), ps.N_PARAMS),
+        params=np.asarray(rows).reshape(len(candidates), kn.N_PARAMS),
         speed_scale=np.array([c.speed_scale for c in candidates], dtype=float))
+
+
+_EXTRA_FOOTFALL_S = 1.0  # time allowed per footfall past the window
+
+
+def completion_scene(task: Task, character_name: str, gamma: float, lay: Layout) -> completion.Scene:
+    """The geometry the completion checks of `task` at gamma need."""
+    character = get_character(character_name)
+    walk = gait.nominal_walk(character_name)
+    return completion.Scene(
+        region_x=float(task.region_x(gamma, lay)), gamma=gamma,
+        slope_rad=float(task.slope_rad(gamma)), left_start_x=gait.start_state(character_name).left_foot_x,
+        nominal_stride_m=walk.stride_m, nominal_speed_m_s=walk.speed_m_s, flat_land_z_m=walk.land_z_m,
+        foot_half_m=character.foot_half_length_m)
+
+
+@functools.lru_cache(maxsize=64)
+def _load_joints(task_name: str, character_name: str) -> list[str]:
+    return kn.load_joints(scene_model(task_name, character_name, 0.0))
+
+
+@functools.lru_cache(maxsize=64)
+def _prop_qpos(task_name: str, character_name: str, joint: str) -> int:
+    model = scene_model(task_name, character_name, 0.0)
+    return int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, joint)])
 
 
 def _check_character(task: Task, character_name: str | None) -> str:
@@ -115,44 +153,49 @@ def _task(task: Task | str, character: str) -> Task:
 
 
 def score(task: Task, candidates: Sequence[Candidate], episodes: simulation.Episodes) -> list[Result]:
-    """Objective results from finished episodes."""
+    """Objective results from finished episodes: a run that does not complete the task
+    (`stepstone.completion`) fails with the reason; one that does gets its style terms."""
     theta0 = task.theta0()
+    joints = _load_joints(task.name, task.character)
+    prop = _prop_qpos(task.name, task.character, task.goal.prop_joint) if task.goal.prop_joint else -1
     out = []
     for i, c in enumerate(candidates):
         status = int(episodes.status[i])
         rec = episodes.records[i]
         k0 = int(episodes.invoked[i])
         steps = int(episodes.steps[i])
-        lengths = tuple(float(x) for x in rec[: min(steps, ps.MAX_STEPS), ps.R_LEN])
-        reason = ps.STATUS_REASON.get(status, "stalled")
-        terms: dict[str, float] = {}
-        if status == ps.DONE:
-            heights = rec[:, ps.R_H_EDGE]
-            missing = np.isnan(heights)
-            heights[missing] = rec[missing, ps.R_LAND_Z]  # never passed the edge: its landing height
+        lengths = tuple(float(x) for x in rec[: min(steps, kn.MAX_STEPS), kn.R_LEN])
+        lay = layout(task.character, float(c.obstacle_shift_m))
+        scene = completion_scene(task, task.character, float(c.gamma), lay)
+        travel = float(episodes.final_qpos[i, prop] - episodes.start_qpos[i, prop]) if prop >= 0 else 0.0
+        verdict = completion.check(
+            task.goal, scene, status=status, rec=rec, k0=k0, steps=steps, window_end=int(episodes.window_end[i]),
+            fail_t=float(episodes.end_time_s[i]), fail_what=int(episodes.fail_what[i]),
+            summary=episodes.summary[i], joints=joints, prop_travel_m=travel, n_extra=int(c.extra_footfalls))
+        failed, reason, terms = not verdict.passed, verdict.reason, {}
+        if not failed:
             terms = task.style(rec, k0, float(c.gamma))
-            if task.min_speed_m_s > 0:
-                a, b = k0 + 1, k0 + task.n_task - 1
-                dt = rec[b, ps.R_TIME] - rec[a, ps.R_TIME]
-                speed = (rec[b, ps.R_LAND_X] - rec[a, ps.R_LAND_X]) / dt if dt > 0 else 0.0
-                if speed < task.min_speed_m_s:
-                    status, reason = ps.STALLED, "stalled (stopped walking forward)"
-            slips = rec[k0: k0 + task.n_task, ps.R_SLIP]
-            if status == ps.DONE and task.max_slip_m and slips.max() > task.max_slip_m:
-                status, reason = ps.FELL, f"slipped (a stance foot slid {slips.max():.3f} m)"
-            if status == ps.DONE and not all(math.isfinite(v) for v in terms.values()):
-                status, reason = ps.DIVERGED, ps.STATUS_REASON[ps.DIVERGED]
-        failed = status != ps.DONE
+            a, b = k0 + 1, k0 + task.n_task - 1
+            dt = rec[b, kn.R_TIME] - rec[a, kn.R_TIME]
+            speed = (rec[b, kn.R_LAND_X] - rec[a, kn.R_LAND_X]) / dt if dt > 0 else 0.0
+            slips = rec[k0: k0 + task.n_task, kn.R_SLIP]
+            if task.min_speed_m_s > 0 and speed < task.min_speed_m_s:
+                failed, reason = True, f"stopped walking forward (mean speed {speed:.2f} m/s)"
+            elif task.max_slip_m and slips.max() > task.max_slip_m:
+                failed, reason = True, f"slipped (a stance foot slid {slips.max():.3f} m)"
+            elif not all(math.isfinite(v) for v in terms.values()):
+                failed, reason = True, kn.STATUS_REASON[kn.DIVERGED]
         if failed:
             f = math.nan
+            terms = {}
         else:
             d = np.asarray(c.theta, dtype=float) - theta0
             terms["delta_theta"] = float(task.w_theta * d @ d)
             f = float(sum(terms.values()))
-            reason = None
         out.append(Result(f=f, terms=terms, failed=failed, reason=reason, steps=steps,
                           sim_time_s=float(episodes.end_time_s[i]),
-                          distance_m=float(episodes.distance_m[i]), step_lengths_m=lengths))
+                          distance_m=float(episodes.distance_m[i]), step_lengths_m=lengths,
+                          measures=verdict.measures, walked_on=verdict.walked_on))
     return out
 
 

@@ -15,7 +15,7 @@ import mujoco
 import numpy as np
 
 from stepstone.characters import Character, get_character
-from stepstone.characters import planar_simbicon as ps
+from stepstone.characters import kernel as kn
 
 FLOOR_FRICTION = 0.8
 # Torsional friction (a foot turning on the ground) is the sliding coefficient times the
@@ -50,12 +50,6 @@ def flat_model(character: Character) -> mujoco.MjModel:
     return spec.compile()
 
 
-def empty_records(n: int) -> np.ndarray:
-    rec = np.zeros((n, ps.MAX_STEPS, ps.N_RECORD))
-    rec[:, :, ps.R_H_EDGE] = np.nan
-    return rec
-
-
 @functools.cache
 def start_state(character_name: str = "planar") -> StartState:
     """Walk from rest on flat ground and keep the state at a steady footfall."""
@@ -64,8 +58,8 @@ def start_state(character_name: str = "planar") -> StartState:
     data = mujoco.MjData(model)
     adr = character.layout(model)
     nominal = character.nominal_table()
-    params = open_ended_params(1)
-    ist, xs, rec = initial_controller_state(1, stance_x=0.0, swing_x=-0.3)
+    params = kn.open_ended_params(1)
+    ist, xs, rec, summ = kn.controller_arrays(1, stance_x=0.0, swing_x=-0.3)
     character.start_pose(model, data, adr)
     mujoco.mj_forward(model, data)
     ids = np.zeros(1, np.int64)
@@ -74,11 +68,11 @@ def start_state(character_name: str = "planar") -> StartState:
         mujoco.mj_step1(model, data)
         character.control_step(ids, data.qpos[None], data.qvel[None], data.sensordata[None],
                                data.ctrl[None], np.array([data.time]), adr, nominal,
-                               nominal[None], params, ist, xs, rec)
-        if ist[0, ps.I_STATUS] != ps.RUNNING:
+                               nominal[None], params, ist, xs, rec, summ)
+        if ist[0, kn.I_STATUS] != kn.RUNNING:
             raise RuntimeError("the nominal gait fell while warming up")
-        fsm = ist[0, ps.I_FSM]
-        if fsm == 0 and prev_fsm == 3 and ist[0, ps.I_STEPS] >= _WARMUP_STEPS:
+        fsm = ist[0, kn.I_FSM]
+        if fsm == 0 and prev_fsm == 3 and ist[0, kn.I_STEPS] >= _WARMUP_STEPS:
             break
         prev_fsm = fsm
         mujoco.mj_step2(model, data)
@@ -92,32 +86,30 @@ def start_state(character_name: str = "planar") -> StartState:
                       left_foot_x=float(left_x - right_x))
 
 
-def open_ended_params(n: int, *, t_max_s: float = 1e9) -> np.ndarray:
-    """Scene inputs for a plain walk: no edge, flat ground, never invoked."""
-    params = np.zeros((n, ps.N_PARAMS))
-    params[:, ps.P_EDGE_X] = 1e9
-    params[:, ps.P_N_WARM] = 1e9
-    params[:, ps.P_N_TASK] = 1e9
-    params[:, ps.P_N_ACTIVE] = 1e9
-    params[:, ps.P_T_MAX] = t_max_s
-    return params
-
-
-def initial_controller_state(n: int, *, stance_x: float, swing_x: float):
-    ist = np.zeros((n, ps.N_ISTATE), np.int64)
-    ist[:, ps.I_INVOKED] = -1
-    xs = np.zeros((n, ps.N_XSTATE))
-    xs[:, ps.X_TCONTACT] = -1.0
-    xs[:, ps.X_STANCE_START_X] = stance_x
-    xs[:, ps.X_PREV_SWING_X] = swing_x
-    xs[:, ps.X_LAST_T] = -1.0
-    return ist, xs, empty_records(n)
-
-
 @functools.cache
 def nominal_footfalls_x(character_name: str = "planar", n: int = 8) -> tuple[float, ...]:
     """Where the nominal gait's first n footfalls from the start state land."""
     from stepstone.simulation import walk_flat
 
     result = walk_flat(character_name=character_name, steps=n)
-    return tuple(float(x) for x in result.records[0, :n, ps.R_LAND_X])
+    return tuple(float(x) for x in result.records[0, :n, kn.R_LAND_X])
+
+
+@dataclasses.dataclass(frozen=True)
+class NominalWalk:
+    """The nominal walk on flat ground, as the completion checks measure against it."""
+
+    stride_m: float  # a foot's travel from one of its footfalls to the next
+    speed_m_s: float
+    land_z_m: float  # a footfall's recorded height on flat ground
+
+
+@functools.cache
+def nominal_walk(character_name: str = "planar") -> NominalWalk:
+    from stepstone.simulation import walk_flat
+
+    rec = walk_flat(character_name=character_name, steps=12).records[0, :12]
+    x, t = rec[:, kn.R_LAND_X], rec[:, kn.R_TIME]
+    return NominalWalk(stride_m=float(np.mean(x[4:] - x[2:-2])),
+                       speed_m_s=float((x[-1] - x[2]) / (t[-1] - t[2])),
+                       land_z_m=float(np.median(rec[:, kn.R_LAND_Z])))

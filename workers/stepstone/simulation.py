@@ -22,7 +22,7 @@ import numpy as np
 
 from stepstone import gait
 from stepstone.characters import Character, mjcb
-from stepstone.characters import planar_simbicon as ps
+from stepstone.characters import kernel as kn
 
 _NONE = mujoco.mjtStage.mjSTAGE_NONE.value
 RECORD_FPS = 30
@@ -36,12 +36,17 @@ CHUNK_STEPS = 50
 class Episodes:
     """What happened in each of n simulations (arrays of length n)."""
 
-    status: np.ndarray  # ps status codes
+    status: np.ndarray  # kernel status codes
     steps: np.ndarray  # footfalls completed
     invoked: np.ndarray  # footfall index where the modifiable controller took over, -1 never
     records: np.ndarray  # (n, MAX_STEPS, N_RECORD)
     end_time_s: np.ndarray
     distance_m: np.ndarray  # pelvis travel along x
+    window_end: np.ndarray  # footfall index where the scored window ended, -1 never
+    fail_what: np.ndarray  # the joint (OVERLOADED) or body (BRACED) that failed, else -1
+    summary: np.ndarray  # (n, N_SUMMARY): the honest-body measures
+    final_qpos: np.ndarray  # (n, nq): where each simulation stopped
+    start_qpos: np.ndarray  # (n, nq): where it started
     sim_steps: int = 0  # physics steps taken while running, summed over simulations
     frames: np.ndarray | None = None  # (n, nframe, nq) qpos at RECORD_FPS
     frame_times_s: np.ndarray | None = None
@@ -93,12 +98,6 @@ def _initial_state(inputs: EpisodeInputs, model: mujoco.MjModel, i: int):
     return qpos, qvel, start
 
 
-def _callback(character: Character) -> int:
-    if character.callback_address is None:
-        raise ValueError(f"character {character.name!r} has no controller callback (callback_address)")
-    return character.callback_address()
-
-
 class _Controllers:
     """The controller's arrays for n simulations, which `mjcb_control` reads and
     writes through each simulation's userdata row."""
@@ -108,42 +107,47 @@ class _Controllers:
         n = len(qpos)
         self.character = inputs.character
         self.adr = np.ascontiguousarray(inputs.character.layout(model), dtype=np.int64)
-        self.ist, self.xs, self.rec = gait.initial_controller_state(n, stance_x=0.0, swing_x=swing_x)
+        self.ist, self.xs, self.rec, self.summ = kn.controller_arrays(n, stance_x=0.0, swing_x=swing_x)
         self.params = np.ascontiguousarray(inputs.params[rows], dtype=np.float64)
         self.modified = np.ascontiguousarray(inputs.modified[rows], dtype=np.float64)
         self.nominal = np.ascontiguousarray(inputs.nominal, dtype=np.float64)
         self.qlast = np.array(qpos, dtype=np.float64)  # qpos at the last update: where a stopped one stopped
+        self.qstart = self.qlast.copy()
 
     def userdata(self, model: mujoco.MjModel) -> np.ndarray:
         return self.character.userdata_rows(model, self.ist, self.xs, self.rec, self.params, self.modified,
-                                            self.nominal, self.adr, self.qlast)
+                                            self.nominal, self.adr, self.qlast, self.summ)
 
     def unlinked(self, ids: np.ndarray, userdata: np.ndarray) -> None:
         """Simulations whose userdata lost its link while running: MuJoCo reset them
         (a NaN or huge state zeroes MjData, userdata included). They diverged at
         the step after their last update."""
-        lost = ids[(userdata[:, ps.U_MAGIC] != self.character.magic) & (self.ist[ids, ps.I_STATUS] == ps.RUNNING)]
-        self.ist[lost, ps.I_STATUS] = ps.DIVERGED
-        self.xs[lost, ps.X_FAIL_T] = self.xs[lost, ps.X_TIME]
+        lost = ids[(userdata[:, kn.U_MAGIC] != self.character.magic) & (self.ist[ids, kn.I_STATUS] == kn.RUNNING)]
+        self.ist[lost, kn.I_STATUS] = kn.DIVERGED
+        self.xs[lost, kn.X_FAIL_T] = self.xs[lost, kn.X_TIME]
 
     def check_ran(self, ids: np.ndarray, last: np.ndarray) -> None:
         """Raise if a running simulation was stepped without its controller (it would never end)."""
-        if ((self.ist[ids, ps.I_STATUS] == ps.RUNNING) & (self.xs[ids, ps.X_LAST_T] == last)).any():
+        if ((self.ist[ids, kn.I_STATUS] == kn.RUNNING) & (self.xs[ids, kn.X_LAST_T] == last)).any():
             raise RuntimeError("the controller callback did not run: was mjcb_control replaced during a run?")
 
     def episodes(self, root_x0: np.ndarray, **extra) -> Episodes:
         ist, xs = self.ist, self.xs
         return Episodes(
-            status=ist[:, ps.I_STATUS].copy(), steps=ist[:, ps.I_STEPS].copy(),
-            invoked=ist[:, ps.I_INVOKED].copy(), records=self.rec,
-            end_time_s=np.where(xs[:, ps.X_FAIL_T] > 0, xs[:, ps.X_FAIL_T], np.maximum(xs[:, ps.X_LAST_T], 0.0)),
+            status=ist[:, kn.I_STATUS].copy(), steps=ist[:, kn.I_STEPS].copy(),
+            invoked=ist[:, kn.I_INVOKED].copy(), records=self.rec,
+            end_time_s=np.where(xs[:, kn.X_FAIL_T] > 0, xs[:, kn.X_FAIL_T], np.maximum(xs[:, kn.X_LAST_T], 0.0)),
             distance_m=self.qlast[:, self.adr[1]] - root_x0,
-            sim_steps=int(ist[:, ps.I_LIVE_STEPS].sum()), **extra)
+            window_end=ist[:, kn.I_WINDOW_END].copy(), fail_what=ist[:, kn.I_FAIL_WHAT].copy(),
+            summary=self.summ, final_qpos=self.qlast, start_qpos=self.qstart,
+            sim_steps=int(ist[:, kn.I_LIVE_STEPS].sum()), **extra)
 
 
 def _no_episodes() -> Episodes:
-    return Episodes(status=np.zeros(0, np.int64), steps=np.zeros(0, np.int64), invoked=np.zeros(0, np.int64),
-                    records=gait.empty_records(0), end_time_s=np.zeros(0), distance_m=np.zeros(0))
+    none = np.zeros(0, np.int64)
+    return Episodes(status=none, steps=none, invoked=none, records=kn.empty_records(0), end_time_s=np.zeros(0),
+                    distance_m=np.zeros(0), window_end=none, fail_what=none, summary=np.zeros((0, kn.N_SUMMARY)),
+                    final_qpos=np.zeros((0, 0)), start_qpos=np.zeros((0, 0)))
 
 
 def run_episodes(inputs: EpisodeInputs, *, nthread: int = 1, record: bool = False,
@@ -155,7 +159,6 @@ def run_episodes(inputs: EpisodeInputs, *, nthread: int = 1, record: bool = Fals
     recording frames; 1 when recording controls).
     """
     n = len(inputs)
-    character = inputs.character
     if not n:
         return _no_episodes()
     model0 = inputs.models[0]
@@ -177,29 +180,29 @@ def run_episodes(inputs: EpisodeInputs, *, nthread: int = 1, record: bool = Fals
     frames, frame_t, controls = [], [], []
     k = 0
     try:
-        with mjcb.control_callback(_callback(character)):
+        with mjcb.control_callback(kn.callback_address()):
             while ids.size:
                 if record and k % every == 0:
-                    running = (ist[:, ps.I_STATUS] == ps.RUNNING)[:, None]
+                    running = (ist[:, kn.I_STATUS] == kn.RUNNING)[:, None]
                     frames.append(np.where(running, qpos, ctl.qlast))
                     frame_t.append(k * model0.opt.timestep)
-                last = ctl.xs[ids, ps.X_LAST_T]
+                last = ctl.xs[ids, kn.X_LAST_T]
                 try:
                     batch.step(ids, nstep=chunk)
                 except mujoco.batch.SimulationError as err:
-                    ist[err.ids, ps.I_STATUS] = ps.DIVERGED
+                    ist[err.ids, kn.I_STATUS] = kn.DIVERGED
                 if record_controls:
                     controls.append(ctrl.copy())
                 ctl.unlinked(ids, userdata[ids])
                 ctl.check_ran(ids, last)
-                ids = ids[ist[ids, ps.I_STATUS] == ps.RUNNING]
+                ids = ids[ist[ids, kn.I_STATUS] == kn.RUNNING]
                 k += chunk
     finally:
         userdata[:] = 0.0  # no stale links to arrays about to be freed
     if record_controls:
         # ctrl after step k is the control step k applied (a stopped simulation keeps its
         # last); the replay covers the steps until the last simulation stopped
-        controls = controls[:max(1, int(ist[:, ps.I_LIVE_STEPS].max()))]
+        controls = controls[:max(1, int(ist[:, kn.I_LIVE_STEPS].max()))]
     return ctl.episodes(
         root_x0,
         frames=np.stack(frames, axis=1) if record else None,
@@ -213,7 +216,7 @@ def run_serial(inputs: EpisodeInputs) -> Episodes:
     n = len(inputs)
     character = inputs.character
     out = []
-    with mjcb.control_callback(_callback(character)):
+    with mjcb.control_callback(kn.callback_address()):
         for i, model in enumerate(inputs.models):
             data = mujoco.MjData(model)
             data.qpos[:], data.qvel[:], start = _initial_state(inputs, model, i)
@@ -222,26 +225,21 @@ def run_serial(inputs: EpisodeInputs) -> Episodes:
             root_x0 = data.qpos[ctl.adr[1]]
             data.userdata[:] = ctl.userdata(model)[0]
             ist, xs, userdata = ctl.ist[0], ctl.xs[0], data.userdata
-            while ist[ps.I_STATUS] == ps.RUNNING:
-                last = xs[ps.X_LAST_T]
+            while ist[kn.I_STATUS] == kn.RUNNING:
+                last = xs[kn.X_LAST_T]
                 mujoco.mj_step(model, data)
-                if userdata[ps.U_MAGIC] != character.magic:
+                if userdata[kn.U_MAGIC] != character.magic:
                     ctl.unlinked(np.zeros(1, np.int64), userdata[None])
-                elif xs[ps.X_LAST_T] == last:
+                elif xs[kn.X_LAST_T] == last:
                     ctl.check_ran(np.zeros(1, np.int64), np.array([last]))
             userdata[:] = 0.0
             out.append(ctl.episodes(np.array([root_x0])))
     if not n:
         return _no_episodes()
-    return Episodes(
-        status=np.concatenate([o.status for o in out]),
-        steps=np.concatenate([o.steps for o in out]),
-        invoked=np.concatenate([o.invoked for o in out]),
-        records=np.concatenate([o.records for o in out]),
-        end_time_s=np.concatenate([o.end_time_s for o in out]),
-        distance_m=np.concatenate([o.distance_m for o in out]),
-        sim_steps=sum(o.sim_steps for o in out),
-    )
+    fields = ("status", "steps", "invoked", "records", "end_time_s", "distance_m", "window_end", "fail_what",
+              "summary", "final_qpos", "start_qpos")
+    return Episodes(**{f: np.concatenate([getattr(o, f) for o in out]) for f in fields},
+                    sim_steps=sum(o.sim_steps for o in out))
 
 
 def walk_flat(*, character_name: str = "planar", steps: int = 30, t_max_s: float = 60.0,
@@ -250,10 +248,10 @@ def walk_flat(*, character_name: str = "planar", steps: int = 30, t_max_s: float
     from stepstone.characters import get_character
 
     character = get_character(character_name)
-    params = gait.open_ended_params(1, t_max_s=t_max_s)
-    params[0, ps.P_N_WARM] = 1  # the footfall count: 1 + the steps after it
-    params[0, ps.P_N_TASK] = steps - 1
-    params[0, ps.P_N_ACTIVE] = 0
+    params = kn.open_ended_params(1, t_max_s=t_max_s)
+    params[0, kn.P_N_WARM] = 1  # the footfall count: 1 + the steps after it
+    params[0, kn.P_N_TASK] = steps - 1
+    params[0, kn.P_N_ACTIVE] = 0
     nominal = character.nominal_table()
     inputs = EpisodeInputs(character=character, models=[gait.flat_model(character)],
                            nominal=nominal, modified=nominal[None].copy(), params=params,

@@ -14,54 +14,54 @@ from stepstone.errors import InvalidInput
 
 @dataclasses.dataclass(frozen=True)
 class Character:
-    """A walker: its MJCF, its controller and what the controller reads."""
+    """A walker: its MJCF, its controller's kind and table, and what the controller reads.
+
+    The controller itself (torques, bookkeeping, checks, the mjcb_control callback)
+    is the shared kernel's (`characters.kernel`), which runs each simulation with the
+    torques of its character's `kind`."""
 
     name: str
+    kind: int  # kernel.PLANAR or kernel.BIPED3D: the torques the kernel applies
     make_spec: Callable[[], mujoco.MjSpec]
-    layout: Callable[[mujoco.MjModel], np.ndarray]
-    control_step: Callable  # numba kernel, see planar_simbicon.control_step
+    layout: Callable[[mujoco.MjModel], np.ndarray]  # the kernel's addresses in a model
     fields: tuple[str, ...]  # per-state fields of the FSM table
     nominal_table: Callable[..., np.ndarray]
     n_char_qpos: int  # qpos entries that belong to the character (a prefix)
     n_char_qvel: int
     torque_limits_nm: dict[str, float]
     description: str
-    # the address of the controller as a C mjcb_control (see planar_simbicon.mjcb_control)
-    callback_address: Callable[[], int] | None = None
-    # (model, istate, xstate, records, params, modified, nominal, adr, qlast) -> userdata rows
-    userdata_rows: Callable[..., np.ndarray] | None = None
     # (model, data, adr) -> None: the pose and speed a warm-up walk from rest starts from
-    start_pose: Callable[[mujoco.MjModel, mujoco.MjData, np.ndarray], None] | None = None
-    # the first userdata slot of this character's simulations: each callback runs only its own
-    magic: float = 2718281.8284590452
+    start_pose: Callable[[mujoco.MjModel, mujoco.MjData, np.ndarray], None]
     planar: bool = True  # moves in the x-z plane only (replays as sagittal poses)
+    foot_half_length_m: float = 0.11  # half the sole's length, heel to toe
 
     @property
     def field_index(self) -> dict[str, int]:
         """Column of each FSM table field."""
         return {name: i for i, name in enumerate(self.fields)}
 
+    @property
+    def magic(self) -> float:
+        """The first userdata slot of this character's simulations."""
+        from stepstone.characters import kernel
+
+        return kernel.MAGIC[self.kind]
+
+    def userdata_rows(self, model, *arrays) -> np.ndarray:
+        from stepstone.characters import kernel
+
+        return kernel.userdata_rows(self.kind, model, *arrays)
+
+    def control_step(self, *args):
+        from stepstone.characters import kernel
+
+        return kernel.control_step(self.kind, *args)
+
 
 def _planar() -> Character:
-    from stepstone.characters import planar, planar_simbicon
+    from stepstone.characters import planar_simbicon
 
-    model = planar.make_spec().compile()
-    return Character(
-        name="planar",
-        make_spec=planar.make_spec,
-        layout=planar_simbicon.layout,
-        control_step=planar_simbicon.control_step,
-        fields=planar_simbicon.FIELDS,
-        nominal_table=planar_simbicon.nominal_table,
-        n_char_qpos=model.nq,
-        n_char_qvel=model.nv,
-        torque_limits_nm=planar.torque_limits_nm(),
-        description="planar 7-link biped with waist and arms, 70 kg, SIMBICON",
-        callback_address=planar_simbicon.callback_address,
-        userdata_rows=planar_simbicon.userdata_rows,
-        start_pose=planar_simbicon.start_pose,
-        magic=planar_simbicon.MAGIC,
-    )
+    return planar_simbicon.character()
 
 
 def _3d() -> Character:

@@ -84,6 +84,11 @@ def _motors(side: str) -> str:
     return "\n    ".join(out)
 
 
+# The joints whose torque (motor + stop) is checked; a ball hip's load is its largest motor
+# plus its cone stop's torque.
+LOAD_JOINTS = planar.LOAD_JOINTS + ("r_ankle_roll", "l_ankle_roll")
+
+
 # Geoms of the character collide with the world only (contype 2, conaffinity 1);
 # world geoms use contype 1, conaffinity 2; movable props use 3 / 3.
 def _xml() -> str:
@@ -94,7 +99,8 @@ def _xml() -> str:
   <option timestep="{_TIMESTEP_S}" integrator="Euler"/>
   <default>
     <joint type="hinge" axis="0 -1 0" armature="0.01" damping="0.5"/>
-    <geom contype="2" conaffinity="1" friction="0.01 0.0001 0.0001" rgba="0.8 0.6 0.4 1"/>
+    <geom contype="2" conaffinity="1" solref="{planar.CONTACT_SOLREF}" friction="0.01 0.0001 0.0001"
+          rgba="0.8 0.6 0.4 1"/>
     <site type="box" rgba="0 0 0 0"/>
   </default>
   <worldbody>
@@ -116,7 +122,7 @@ def _xml() -> str:
     <motor name="waist" joint="waist" ctrlrange="-{waist} {waist}"/>
     {"".join(_motors(side) for side in ("r", "l"))}
   </actuator>
-  <sensor>{planar.sensors_xml()}
+  <sensor>{planar.sensors_xml(LOAD_JOINTS)}
   </sensor>
 </mujoco>
 """
@@ -134,7 +140,7 @@ def make_spec() -> mujoco.MjSpec:
     simbicon3d): every model compiled from it carries the row through which the
     controller, run as MuJoCo's control callback, finds each simulation's state.
     """
-    from stepstone.characters.simbicon3d import N_USERDATA
+    from stepstone.characters.kernel import N_USERDATA
 
     spec = mujoco.MjSpec.from_string(XML)
     spec.nuserdata = N_USERDATA

@@ -56,14 +56,26 @@ def _motors(side: str) -> str:
     return "\n    ".join(out)
 
 
-def sensors_xml() -> str:
+def sensors_xml(load_joints: tuple[str, ...]) -> str:
     """The sensors every character's controller reads: the centre of mass and the pelvis, and
-    per side touch on the sole, shank and hand and the positions of foot, ankle and hand."""
+    per side touch on the sole, shank and hand and the positions of foot, ankle and hand; then
+    the honest-body sensors (characters.kernel.watch_layout): the deepest penetration of any
+    of the character's contacts, the net contact force on each non-foot body, and the torque
+    each joint's stop applies (`load_joints`, each checked against its motor's limit)."""
+    from stepstone.characters import kernel
+
+    contacts = "".join(
+        f'\n    <contact name="{kernel.CONTACT_SENSOR_PREFIX}{b}" body1="{b}" data="force" reduce="netforce"/>'
+        for b in kernel.BODIES)
+    stops = "".join(f'\n    <jointlimitfrc name="{kernel.STOP_SENSOR_PREFIX}{j}" joint="{j}"/>'
+                    for j in load_joints)
     return f"""
     <subtreecom name="com" body="pelvis"/>
     <subtreelinvel name="com_vel" body="pelvis"/>
     <framepos name="pelvis_pos" objtype="body" objname="pelvis"/>
-    {"".join(_sensors(side) for side in ("r", "l"))}"""
+    {"".join(_sensors(side) for side in ("r", "l"))}
+    <contact name="{kernel.PENETRATION_SENSOR}" subtree1="pelvis" data="found dist"
+             reduce="mindist"/>{contacts}{stops}"""
 
 
 def _sensors(side: str) -> str:
@@ -76,6 +88,15 @@ def _sensors(side: str) -> str:
     <framepos name="{side}_hand_pos" objtype="site" objname="{side}_hand"/>"""
 
 
+# The joints whose torque (motor + stop) is checked against the limits above.
+LOAD_JOINTS = ("waist", "r_hip", "l_hip", "r_knee", "l_knee", "r_ankle", "l_ankle", "r_shoulder", "l_shoulder",
+               "r_elbow", "l_elbow")
+# Contact softness: solref time constant 0.01 s (MuJoCo's default 0.02 let the planar sole sink
+# 10 mm at each heel strike of the nominal walk; 0.01 keeps it under 5 mm). Set in the main
+# default, so the scenes' geoms, added through MjSpec, get it too.
+CONTACT_SOLREF = "0.01 1"
+
+
 # Geoms of the character collide with the world only (contype 2, conaffinity 1);
 # world geoms use contype 1, conaffinity 2; movable props use 3 / 3.
 def _xml() -> str:
@@ -85,7 +106,7 @@ def _xml() -> str:
   <option timestep="{_TIMESTEP_S}" integrator="Euler"/>
   <default>
     <joint type="hinge" axis="0 -1 0" armature="0.01" damping="0.5"/>
-    <geom contype="2" conaffinity="1" friction="0.01 0.005 0.0001" rgba="0.8 0.6 0.4 1"/>
+    <geom contype="2" conaffinity="1" solref="{CONTACT_SOLREF}" friction="0.01 0.005 0.0001" rgba="0.8 0.6 0.4 1"/>
     <site type="box" rgba="0 0 0 0"/>
   </default>
   <worldbody>
@@ -125,7 +146,7 @@ def _xml() -> str:
     <motor name="waist" joint="waist" ctrlrange="-{_TORQUE_LIMIT_NM['waist']} {_TORQUE_LIMIT_NM['waist']}"/>
     {"".join(_motors(side) for side in ("r", "l"))}
   </actuator>
-  <sensor>{sensors_xml()}
+  <sensor>{sensors_xml(LOAD_JOINTS)}
   </sensor>
 </mujoco>
 """
@@ -148,7 +169,7 @@ def make_spec() -> mujoco.MjSpec:
     scene, the flat ground) carries the row through which the controller, run
     as MuJoCo's control callback, finds each simulation's state.
     """
-    from stepstone.characters.planar_simbicon import N_USERDATA
+    from stepstone.characters.kernel import N_USERDATA
 
     spec = mujoco.MjSpec.from_string(XML)
     spec.nuserdata = N_USERDATA

@@ -10,7 +10,13 @@ import numpy as np
 
 from stepstone.errors import InvalidInput
 
-SCHEMA = "stepstone.path/1"
+# path/2: every point was scored under the task-completion rules (stepstone.completion);
+# a path/1 file's points were scored under the old success test, which let controllers
+# step in place, stand on the sill or brace on the step, so it is refused, never re-scored.
+SCHEMA = "stepstone.path/2"
+OLD_SCHEMAS = {"stepstone.path/1": "its points were scored under the old success test, before the task-completion "
+                                   "rules (onto the step, beyond the sill, up the hill, honest joint torques); "
+                                   "run the job again to get a stepstone.path/2 path"}
 KINDS = ("start", "advance", "refinement", "stochastic fallback", "gradient failure")
 STOP_REASONS = ("reached target", "budget spent", "stalled", "failed", "cancelled")
 
@@ -95,6 +101,9 @@ class Path:
 
     @classmethod
     def from_json(cls, obj: dict) -> Path:
+        if obj.get("schema") in OLD_SCHEMAS:
+            raise InvalidInput(f"this is a {obj['schema']} file, which Stepstone no longer reads: "
+                               f"{OLD_SCHEMAS[obj['schema']]}")
         if obj.get("schema") != SCHEMA:
             raise InvalidInput(f"not a Stepstone path (schema {obj.get('schema')!r}, expected {SCHEMA!r})")
         try:

@@ -14,7 +14,8 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
-from stepstone.characters import planar_simbicon as ps
+from stepstone.characters import kernel as kn
+from stepstone.completion import Goal
 from stepstone.errors import InvalidInput
 
 
@@ -69,6 +70,13 @@ class Task:
     arm_pose: tuple[float, float] = (0.0, -0.2)  # nominal shoulder, elbow (rad)
     min_speed_m_s: float = 0.0  # mean forward speed over the scored steps, else stalled
     max_slip_m: float = 0.0  # a stance foot sliding farther in one step has lost its footing
+    goal: Goal = Goal()  # what completing the task means (stepstone.completion)
+    region_x: Callable = lambda gamma, layout: -math.inf  # (gamma, layout) -> x where the region starts
+    slope_rad: Callable = lambda gamma: 0.0  # (gamma) -> the ground's incline in the region
+    # non-foot contact with the scene past this impulse fails the run (bracing a thigh on the
+    # step): about 1.5 % of the body-weight impulse of one nominal step
+    max_body_impulse_ns: float = 10.0
+    hands_free: bool = False  # the hands may touch the scene (pushing)
 
     # --- gamma
     @property
@@ -150,7 +158,8 @@ class Task:
             "gamma0": self.gamma0, "delta_gamma": self.delta_gamma,
             "gamma_target": self.gamma_target, "gamma_limit": self.gamma_limit,
             "compare_gamma": self.compare_gamma, "c0": self.c0, "w_theta": self.w_theta,
-            "n_parameters": len(self.parameters),
+            "n_parameters": len(self.parameters), "goal": self.goal.public(),
+            "max_body_impulse_ns": self.max_body_impulse_ns,
             "parameters": [p.public() for p in self.parameters],
         }
 
@@ -194,4 +203,4 @@ def state_parameters(nominal: np.ndarray, fields: Sequence[str],
 
 
 def scored_lengths(records: np.ndarray, k0: int, first: int, last: int) -> np.ndarray:
-    return records[k0 + first: k0 + last + 1, ps.R_LEN]
+    return records[k0 + first: k0 + last + 1, kn.R_LEN]

@@ -8,7 +8,8 @@ import mujoco
 import numpy as np
 
 from stepstone import gait
-from stepstone.characters import planar_simbicon as ps
+from stepstone.characters import kernel as kn
+from stepstone.completion import Goal
 from stepstone.tasks.base import Layout, Task, state_parameters
 
 _N_WARM = 1
@@ -37,11 +38,20 @@ def _build(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
 
 
 def _row(gamma: float, layout: Layout) -> dict:
-    return {ps.P_ALONG_SLOPE: 1.0}  # step lengths count along the incline
+    return {kn.P_ALONG_SLOPE: 1.0}  # step lengths count along the incline
+
+
+def _region_x(gamma: float, layout: Layout) -> float:
+    return incline_x(layout)
+
+
+# Climbing: the heel on the incline within the first three scored footfalls, then every footfall
+# higher than the last, at least 8 on the incline, 2 m along it.
+_GOAL = Goal(region="on the incline", enter_by=2, n_region=8, region_m=2.0, rising=True)
 
 
 def _style(records: np.ndarray, k0: int, gamma: float) -> dict[str, float]:
-    lengths = records[k0 + 4: k0 + 8, ps.R_LEN]
+    lengths = records[k0 + 4: k0 + 8, kn.R_LEN]
     return {"step_length": float(np.sum((_L_HAT_M - lengths) ** 2))}
 
 
@@ -53,7 +63,8 @@ def make(character: str = "planar") -> Task:
         name="HILL", character=character, title="a steep hill", gamma_unit="deg", gamma0=0.0, delta_gamma=3.0,
         gamma_target=30.0, gamma_limit=40.0, compare_gamma=18.0, c0=0.01, w_theta=0.05,
         parameters=state_parameters(nominal, _FIELDS, [(0, 2), (1, 3)], character),
-        n_warm=_N_WARM, n_task=8, n_active=10**6, invoke_on_hand=False, horizon_s=12.0,
-        build_scene=_build, scene_row=_row, style=_style,
+        n_warm=_N_WARM, n_task=8, n_active=10**6, invoke_on_hand=False, horizon_s=16.0,
+        build_scene=_build, scene_row=_row, style=_style, goal=_GOAL, region_x=_region_x,
+        slope_rad=lambda gamma: math.radians(gamma),
     )
 

@@ -11,7 +11,8 @@ import mujoco
 import numpy as np
 
 from stepstone import gait
-from stepstone.characters import planar_simbicon as ps
+from stepstone.characters import kernel as kn
+from stepstone.completion import Goal
 from stepstone.tasks.base import Layout, Task, state_parameters
 
 _N_WARM = 1
@@ -52,9 +53,18 @@ def _row(gamma: float, layout: Layout) -> dict:
     return {}
 
 
+def _region_x(gamma: float, layout: Layout) -> float:
+    return ice_x(layout)
+
+
+# Across the ice: the heel on it within the first three scored footfalls, then at least 8
+# footfalls on it covering 2.5 m.
+_GOAL = Goal(region="on the ice", enter_by=2, n_region=8, region_m=2.5)
+
+
 def _style(records: np.ndarray, k0: int, gamma: float) -> dict[str, float]:
-    lengths = records[k0 + 2: k0 + 8, ps.R_LEN]
-    slips = records[k0 + 2: k0 + 8, ps.R_SLIP]
+    lengths = records[k0 + 2: k0 + 8, kn.R_LEN]
+    slips = records[k0 + 2: k0 + 8, kn.R_SLIP]
     return {"step_length": float(np.sum((_L_HAT_M - lengths) ** 2)),
             "slip": float(np.sum(slips ** 2))}
 
@@ -68,8 +78,9 @@ def make(character: str = "planar") -> Task:
         gamma0=_GAMMA0[character], delta_gamma=-0.03, gamma_target=0.08, gamma_limit=0.04, compare_gamma=0.11,
         c0=1.0, w_theta=0.05,
         parameters=state_parameters(nominal, _FIELDS[character], [(0,), (1,), (2,), (3,)], character),
-        n_warm=_N_WARM, n_task=8, n_active=10**6, invoke_on_hand=False, horizon_s=12.0,
-        build_scene=_build, scene_row=_row, style=_style, min_speed_m_s=0.4,
+        n_warm=_N_WARM, n_task=8, n_active=10**6, invoke_on_hand=False, horizon_s=16.0,
+        build_scene=_build, scene_row=_row, style=_style, min_speed_m_s=0.4, goal=_GOAL,
+        region_x=_region_x,
         max_slip_m=_MAX_SLIP_M,
     )
 

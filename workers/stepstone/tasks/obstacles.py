@@ -6,12 +6,14 @@ import mujoco
 import numpy as np
 
 from stepstone import gait
-from stepstone.characters import planar_simbicon as ps
+from stepstone.characters import kernel as kn
+from stepstone.completion import Goal
 from stepstone.tasks.base import Layout, Task, state_parameters
 
 _EDGE_AHEAD_M = 0.2  # the obstacle's near edge, ahead of the footfall that invokes
 _SILL_WIDTH_M = 0.04
-_W1, _W2 = 10.0, 0.1  # contact and later-step weights (SPEC §3)
+_W1, _W2 = 10.0, 0.1
+_IMPULSE_REF_NS = 10.0  # contact and later-step weights (SPEC §3)
 _L_HAT_M = (0.4, 0.1, 0.2, 0.2, 0.2, 0.2)
 _H_CLEARANCE_M = 0.2  # h-hat = gamma + 0.2 m
 # per state (SPEC §2): sagittal targets, cd, dwell; the 3D character adds the
@@ -21,6 +23,14 @@ _FIELDS = {"planar": ("stance_ankle", "swing_ankle", "stance_knee", "swing_knee"
            "3d": ("stance_ankle", "swing_ankle", "stance_knee", "swing_knee", "swing_hip", "waist",
                   "cd", "cd_lat", "swing_hip_lat", "dwell")}
 _N_WARM = 1
+_CONTACT_FORCE, _REDUCE_NETFORCE = 2, 3  # mjtConDataBit force, mjtSensorReduce... netforce
+_N_ON = 8  # footfalls in the region: both feet onto it, then six more
+_SILL_LOAD_NS = 10.0  # vertical impulse the sill may carry (a foot brushing it), N·s
+# A footfall is on the step when three quarters of its sole are past the edge, at the step's height.
+_STEP_GOAL = Goal(region="onto the step", enter_by=1, n_region=_N_ON, on_top=True, heel_margin_m=0.055,
+                  edge_heights=2)
+_SILL_GOAL = Goal(region="beyond the sill", enter_by=1, n_region=_N_ON, obstacle_width_m=_SILL_WIDTH_M,
+                  max_obstacle_load_ns=_SILL_LOAD_NS, edge_heights=2)
 
 
 def edge_x(layout: Layout) -> float:
@@ -43,16 +53,33 @@ def _build_sill(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
         name="sill", type=mujoco.mjtGeom.mjGEOM_BOX, size=[_SILL_WIDTH_M / 2, 2.0, 0.05 + gamma / 2],
         pos=[x0 + _SILL_WIDTH_M / 2, 0, gamma / 2 - 0.05], friction=gait.surface(gait.FLOOR_FRICTION),
         contype=1, conaffinity=2, rgba=[0.7, 0.45, 0.3, 1])
+    _add_sill_load_sensor(spec)
 
 
 def _row(gamma: float, layout: Layout) -> dict:
-    return {ps.P_EDGE_X: edge_x(layout)}
+    return {kn.P_EDGE_X: edge_x(layout)}
+
+
+def _region_x(gamma: float, layout: Layout) -> float:
+    return edge_x(layout)
+
+
+def _add_sill_load_sensor(spec: mujoco.MjSpec) -> None:
+    """The vertical force the sill carries from the walker (kernel.OBSTACLE_SENSOR)."""
+    s = spec.add_sensor()
+    s.name = kn.OBSTACLE_SENSOR
+    s.type = mujoco.mjtSensor.mjSENS_CONTACT
+    s.objtype, s.objname = mujoco.mjtObj.mjOBJ_GEOM, "sill"
+    s.reftype, s.refname = mujoco.mjtObj.mjOBJ_XBODY, "pelvis"  # the walker's whole subtree
+    s.intprm[:3] = [_CONTACT_FORCE, _REDUCE_NETFORCE, 1]
 
 
 def _style(records: np.ndarray, k0: int, gamma: float) -> dict[str, float]:
-    lengths = records[k0: k0 + 6, ps.R_LEN]
-    heights = records[k0: k0 + 2, ps.R_H_EDGE]
-    contact = records[k0: k0 + 2, ps.R_CONTACT]
+    lengths = records[k0: k0 + 6, kn.R_LEN]
+    heights = records[k0: k0 + 2, kn.R_H_EDGE]
+    # unwanted contact: seconds of shank or early swing-foot touch, plus the impulse of any
+    # non-foot body on the scene in units of _IMPULSE_REF_NS (1 N·s costs as 0.1 s of touch)
+    contact = records[k0: k0 + 2, kn.R_CONTACT] + records[k0: k0 + 2, kn.R_IMPULSE] / _IMPULSE_REF_NS
     l_hat = np.asarray(_L_HAT_M)
     return {
         "step_length": float(np.sum((l_hat[:2] - lengths[:2]) ** 2)),
@@ -63,7 +90,7 @@ def _style(records: np.ndarray, k0: int, gamma: float) -> dict[str, float]:
 
 
 def _make(name: str, title: str, target: float, build, character: str, *, c0: float,
-          window_scale: float) -> Task:
+          window_scale: float, goal: Goal) -> Task:
     from stepstone.characters import get_character
 
     nominal = get_character(character).nominal_table()
@@ -73,8 +100,8 @@ def _make(name: str, title: str, target: float, build, character: str, *, c0: fl
         c0=c0, w_theta=0.05,
         parameters=state_parameters(nominal, _FIELDS[character], [(0,), (1,), (2,), (3,)], character,
                                     window_scale),
-        n_warm=_N_WARM, n_task=6, n_active=2, invoke_on_hand=False, horizon_s=8.0,
-        build_scene=build, scene_row=_row, style=_style,
+        n_warm=_N_WARM, n_task=_N_ON, n_active=2, invoke_on_hand=False, horizon_s=10.0,
+        build_scene=build, scene_row=_row, style=_style, goal=goal, region_x=_region_x,
     )
 
 
@@ -84,9 +111,10 @@ def _make(name: str, title: str, target: float, build, character: str, *, c0: fl
 # wider windows: at 0.05 rad STOC2 stalled at 0.46-0.52 and HYBRID reached 0.32; at 0.1 rad
 # STOC2 reaches 0.55 in 3267 and HYBRID in 7103 (STEPUP's HYBRID does better at 0.05 rad).
 def stepup(character: str = "planar") -> Task:
-    return _make("STEPUP", "a large step up", 0.65, _build_step, character, c0=3.0, window_scale=1.0)
+    return _make("STEPUP", "a large step up", 0.65, _build_step, character, c0=3.0, window_scale=1.0,
+                 goal=_STEP_GOAL)
 
 
 def stepover(character: str = "planar") -> Task:
     return _make("STEPOVER", "stepping over a tall sill", 0.55, _build_sill, character, c0=1.0,
-                 window_scale=2.0)
+                 window_scale=2.0, goal=_SILL_GOAL)

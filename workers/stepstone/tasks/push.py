@@ -9,7 +9,8 @@ import mujoco
 import numpy as np
 
 from stepstone import gait
-from stepstone.characters import planar_simbicon as ps
+from stepstone.characters import kernel as kn
+from stepstone.completion import Goal
 from stepstone.tasks.base import Layout, Task, state_parameters
 
 _BOX_HALF_M = (0.25, 0.6, 0.6)  # 0.5 x 1.2 x 1.2 m = 0.72 m^3
@@ -39,11 +40,17 @@ def _build(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
 
 
 def _row(gamma: float, layout: Layout) -> dict:
-    return {ps.P_LOSE_CONTACT_S: _LOSE_CONTACT_S}
+    return {kn.P_LOSE_CONTACT_S: _LOSE_CONTACT_S}
+
+
+# The box moves 1.5 m, pushed by the hands: other bodies deliver at most 10 % of the horizontal
+# impulse on it (and, as on every task, touch the scene for at most max_body_impulse_ns). The
+# scored window lasts until the walker has walked 1.6 m, at least 8 footfalls.
+_GOAL = Goal(n_region=8, region_m=1.6, prop_joint="box_x", prop_travel_m=1.5, max_prop_other_share=0.1)
 
 
 def _style(records: np.ndarray, k0: int, gamma: float) -> dict[str, float]:
-    lengths = records[k0 + 2: k0 + 8, ps.R_LEN]
+    lengths = records[k0 + 2: k0 + 8, kn.R_LEN]
     return {"step_length": float(np.sum((_L_HAT_M - lengths) ** 2))}
 
 
@@ -57,8 +64,8 @@ def make(character: str = "planar") -> Task:
         delta_gamma=3.0, gamma_target=28.0, gamma_limit=60.0, compare_gamma=21.0,
         c0=0.003, w_theta=0.05,
         parameters=state_parameters(nominal, _FIELDS, [(0, 2), (1, 3)], character),
-        n_warm=10**6, n_task=8, n_active=10**6, invoke_on_hand=True, horizon_s=14.0,
+        n_warm=10**6, n_task=8, n_active=10**6, invoke_on_hand=True, horizon_s=16.0,
         build_scene=_build, scene_row=_row, style=_style, arm_pose=arm_pose,
-        min_speed_m_s=0.2,
+        min_speed_m_s=0.2, goal=_GOAL, hands_free=True,
     )
 

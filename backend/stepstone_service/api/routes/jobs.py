@@ -111,7 +111,7 @@ def job_points(job_id: JobId, storage: StorageDep, after: PointsAfter = -1,
 
 @router.get("/{job_id}/path")
 def job_path(job_id: JobId, storage: StorageDep):
-    """The solution path as a versioned JSON document (schema stepstone.path/1)."""
+    """The solution path as a versioned JSON document (schema stepstone.path/2)."""
     job = storage.get_job(job_id)
     doc = paths.job_path_json(job, storage.points(job_id))
     name = f"stepstone-job{job_id}-{job.task.lower()}-{job.method.lower()}.json"
