@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from stepstone import evaluation, simulation
+from stepstone.characters import kernel as kn
 from stepstone.characters import mjcb
-from stepstone.characters import planar_simbicon as ps
 from stepstone.evaluation import Candidate
 from stepstone.tasks import TASKS
 
@@ -37,7 +37,7 @@ def test_results_do_not_depend_on_the_chunk_size(name):
     odd = simulation.run_episodes(inputs, chunk_steps=7, nthread=2)
     _assert_same(whole, odd)
     assert len(set(whole.status)) > 1  # some finish, some fail
-    assert whole.status[-1] == ps.DIVERGED
+    assert whole.status[-1] == kn.DIVERGED
     # what a stopped simulation did after it stopped never counts
     assert whole.sim_steps == int(np.rint(whole.end_time_s / 0.001).sum())
 
@@ -52,8 +52,8 @@ def test_a_simulation_mujoco_resets_is_diverged_in_batch_and_serial(tmp_path, mo
     batched = simulation.run_episodes(inputs, chunk_steps=20)
     serial = simulation.run_serial(inputs)
     _assert_same(batched, serial)
-    assert batched.status[1] == ps.DIVERGED and batched.end_time_s[1] == pytest.approx(0.001)
-    assert batched.status[0] != ps.RUNNING and batched.status[0] != ps.DIVERGED
+    assert batched.status[1] == kn.DIVERGED and batched.end_time_s[1] == pytest.approx(0.001)
+    assert batched.status[0] != kn.RUNNING and batched.status[0] != kn.DIVERGED
 
 
 def test_the_callback_is_installed_only_for_a_run_and_ignores_other_models():
@@ -64,7 +64,7 @@ def test_the_callback_is_installed_only_for_a_run_and_ignores_other_models():
     # a model of the character whose userdata is not linked: the callback leaves it alone
     model = evaluation.scene_model("HILL", "planar", 0.0)
     plain, other = mujoco.MjData(model), mujoco.MjData(model)
-    with mjcb.control_callback(ps.callback_address()):
+    with mjcb.control_callback(kn.callback_address()):
         for _ in range(5):
             mujoco.mj_step(model, other)
     for _ in range(5):

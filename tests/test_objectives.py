@@ -3,21 +3,21 @@
 import numpy as np
 import pytest
 
-from stepstone.characters import planar_simbicon as ps
+from stepstone.characters import kernel as kn
+from stepstone.characters.kernel import empty_records
 from stepstone.evaluation import BatchedEvaluator, Candidate
-from stepstone.gait import empty_records
 from stepstone.tasks import TASKS
 
 
 def _records(lengths, k0=1, heights=None, contact=None, slip=None):
     rec = empty_records(1)[0]
-    rec[k0: k0 + len(lengths), ps.R_LEN] = lengths
+    rec[k0: k0 + len(lengths), kn.R_LEN] = lengths
     if heights is not None:
-        rec[k0: k0 + len(heights), ps.R_H_EDGE] = heights
+        rec[k0: k0 + len(heights), kn.R_H_EDGE] = heights
     if contact is not None:
-        rec[k0: k0 + len(contact), ps.R_CONTACT] = contact
+        rec[k0: k0 + len(contact), kn.R_CONTACT] = contact
     if slip is not None:
-        rec[k0: k0 + len(slip), ps.R_SLIP] = slip
+        rec[k0: k0 + len(slip), kn.R_SLIP] = slip
     return rec
 
 

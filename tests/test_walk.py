@@ -5,14 +5,14 @@ import json
 import numpy as np
 
 from stepstone import simulation
-from stepstone.characters import planar_simbicon as ps
+from stepstone.characters import kernel as kn
 
 
 def test_nominal_gait_walks_30_steps_on_flat_ground():
     ep = simulation.walk_flat(steps=30)
-    assert ep.status[0] == ps.DONE
+    assert ep.status[0] == kn.DONE
     assert ep.steps[0] == 30
-    lengths = ep.records[0, :30, ps.R_LEN]
+    lengths = ep.records[0, :30, kn.R_LEN]
     assert np.all((lengths > 0.25) & (lengths < 0.7))
     speed = ep.distance_m[0] / ep.end_time_s[0]
     assert 0.5 < speed < 2.0

@@ -6,7 +6,7 @@ import pytest
 
 from stepstone import gait, simulation
 from stepstone.characters import get_character, mjcb
-from stepstone.characters import planar_simbicon as ps
+from stepstone.characters import kernel as kn
 from stepstone.characters import simbicon3d as s3
 
 
@@ -22,7 +22,7 @@ def walk60():
 
 def test_3d_walks_60_steps_straight_on_flat_ground(walk60):
     ep = walk60
-    assert ep.status[0] == ps.DONE and ep.steps[0] >= 60
+    assert ep.status[0] == kn.DONE and ep.steps[0] >= 60
     frames = ep.frames[0]
     assert frames.shape[0] > 30 * 15
     heading = _yaw(frames[:, 3:7])
@@ -30,7 +30,7 @@ def test_3d_walks_60_steps_straight_on_flat_ground(walk60):
     assert np.abs(frames[:, 1] - frames[0, 1]).max() < 0.5  # lateral drift of the pelvis
     speed = ep.distance_m[0] / ep.end_time_s[0]
     assert 0.5 < speed < 0.9
-    lengths = ep.records[0, 1:60, ps.R_LEN]
+    lengths = ep.records[0, 1:60, kn.R_LEN]
     assert 0.2 < lengths.mean() < 0.35
     assert np.all((lengths > 0.15) & (lengths < 0.45))
     # the pelvis stays upright and at walking height
@@ -40,7 +40,7 @@ def test_3d_walks_60_steps_straight_on_flat_ground(walk60):
 def test_3d_stance_foot_keeps_its_footing_on_flat_ground(walk60):
     # the slip record (the stance foot's centre, x and y, from its touch-down to the next):
     # about 1 cm a step, well under the 3 cm at which ICE counts a step as slipped
-    slips = walk60.records[0, 1:60, ps.R_SLIP]
+    slips = walk60.records[0, 1:60, kn.R_SLIP]
     assert slips.max() < 0.02
 
 
@@ -71,10 +71,10 @@ def _inputs(n: int, t_max_s: float) -> simulation.EpisodeInputs:
     modified = np.repeat(nominal[None], n, 0)
     modified[:, :, s3.F["swing_hip"]] += rng.uniform(-0.1, 0.1, (n, 1))
     modified[:, :, s3.F["cv_lat"]] += rng.uniform(-0.1, 0.1, (n, 1))
-    params = gait.open_ended_params(n, t_max_s=t_max_s)
-    params[:, ps.P_N_WARM] = 2
-    params[:, ps.P_N_TASK] = 6
-    params[:, ps.P_N_ACTIVE] = 3
+    params = kn.open_ended_params(n, t_max_s=t_max_s)
+    params[:, kn.P_N_WARM] = 2
+    params[:, kn.P_N_TASK] = 6
+    params[:, kn.P_N_ACTIVE] = 3
     speed = rng.uniform(0.8, 1.2, n)
     speed[-1] = 1e4  # diverges at once
     return simulation.EpisodeInputs(character=character, models=[gait.flat_model(character)] * n,
@@ -89,29 +89,58 @@ def test_3d_serial_equals_batched_bit_for_bit():
         a, b = getattr(batched, field), getattr(serial, field)
         assert a.shape == b.shape and np.array_equal(a, b, equal_nan=True), field
     assert batched.sim_steps == serial.sim_steps
-    assert batched.status[-1] == ps.DIVERGED
-    assert (batched.status[:-1] == ps.DONE).all() and (batched.steps[:-1] == 8).all()
+    assert batched.status[-1] == kn.DIVERGED
+    assert (batched.status[:-1] == kn.DONE).all() and (batched.steps[:-1] == 8).all()
     # the modifiable table ran for the scored steps: the records differ from row to row
     assert len({tuple(r) for r in batched.records[:-1, 3, :2]}) == 3
 
 
-def test_each_callback_runs_only_its_own_character():
-    assert s3.MAGIC != ps.MAGIC and get_character("3d").magic == s3.MAGIC
-    for mine, other in (("3d", "planar"), ("planar", "3d")):
-        character = get_character(other)
-        model = gait.flat_model(character)
-        data = mujoco.MjData(model)
-        nominal = character.nominal_table()
-        ist, xs, rec = gait.initial_controller_state(1, stance_x=0.0, swing_x=-0.3)
-        params = gait.open_ended_params(1)
-        adr = character.layout(model)
-        qlast = data.qpos[None].copy()
-        data.userdata[:] = character.userdata_rows(model, ist, xs, rec, params, nominal[None].copy(), nominal,
-                                                   adr, qlast)[0]
-        with mjcb.control_callback(get_character(mine).callback_address()):
-            for _ in range(5):
-                mujoco.mj_step(model, data)
-        assert not data.ctrl.any() and xs[0, ps.X_LAST_T] == -1.0 and ist[0, ps.I_LIVE_STEPS] == 0
+def test_one_callback_runs_each_simulation_with_its_own_character():
+    """Both characters are found by their own magic; data of neither is left alone."""
+    assert get_character("3d").magic == kn.MAGIC_3D != get_character("planar").magic == kn.MAGIC_PLANAR
+    character = get_character("planar")
+    model = gait.flat_model(character)
+    data = mujoco.MjData(model)
+    nominal = character.nominal_table()
+    ist, xs, rec, summ = kn.controller_arrays(1, stance_x=0.0, swing_x=-0.3)
+    params = kn.open_ended_params(1)
+    adr = character.layout(model)
+    qlast = data.qpos[None].copy()
+    data.userdata[:] = character.userdata_rows(model, ist, xs, rec, params, nominal[None].copy(), nominal,
+                                               adr, qlast, summ)[0]
+    data.userdata[kn.U_MAGIC] = 1.0  # nobody's
+    with mjcb.control_callback(kn.callback_address()):
+        for _ in range(5):
+            mujoco.mj_step(model, data)
+    assert not data.ctrl.any() and xs[0, kn.X_LAST_T] == -1.0 and ist[0, kn.I_LIVE_STEPS] == 0
+
+
+def test_a_planar_and_a_3d_evaluation_run_at_once_in_one_process():
+    """Two job threads (or two /motion requests) with different characters: each gets its
+    own results, the same as alone."""
+    import threading
+
+    from stepstone.evaluation import BatchedEvaluator, Candidate
+    from stepstone.tasks import get_task
+
+    def cands(task):
+        return [Candidate(task.gamma0 + k * task.delta_gamma, tuple(task.theta0())) for k in range(3)]
+
+    tasks = [get_task("STEPUP", "planar"), get_task("HILL", "3d")]
+    alone = [BatchedEvaluator(character=t.character).evaluate(t, cands(t)) for t in tasks]
+    together = [None, None]
+
+    def run(i):
+        together[i] = BatchedEvaluator(character=tasks[i].character).evaluate(tasks[i], cands(tasks[i]))
+
+    threads = [threading.Thread(target=run, args=(i,)) for i in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for a, b in zip(alone, together, strict=True):
+        assert [(r.f, r.failed, r.reason, r.steps) for r in a] == [(r.f, r.failed, r.reason, r.steps) for r in b]
+    assert not alone[0][0].failed and not alone[1][0].failed
 
 
 def test_3d_layout_shares_the_entries_the_simulation_layer_reads():
@@ -119,15 +148,15 @@ def test_3d_layout_shares_the_entries_the_simulation_layer_reads():
     model = gait.flat_model(character)
     data = mujoco.MjData(model)
     adr = character.layout(model)
-    assert adr.dtype == np.int64 and adr.shape == (s3.N_ADR,)
+    assert adr.dtype == np.int64 and adr.shape == (kn.N_ADR_3D + kn.N_WATCH,)
     data.qpos[adr[1]] = 0.7
     mujoco.mj_forward(model, data)
     assert data.qpos[0] == 0.7 and model.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
     assert data.sensordata[adr[12]] == data.site("r_foot").xpos[0]
     assert data.sensordata[adr[13]] == data.site("l_foot").xpos[0]
     assert character.n_char_qpos == model.nq and character.n_char_qvel == model.nv
-    assert set(ps.FIELDS) <= set(s3.FIELDS) and s3.FIELDS[:len(ps.FIELDS)] == ps.FIELDS
-    assert model.nuserdata == ps.N_USERDATA and (model.dof_armature[6:] == 0.01).all()
+    assert s3.FIELDS[:len(kn.FIELDS_PLANAR)] == kn.FIELDS_PLANAR
+    assert model.nuserdata == kn.N_USERDATA and (model.dof_armature[6:] == 0.01).all()
 
 
 def test_3d_walk_and_tasks_from_the_cli(run_cli):

@@ -37,7 +37,7 @@ PAPER = {
 }
 LANDMARKS = {"STEPUP": (0.11, 0.27, 0.48, 0.65), "STEPOVER": (0.07, 0.14, 0.35, 0.55), "PUSH": (9.0, 18.0, 28.0),
              "HILL": (12.0, 22.0, 26.0, 30.0), "ICE": (0.15, 0.12, 0.08)}
-# STEPOVER "about twice as slow" as STEPUP (the paper): twice the budget
+# STEPOVER "about twice as slow" as STEPUP (the paper): 1.5 times the budget
 DEFAULT_BUDGET = {"STEPUP": 8000, "STEPOVER": 12000, "PUSH": 2500, "HILL": 2500, "ICE": 2000}
 STEPUP_SEEDS = 3
 

@@ -29,6 +29,16 @@ def _gamma(text: str) -> float:
     return value
 
 
+def _nonnegative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if not 0 <= value <= 40:
+        raise argparse.ArgumentTypeError(f"must be between 0 and 40, got {value}")
+    return value
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -76,14 +86,14 @@ def cmd_walk(args) -> int:
         if args.gamma is not None:
             raise UsageError("--gamma needs --task")
         ep = simulation.walk_flat(character_name=args.character, steps=args.steps)
-        from stepstone.characters import planar_simbicon as ps
+        from stepstone.characters import kernel as kn
 
         steps = int(ep.steps[0])
         status = int(ep.status[0])
-        reason = ps.STATUS_REASON.get(status) if status != ps.RUNNING else "stalled"
-        lengths = [float(x) for x in ep.records[0, : min(steps, ps.MAX_STEPS), ps.R_LEN]]
-        report = {"task": None, "gamma": None, "steps": steps, "failed": status != ps.DONE,
-                  "fell": status == ps.FELL, "reason": reason,
+        reason = kn.STATUS_REASON.get(status) if status != kn.RUNNING else "stalled"
+        lengths = [float(x) for x in ep.records[0, : min(steps, kn.MAX_STEPS), kn.R_LEN]]
+        report = {"task": None, "gamma": None, "steps": steps, "failed": status != kn.DONE,
+                  "fell": status == kn.FELL, "reason": reason,
                   "distance_m": float(ep.distance_m[0]), "sim_time_s": float(ep.end_time_s[0])}
     else:
         task = get_task(args.task, args.character)
@@ -106,12 +116,10 @@ def cmd_walk(args) -> int:
     return 0
 
 
-def cmd_evaluate(args) -> int:
-    from stepstone import evaluation
-
-    task = get_task(args.task, args.character)
-    gamma = task.check_gamma(args.gamma)
+def _controller(args, task, gamma_default):
+    """(gamma, theta) from --params (a JSON object of parameters, or a path file) and --at-gamma."""
     theta = task.theta0()
+    gamma = gamma_default
     if args.params:
         data = _read_json(args.params)
         if isinstance(data, dict) and "points" in data:
@@ -120,15 +128,27 @@ def cmd_evaluate(args) -> int:
             path = SolutionPath.from_json(data)
             if path.task != task.name:
                 raise UsageError(f"{args.params} is a {path.task} path, not {task.name}")
-            theta = path.theta_at(args.at_gamma if args.at_gamma is not None else path.points[-1].gamma)
+            at = args.at_gamma if args.at_gamma is not None else path.points[-1].gamma
+            theta = path.theta_at(at)
+            gamma = at if gamma is None else gamma
         elif isinstance(data, dict):
-            if args.at_gamma is not None:
+            if args.at_gamma is not None and gamma_default is not None:
                 raise UsageError("--at-gamma needs a path file")
             theta = task.theta_from(data)
+            gamma = args.at_gamma if gamma is None and args.at_gamma is not None else gamma
         else:
             raise UsageError(f"{args.params} must hold a JSON object of parameter values or a path")
-    elif args.at_gamma is not None:
+    elif args.at_gamma is not None and gamma_default is not None:
         raise UsageError("--at-gamma needs --params PATH.json")
+    gamma = task.gamma0 if gamma is None else gamma
+    return task.check_gamma(gamma), theta
+
+
+def cmd_evaluate(args) -> int:
+    from stepstone import evaluation
+
+    task = get_task(args.task, args.character)
+    gamma, theta = _controller(args, task, task.check_gamma(args.gamma))
     result = evaluation.BatchedEvaluator(character=args.character).evaluate(
         task, [evaluation.Candidate(gamma, tuple(theta))])[0]
     report = {"task": task.name, "gamma": gamma, **result.public(),
@@ -137,6 +157,42 @@ def cmd_evaluate(args) -> int:
             (f"failed ({result.reason})" if result.failed else
              f"f = {result.f:.5f}  (" + ", ".join(f"{k} {v:.4f}" for k, v in result.terms.items()) + ")"))
     _emit(report, args.json, text)
+    return 0
+
+
+def cmd_inspect(args) -> int:
+    from stepstone import evaluation
+
+    task = get_task(args.task, args.character)
+    gamma, theta = _controller(args, task, None)
+    report = evaluation.inspect(task, gamma, theta, extra_footfalls=args.walk_on)
+    report["theta"] = task.named(theta)
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    c = report["checks"]
+    print(f"{task.name} ({task.character}) at gamma {gamma:g}: "
+          + ("task done" if report["done"] else f"NOT done: {report['reason']}"))
+    if report["done"]:
+        print(f"  walks on: {report['walked_on']} of {report['of']} footfalls past the scored window")
+    for key in ("footfalls_in_region", "region_covered_m", "speed_m_s", "obstacle_load_ns", "prop_travel_m",
+                "prop_other_share", "nonfoot_impulse_ns"):
+        if key in c:
+            print(f"  {key:22s} {c[key]:.3f}" if isinstance(c[key], float) else f"  {key:22s} {c[key]}")
+    print(f"  deepest penetration    {1000 * (report['max_penetration_m'] or 0):.1f} mm")
+    print("  joint torque, motor + stop (20 ms filter), against the limit:")
+    for j in sorted(report["joints"], key=lambda j: -j["peak_nm"] / j["limit_nm"]):
+        print(f"    {j['joint']:14s} {j['peak_nm']:7.1f} of {j['limit_nm']:5.0f} N·m   stop {j['stop_nm']:6.1f}")
+    if report["contact_impulse_ns"]:
+        print("  non-foot contact with the scene (impulse):")
+        for body, v in sorted(report["contact_impulse_ns"].items(), key=lambda kv: -kv[1]):
+            print(f"    {body:14s} {v:7.2f} N·s")
+    else:
+        print("  no body but the feet touched the scene")
+    print("  footfalls (index from the first scored; * scored):")
+    for f in report["footfalls"]:
+        print(f"    {f['index']:3d}{'*' if f['scored'] else ' '} {f['foot']:5s} x {f['x_m']:6.3f}  z {f['z_m']:6.3f}"
+              f"  step {f['step_m']:6.3f}  t {f['t_s']:6.2f}")
     return 0
 
 
@@ -331,6 +387,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--character", type=_character, default="planar", help=_CHARACTER_HELP)
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=cmd_evaluate)
+
+    p = sub.add_parser("inspect", help="one controller examined: completion checks, joint torques, contacts")
+    p.add_argument("--task", required=True)
+    p.add_argument("--params", help="JSON object of parameter values, or a path file (default theta0)")
+    p.add_argument("--at-gamma", type=_gamma, help="the gamma to inspect at (a path: default its last point's; "
+                   "else gamma0); with a path file, the controller interpolated there")
+    p.add_argument("--walk-on", type=_nonnegative_int, default=20, help="footfalls past the scored window")
+    p.add_argument("--character", type=_character, default="planar", help=_CHARACTER_HELP)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(fn=cmd_inspect)
 
     p = sub.add_parser("continue", help="run one continuation method and write its path as JSON")
     p.add_argument("--task", required=True)

@@ -10,7 +10,9 @@ The rules, in the order a failure is reported:
 3. walking: every scored footfall lands at least `MIN_STRIDE_SHARE` of the nominal
    stride ahead of the previous footfall of the same foot (no stepping in place or
    backwards), and the mean forward speed over the scored steps is at least
-   `MIN_SPEED_SHARE` of the nominal walk's (both measured from the nominal walk);
+   `MIN_SPEED_SHARE` of the nominal walk's (both measured from the nominal walk on
+   flat ground: planar stride 0.88 m at 1.20 m/s, 3D 0.50 m at 0.53 m/s; on an
+   incline both count along the slope);
 4. the task's region (`Goal`): the feet get into it within the first
    `enter_by + 1` scored footfalls ("onto the step", "beyond the sill", "onto the
    incline", "onto the ice"), every later footfall lands in it, at least
@@ -48,7 +50,8 @@ _FLUSH_M = 1e-3  # a sill this low is floor: the obstacle rules start above it
 class Goal:
     """What completing a task means; see the module's rules 4-6."""
 
-    region: str = ""  # where the footfalls must land ("on top of the step"); "" for anywhere
+    region: str = ""  # where the footfalls must land ("onto the step"); "" for anywhere
+    missing: str = ""  # the reason when the feet never get there (default "did not get <region>")
     enter_by: int = 1  # the first footfall in the region is scored footfall 0..enter_by
     n_region: int = 8
     region_m: float = 0.0  # distance covered in the region, along the ground
@@ -97,9 +100,14 @@ def region_centre_x(goal: Goal, scene: Scene) -> float:
 
 
 def _progress(goal: Goal, scene: Scene, x: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """Distance along the ground (along the slope on an incline)."""
+    """Distance along the ground: x on the flat, along the slope on an incline (for a point on
+    the incline (x - x0) cos a + (z - z0) sin a is its distance from the incline's foot)."""
     a = scene.slope_rad
-    return x * math.cos(a) + (z - scene.flat_land_z_m) * math.sin(a)
+    if a == 0.0:
+        return np.asarray(x, dtype=float)
+    x0 = scene.region_x
+    along = (x - x0) * math.cos(a) + (z - scene.flat_land_z_m) * math.sin(a)
+    return np.where(x >= x0, along + x0, x)  # before the incline, plain x
 
 
 def _in_region(goal: Goal, scene: Scene, x: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -109,11 +117,12 @@ def _in_region(goal: Goal, scene: Scene, x: np.ndarray, z: np.ndarray) -> np.nda
     return inside
 
 
-def _footfall_rules(goal: Goal, scene: Scene, rec: np.ndarray, prev_same: np.ndarray, i: int,
-                    first_in: int | None, k0: int) -> str | None:
-    """Rules 3-5 for footfall i alone (stride, staying in the region, rising, the sill)."""
+def _footfall_rules(goal: Goal, scene: Scene, rec: np.ndarray, progress: np.ndarray, prev_same: np.ndarray,
+                    i: int, first_in: int | None, k0: int) -> str | None:
+    """Rules 3-5 for footfall i alone (stride, staying in the region, rising, the sill). Strides
+    and progress count along the ground (along the slope on an incline)."""
     x, z = rec[:, kn.R_LAND_X], rec[:, kn.R_LAND_Z]
-    stride = x[i] - prev_same[i]
+    stride = float(progress[i] - prev_same[i])
     if stride < MIN_STRIDE_SHARE * scene.nominal_stride_m:
         word = "stepped backwards" if stride < 0 else "stepped in place"
         return f"{word} (footfall {i - k0}: a stride of {stride:.2f} m)"
@@ -125,45 +134,46 @@ def _footfall_rules(goal: Goal, scene: Scene, rec: np.ndarray, prev_same: np.nda
         if not _in_region(goal, scene, x[i:i + 1], z[i:i + 1])[0]:
             return f"footfall {i - k0} not {goal.region}"
         if goal.rising:
-            p = _progress(goal, scene, x[i - 1:i + 1], z[i - 1:i + 1])
-            if p[1] - p[0] < _RISE_MIN_M:
+            if progress[i] - progress[i - 1] < _RISE_MIN_M:
                 return f"did not climb (footfall {i - k0} no higher than the last)"
     return None
 
 
 def check(goal: Goal, scene: Scene, *, status: int, rec: np.ndarray, k0: int, steps: int, window_end: int,
           fail_t: float, fail_what: int, summary: np.ndarray, joints: list[str], prop_travel_m: float,
-          n_extra: int) -> Check:
+          n_extra: int, limits: list[float] | None = None) -> Check:
     """The completion check of one run (see the module's rules)."""
     measures = _measures(summary, joints, prop_travel_m, goal)
     window_done = window_end >= 0 and (status == kn.DONE or fail_t > rec[window_end - 1, kn.R_TIME])
-    if not window_done:
-        return Check(False, _status_reason(status, fail_what, summary, joints), measures)
-    if measures["max_penetration_m"] > MAX_PENETRATION_M:
-        return Check(False, f"sank {1000 * measures['max_penetration_m']:.0f} mm into the scene", measures)
     x, z, t = rec[:, kn.R_LAND_X], rec[:, kn.R_LAND_Z], rec[:, kn.R_TIME]
-    prev_same = np.concatenate([[scene.left_start_x, 0.0], x[:-2]])  # footfall 0 is the left foot's
-    window = range(k0, window_end)
+    p = _progress(goal, scene, x, z)
+    start = _progress(goal, scene, np.array([scene.left_start_x, 0.0]), np.full(2, scene.flat_land_z_m))
+    prev_same = np.concatenate([start, p[:-2]])  # footfall 0 is the left foot's
+    # the scored footfalls, or those the run made before it failed: a rule they broke is the
+    # cause to report (it stepped backwards, then stalled), before the run's own end
+    window = range(k0, window_end) if window_done else range(max(k0, 0), steps if k0 >= 0 else 0)
     inside = _in_region(goal, scene, x, z)
     first_in = next((i for i in window if inside[i]), None) if goal.region else k0
-    if goal.region:
-        if first_in is None or first_in - k0 > goal.enter_by:
-            return Check(False, f"did not get {goal.region}", measures)
+    if goal.region and (first_in - k0 if first_in is not None else len(window) - 1) > goal.enter_by:
+        return Check(False, goal.missing or f"did not get {goal.region}", measures)
+    for i in window:
+        reason = _footfall_rules(goal, scene, rec, p, prev_same, i, first_in, k0)
+        if reason:
+            return Check(False, reason, measures)
+    if not window_done:
+        return Check(False, _status_reason(status, fail_what, summary, joints, limits), measures)
+    if measures["max_penetration_m"] > MAX_PENETRATION_M:
+        return Check(False, f"sank {1000 * measures['max_penetration_m']:.0f} mm into the scene", measures)
     for i in range(k0, min(k0 + goal.edge_heights, window_end)):
         if not math.isfinite(rec[i, kn.R_H_EDGE]):
             return Check(False, f"a swing foot never passed the edge (footfall {i - k0})", measures)
-    for i in window:
-        reason = _footfall_rules(goal, scene, rec, prev_same, i, first_in, k0)
-        if reason:
-            return Check(False, reason, measures)
     a, b = k0 - 1, window_end - 1
-    speed = (x[b] - x[a]) / (t[b] - t[a]) if t[b] > t[a] else 0.0
+    speed = (p[b] - p[a]) / (t[b] - t[a]) if t[b] > t[a] else 0.0
     measures["speed_m_s"] = float(speed)
     if speed < MIN_SPEED_SHARE * scene.nominal_speed_m_s:
         return Check(False, f"stopped walking forward (mean speed {speed:.2f} m/s)", measures)
     if goal.region:
         n_in = int(inside[first_in:window_end].sum())
-        p = _progress(goal, scene, x, z)
         covered = float(p[window_end - 1] - p[first_in])
         measures.update(footfalls_in_region=n_in, region_covered_m=covered)
         if n_in < goal.n_region:
@@ -183,7 +193,7 @@ def check(goal: Goal, scene: Scene, *, status: int, rec: np.ndarray, k0: int, st
     if n_extra > 0:
         walked = 0
         for i in range(window_end, min(steps, window_end + n_extra)):
-            if _footfall_rules(goal, scene, rec, prev_same, i, first_in, k0):
+            if _footfall_rules(goal, scene, rec, p, prev_same, i, first_in, k0):
                 break
             walked += 1
     return Check(True, None, measures, walked)
@@ -198,6 +208,8 @@ def _measures(summary: np.ndarray, joints: list[str], prop_travel_m: float, goal
            "nonfoot_impulse_ns": float(sum(braced.values())), "contact_impulse_ns": bodies,
            "worst_body": max(braced, key=braced.get).replace("_", " ") if braced else None}
     if len(joints):
+        out["joint_nm"] = {name: float(v) for name, v in zip(joints, loads, strict=True)}
+        out["stop_nm"] = {name: float(summary[kn.S_STOP_PEAK + i]) for i, name in enumerate(joints)}
         j = int(np.argmax(loads))
         out.update(worst_joint=joints[j], worst_joint_nm=float(loads[j]),
                    worst_stop_nm=float(summary[kn.S_STOP_PEAK + j]),
@@ -211,13 +223,15 @@ def _measures(summary: np.ndarray, joints: list[str], prop_travel_m: float, goal
     return out
 
 
-def _status_reason(status: int, fail_what: int, summary: np.ndarray, joints: list[str]) -> str:
+def _status_reason(status: int, fail_what: int, summary: np.ndarray, joints: list[str],
+                   limits: list[float] | None = None) -> str:
     if status == kn.OVERLOADED and 0 <= fail_what < len(joints):
-        name = joints[fail_what]
+        name = joints[fail_what].replace("_", " ")
         stop = summary[kn.S_STOP_FILT + fail_what]
         total = summary[kn.S_LOAD_FILT + fail_what]
-        what = f"the {name.replace('_', ' ')} stop" if stop > 0.5 * total else f"the {name.replace('_', ' ')}"
-        return f"{what} carried {total:.0f} N·m (stop {stop:.0f}), over the joint's limit"
+        limit = f" {limits[fail_what]:.0f} N·m" if limits else ""
+        return (f"the {name} and its stop carried {total:.1f} N·m (the stop {stop:.1f}), over the joint's"
+                f"{limit} limit")
     if status == kn.BRACED and 0 <= fail_what < kn.N_BODIES:
         body = kn.BODIES[fail_what].replace("_", " ")
         return f"the {body} pressed on the scene ({summary[kn.S_BODY + fail_what]:.1f} N·s)"

@@ -131,8 +131,11 @@ def completion_scene(task: Task, character_name: str, gamma: float, lay: Layout)
 
 
 @functools.lru_cache(maxsize=64)
-def _load_joints(task_name: str, character_name: str) -> list[str]:
-    return kn.load_joints(scene_model(task_name, character_name, 0.0))
+def _load_joints(task_name: str, character_name: str) -> tuple[list[str], list[float]]:
+    """The torque-checked joints of a task's scene, and their limits."""
+    joints = kn.load_joints(scene_model(task_name, character_name, 0.0))
+    limits = get_character(character_name).torque_limits_nm
+    return joints, [_joint_limit(j, limits) for j in joints]
 
 
 @functools.lru_cache(maxsize=64)
@@ -156,7 +159,7 @@ def score(task: Task, candidates: Sequence[Candidate], episodes: simulation.Epis
     """Objective results from finished episodes: a run that does not complete the task
     (`stepstone.completion`) fails with the reason; one that does gets its style terms."""
     theta0 = task.theta0()
-    joints = _load_joints(task.name, task.character)
+    joints, limits = _load_joints(task.name, task.character)
     prop = _prop_qpos(task.name, task.character, task.goal.prop_joint) if task.goal.prop_joint else -1
     out = []
     for i, c in enumerate(candidates):
@@ -171,7 +174,8 @@ def score(task: Task, candidates: Sequence[Candidate], episodes: simulation.Epis
         verdict = completion.check(
             task.goal, scene, status=status, rec=rec, k0=k0, steps=steps, window_end=int(episodes.window_end[i]),
             fail_t=float(episodes.end_time_s[i]), fail_what=int(episodes.fail_what[i]),
-            summary=episodes.summary[i], joints=joints, prop_travel_m=travel, n_extra=int(c.extra_footfalls))
+            summary=episodes.summary[i], joints=joints, limits=limits, prop_travel_m=travel,
+            n_extra=int(c.extra_footfalls))
         failed, reason, terms = not verdict.passed, verdict.reason, {}
         if not failed:
             terms = task.style(rec, k0, float(c.gamma))
@@ -197,6 +201,43 @@ def score(task: Task, candidates: Sequence[Candidate], episodes: simulation.Epis
                           distance_m=float(episodes.distance_m[i]), step_lengths_m=lengths,
                           measures=verdict.measures, walked_on=verdict.walked_on))
     return out
+
+
+def inspect(task: Task, gamma: float, theta: Sequence[float], *, extra_footfalls: int = 20) -> dict:
+    """One controller examined: the completion checks with what they measured, the torque each
+    joint carried (motor + stop, filtered) against its limit, the non-foot contact with the
+    scene per body, the deepest penetration, every footfall, and the footfalls it keeps
+    walking past the scored window (of `extra_footfalls`)."""
+    gamma = task.check_gamma(gamma)
+    cand = Candidate(float(gamma), tuple(float(t) for t in theta), extra_footfalls=int(extra_footfalls))
+    episodes = simulation.run_episodes(episode_inputs(task, [cand]))
+    result = score(task, [cand], episodes)[0]
+    rec, k0 = episodes.records[0], int(episodes.invoked[0])
+    lay = layout(task.character)
+    scene = completion_scene(task, task.character, float(gamma), lay)
+    limits = get_character(task.character).torque_limits_nm
+    m = result.measures
+    joints = [{"joint": j, "peak_nm": m["joint_nm"][j], "stop_nm": m["stop_nm"][j],
+               "limit_nm": _joint_limit(j, limits)} for j in m.get("joint_nm", {})]
+    footfalls = [{"index": i - k0, "foot": "left" if rec[i, kn.R_FOOT] else "right",
+                  "x_m": float(rec[i, kn.R_LAND_X]), "z_m": float(rec[i, kn.R_LAND_Z]),
+                  "t_s": float(rec[i, kn.R_TIME]), "step_m": float(rec[i, kn.R_LEN]),
+                  "scored": k0 <= i < (int(episodes.window_end[0]) if episodes.window_end[0] >= 0 else 10**9)}
+                 for i in range(int(episodes.steps[0]))]
+    return {"task": task.name, "character": task.character, "gamma": float(gamma), "done": not result.failed,
+            "reason": result.reason, "f": None if result.failed else result.f, "terms": result.terms,
+            "goal": task.goal.public(), "region_x_m": scene.region_x if math.isfinite(scene.region_x) else None,
+            "checks": {k: v for k, v in m.items() if k not in ("joint_nm", "stop_nm", "contact_impulse_ns")},
+            "joints": joints, "contact_impulse_ns": m.get("contact_impulse_ns", {}),
+            "max_penetration_m": m.get("max_penetration_m"),
+            "walked_on": result.walked_on if not result.failed else 0, "of": int(extra_footfalls),
+            "footfalls": footfalls}
+
+
+def _joint_limit(joint: str, limits: dict[str, float]) -> float:
+    """The limit of a joint named side_kind (r_hip -> hip, waist -> waist)."""
+    kind = joint.split("_", 1)[1] if joint[:2] in ("r_", "l_") else joint
+    return float(limits[kind])
 
 
 class BatchedEvaluator:

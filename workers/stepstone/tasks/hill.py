@@ -47,7 +47,8 @@ def _region_x(gamma: float, layout: Layout) -> float:
 
 # Climbing: the heel on the incline within the first three scored footfalls, then every footfall
 # higher than the last, at least 8 on the incline, 2 m along it.
-_GOAL = Goal(region="on the incline", enter_by=2, n_region=8, region_m=2.0, rising=True)
+_GOAL = Goal(region="on the incline", missing="did not climb (the feet never got onto the incline)",
+             enter_by=2, n_region=8, region_m=2.0, rising=True)
 
 
 def _style(records: np.ndarray, k0: int, gamma: float) -> dict[str, float]:
