@@ -325,6 +325,13 @@ def test_job_page_replay_and_path_download(page, server):
     wait_until(lambda: abs(float(canvas.get_attribute("data-gamma")) - asked) < 1e-6, 20, "the new motion")
     shown = float(re.search(r"γ = ([-\d.e]+)", page.inner_text("#replay-gamma-label")).group(1))
     assert shown == pytest.approx(asked, rel=0.01, abs=1e-6)
+    # the completion checks of the controller on the slider, as the API's motion reports them
+    motion = resp.value.json()
+    checks = page.locator("#replay-checks")
+    wait_until(lambda: "task done" in checks.inner_text(), 10, "the completion checks")
+    first = checks.locator("tr").first.inner_text()
+    assert ("yes" in first) == motion["inspect"]["done"]
+    assert "worst joint" in checks.inner_text() and "bodies touching the scene" in checks.inner_text()
 
     with page.expect_download() as dl:
         page.click("#download-path")

@@ -211,26 +211,30 @@ def inspect(task: Task, gamma: float, theta: Sequence[float], *, extra_footfalls
     gamma = task.check_gamma(gamma)
     cand = Candidate(float(gamma), tuple(float(t) for t in theta), extra_footfalls=int(extra_footfalls))
     episodes = simulation.run_episodes(episode_inputs(task, [cand]))
+    return inspect_episode(task, cand, episodes)
+
+
+def inspect_episode(task: Task, cand: Candidate, episodes: simulation.Episodes) -> dict:
+    """`inspect`'s report from a finished run of one candidate (episodes row 0)."""
     result = score(task, [cand], episodes)[0]
     rec, k0 = episodes.records[0], int(episodes.invoked[0])
-    lay = layout(task.character)
-    scene = completion_scene(task, task.character, float(gamma), lay)
+    scene = completion_scene(task, task.character, float(cand.gamma), layout(task.character, cand.obstacle_shift_m))
     limits = get_character(task.character).torque_limits_nm
     m = result.measures
     joints = [{"joint": j, "peak_nm": m["joint_nm"][j], "stop_nm": m["stop_nm"][j],
                "limit_nm": _joint_limit(j, limits)} for j in m.get("joint_nm", {})]
+    end = int(episodes.window_end[0]) if episodes.window_end[0] >= 0 else 10**9
     footfalls = [{"index": i - k0, "foot": "left" if rec[i, kn.R_FOOT] else "right",
                   "x_m": float(rec[i, kn.R_LAND_X]), "z_m": float(rec[i, kn.R_LAND_Z]),
-                  "t_s": float(rec[i, kn.R_TIME]), "step_m": float(rec[i, kn.R_LEN]),
-                  "scored": k0 <= i < (int(episodes.window_end[0]) if episodes.window_end[0] >= 0 else 10**9)}
+                  "t_s": float(rec[i, kn.R_TIME]), "step_m": float(rec[i, kn.R_LEN]), "scored": k0 <= i < end}
                  for i in range(int(episodes.steps[0]))]
-    return {"task": task.name, "character": task.character, "gamma": float(gamma), "done": not result.failed,
+    return {"task": task.name, "character": task.character, "gamma": float(cand.gamma), "done": not result.failed,
             "reason": result.reason, "f": None if result.failed else result.f, "terms": result.terms,
             "goal": task.goal.public(), "region_x_m": scene.region_x if math.isfinite(scene.region_x) else None,
             "checks": {k: v for k, v in m.items() if k not in ("joint_nm", "stop_nm", "contact_impulse_ns")},
             "joints": joints, "contact_impulse_ns": m.get("contact_impulse_ns", {}),
             "max_penetration_m": m.get("max_penetration_m"),
-            "walked_on": result.walked_on if not result.failed else 0, "of": int(extra_footfalls),
+            "walked_on": result.walked_on if not result.failed else 0, "of": int(cand.extra_footfalls),
             "footfalls": footfalls}
 
 

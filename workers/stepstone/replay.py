@@ -29,18 +29,26 @@ def _pose3(data: mujoco.MjData, g: int) -> list[float]:
     return [round(float(v), 4) for v in (*data.geom_xpos[g], *quat)]
 
 
+WALK_ON_FOOTFALLS = 20  # the replay goes on this many footfalls past the scored window
+
+
 def record_motion(task_name: str, gamma: float, theta: Sequence[float], *, character: str = "planar") -> dict:
-    """Simulate theta at gamma and return what a viewer needs to draw it.
+    """Simulate theta at gamma and return what a viewer needs to draw it, and what the
+    completion checks found in that run (`inspect`: evaluation.inspect's report).
+
+    The run goes on WALK_ON_FOOTFALLS footfalls past the scored window (the walk-on check),
+    so the replay shows the walker carrying on in the new condition.
 
     geoms[i] = {name, type, size, rgba, static}; frames[k][j] = (x, z, pitch) of the
     j-th moving geom. A capsule spans +-size[1] along its local z axis, which
     points along (sin pitch, cos pitch) in the x-z plane.
     """
     task = get_task(task_name, character)
-    cand = evaluation.Candidate(float(gamma), tuple(float(t) for t in theta))
+    cand = evaluation.Candidate(float(gamma), tuple(float(t) for t in theta), extra_footfalls=WALK_ON_FOOTFALLS)
     inputs = evaluation.episode_inputs(task, [cand], character)
     episodes = simulation.run_episodes(inputs, record=True)
     result = evaluation.score(task, [cand], episodes)[0]
+    report = evaluation.inspect_episode(task, cand, episodes)
     model = inputs.models[0]
     pose = _pose if inputs.character.planar else _pose3
     data = mujoco.MjData(model)
@@ -68,5 +76,5 @@ def record_motion(task_name: str, gamma: float, theta: Sequence[float], *, chara
     return {"task": task.name, "gamma": float(gamma), "character": character, "fps": simulation.RECORD_FPS,
             "view": "side" if inputs.character.planar else "3d", "geoms": geoms,
             "moving": [i for i, g in enumerate(geoms) if not g["static"]],
-            "frames": frames, "result": result.public(),
+            "frames": frames, "result": result.public(), "inspect": report,
             "frame_times_s": [round(float(t), 4) for t in np.asarray(episodes.frame_times_s)]}

@@ -5,6 +5,7 @@
 import { camera, focusAt, focusAt3, frameShapes, frameShapes3 } from "../scene.js";
 import { fmt } from "../format.js";
 import { clear, h } from "../dom.js";
+import { inspectionRows } from "../inspect.js";
 
 const SKY = "#f4f7fb";
 
@@ -76,6 +77,7 @@ export function mountReplay(el, { api, job, points }) {
     step: String((hi - lo) / 200 || 1), value: String(end), "aria-label": "gamma" });
   const gammaLabel = h("output", { for: "replay-gamma", id: "replay-gamma-label" });
   const status = h("p", { class: "replay-status", id: "replay-status", role: "status" });
+  const checks = h("table", { class: "replay-checks", id: "replay-checks", "aria-label": "completion checks" });
   const play = h("button", { type: "button", onclick: () => { playing = !playing; play.textContent = playing ? "Pause" : "Play"; } }, "Pause");
   const unit = job.gamma_unit || "";
   let view = job.character === "3d" ? { ...VIEWS.turned } : null;
@@ -130,8 +132,11 @@ export function mountReplay(el, { api, job, points }) {
       canvas.dataset.gamma = String(m.gamma);
       const r = m.result || {};
       status.className = `replay-status ${r.failed ? "failed" : "ok"}`;
-      status.textContent = `γ = ${fmt(m.gamma)} ${unit}: ${r.failed ? `fails (${r.reason})` : "walks"}`
+      status.textContent = `γ = ${fmt(m.gamma)} ${unit}: ${r.failed ? `fails (${r.reason})` : "task done"}`
         + ` · ${r.steps ?? "?"} steps · ${fmt(r.distance_m)} m in ${fmt(r.sim_time_s)} s · f = ${fmt(r.f)}`;
+      clear(checks).append(...inspectionRows(m.inspect).map((row) => h("tr",
+        { class: row.ok === false ? "check-failed" : row.ok ? "check-ok" : "" },
+        h("th", { scope: "row" }, row.label), h("td", {}, row.value))));
     } catch (err) {
       if (stopped || mine !== request) return;
       status.className = "replay-status failed";
@@ -143,7 +148,7 @@ export function mountReplay(el, { api, job, points }) {
   slider.addEventListener("change", () => load(Number(slider.value)));
   clear(el).append(h("div", { class: "replay" }, canvas,
     h("div", { class: "replay-controls" }, play, h("label", { class: "slider" }, "γ", slider), gammaLabel,
-      h("span", { class: "replay-views", role: "group", "aria-label": "camera" }, ...viewButtons)), status));
+      h("span", { class: "replay-views", role: "group", "aria-label": "camera" }, ...viewButtons)), status, checks));
   raf = requestAnimationFrame(tick);
   load(end);
   const destroy = () => {
