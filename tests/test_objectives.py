@@ -53,9 +53,9 @@ def test_delta_theta_term_is_w_theta_times_squared_distance():
 def test_unwanted_swing_foot_contact_is_measured_on_a_sill():
     task = TASKS["STEPOVER"]
     clean, clipped = BatchedEvaluator().evaluate(
-        task, [Candidate(0.0, tuple(task.theta0())), Candidate(0.055, tuple(task.theta0()))])
+        task, [Candidate(0.0, tuple(task.theta0())), Candidate(0.03, tuple(task.theta0()))])
     assert clean.terms["contact"] == 0.0
-    assert clipped.terms["contact"] > 0.0  # the nominal swing foot scuffs a 5.5 cm sill
+    assert clipped.terms["contact"] > 0.0  # the nominal swing foot scuffs a 3 cm sill (at 5.5 cm it steps on it)
 
 
 def test_swing_height_at_the_edge_is_measured():

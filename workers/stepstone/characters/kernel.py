@@ -82,9 +82,10 @@ STATUS_REASON = {DONE: None, FELL: "fell", STALLED: "stalled", LEFT_COURSE: "lef
  I_REGION_N, I_FAIL_WHAT) = range(10)
 N_ISTATE = 10
 # --- per-simulation float state. X_LAST_T: the time of the callback's last update (-1 before).
+# X_SLIP_MAX: the stance foot's farthest excursion from where it touched down, this step.
 (X_TSTATE, X_TCONTACT, X_TIME, X_STANCE_START_X, X_PREV_SWING_X, X_FAIL_T, X_LAST_TOUCH, X_LAST_T,
- X_STANCE_START_Y, X_STANCE_Y_SET, X_REGION_X0) = range(11)
-N_XSTATE = 11
+ X_STANCE_START_Y, X_STANCE_Y_SET, X_REGION_X0, X_SLIP_MAX, X_STANCE_FOOT) = range(13)
+N_XSTATE = 13  # X_STANCE_FOOT: the foot (0 right, 1 left) whose touch-down X_STANCE_START_* holds
 
 # --- per-simulation scene inputs, set by the task
 # P_ALONG_SLOPE: 1 when step lengths count along the ground (an incline), 0 horizontally.
@@ -94,7 +95,9 @@ N_XSTATE = 11
 N_PARAMS = 14
 
 # --- records per footfall, indexed by the footfall's number since the start
-# R_FOOT: 0 right, 1 left; R_IMPULSE: non-foot contact impulse with the scene during the step (N s).
+# R_FOOT: 0 right, 1 left; R_IMPULSE: non-foot contact impulse with the scene during the step (N s);
+# R_SLIP: the stance foot's farthest excursion in the ground plane from its touch-down point during
+# the step (a foot sliding back and forth slips, even if it ends where it landed).
 MAX_STEPS = 64
 R_LEN, R_LAND_X, R_LAND_Z, R_H_EDGE, R_CONTACT, R_SLIP, R_TIME, R_FOOT, R_IMPULSE = range(9)
 N_RECORD = 9
@@ -464,6 +467,11 @@ def _step_one(kind, qpos, qvel, sens, ctrl, time, adr, nominal, modified, par, i
         xs[X_STANCE_START_Y] = foot_y_st
         xs[X_STANCE_Y_SET] = 1.0
     k = ist[I_STEPS]
+    sx = foot_x_st - xs[X_STANCE_START_X]
+    sy = foot_y_st - xs[X_STANCE_START_Y]
+    slip = np.sqrt(sx * sx + sy * sy)
+    if stance == xs[X_STANCE_FOOT] and slip > xs[X_SLIP_MAX]:
+        xs[X_SLIP_MAX] = slip
 
     # --- torques
     if kind == PLANAR:
@@ -522,9 +530,9 @@ def _step_one(kind, qpos, qvel, sens, ctrl, time, adr, nominal, modified, par, i
             rec[k, R_LEN] = -abs(rec[k, R_LEN])
         rec[k, R_LAND_X] = foot_x_sw
         rec[k, R_LAND_Z] = foot_z_sw
-        sx = foot_x_st - xs[X_STANCE_START_X]
-        sy = foot_y_st - xs[X_STANCE_START_Y]
-        rec[k, R_SLIP] = np.sqrt(sx * sx + sy * sy)
+        rec[k, R_SLIP] = max(xs[X_SLIP_MAX], slip)
+        xs[X_SLIP_MAX] = 0.0
+        xs[X_STANCE_FOOT] = swing
         rec[k, R_TIME] = time
         rec[k, R_FOOT] = swing
         xs[X_STANCE_START_X] = foot_x_sw

@@ -105,13 +105,14 @@ def _make(name: str, title: str, target: float, build, character: str, *, c0: fl
     )
 
 
-# Tuning, measured on the planar character (seed 0, 6000 evaluations; docs in REPRODUCTION.md):
-# STEPUP with c0 = 1 left STOC2 crawling at 0.62 m and STOC3 stalled at 0.49; c0 = 3 takes
-# STOC2 to 0.65 in 975 evaluations and STOC3 in 2436. STEPOVER's sill is cleared only with
-# wider windows: at 0.05 rad STOC2 stalled at 0.46-0.52 and HYBRID reached 0.32; at 0.1 rad
-# STOC2 reaches 0.55 in 3267 and HYBRID in 7103 (STEPUP's HYBRID does better at 0.05 rad).
+# Tuning, measured on the planar character (seed 0, STOC2, 4000 evaluations) under the completion
+# rules (stepstone.completion): STEPUP with the default windows (0.05 rad) reached 0.475 m, with
+# doubled windows 0.636 (HYBRID did worse with them: 0.152 against 0.30, but reaches neither
+# target); STEPOVER reached 0.422 m with doubled windows and c0 = 1, 0.194 with tripled
+# windows, 0.298 with c0 = 3. c0 = 3 for STEPUP is the first reproduction's choice (STOC2
+# crawled at c0 = 1, its contact term then outweighing the reward for advancing).
 def stepup(character: str = "planar") -> Task:
-    return _make("STEPUP", "a large step up", 0.65, _build_step, character, c0=3.0, window_scale=1.0,
+    return _make("STEPUP", "a large step up", 0.65, _build_step, character, c0=3.0, window_scale=2.0,
                  goal=_STEP_GOAL)
 
 
