@@ -25,6 +25,16 @@ def test_reproduce_writes_a_report_that_matches_its_paths(run_cli, tmp_path):
         cells = [c.strip() for c in row.strip("|").split("|")]
         assert float(cells[2]) == float(f"{doc['gamma_reached']:.3g}")  # gamma reached, as the path says
         assert cells[3] == doc["stop_reason"] and int(cells[4]) == doc["evaluations"] <= 40
+        # the completion columns, as the path's final report says
+        final = doc["final"]
+        done = cells[9]
+        assert done == "yes" if final["walks_on"]["done"] else done.startswith("no: ")
+        interp = final["interpolation"]
+        gs = [p["gamma"] for p in doc["points"]]
+        # every midpoint between consecutive points, and both ends
+        assert interp["samples"] == 2 + sum(x != y for x, y in zip(gs, gs[1:], strict=False))
+        assert cells[13].endswith(f"({interp['samples']})")
+    assert "## The targets, under the completion rules" in text and "| planar | HILL | 30 deg |" in text
     assert re.search(r"planar: `stepstone reproduce .*`, \d+\.\d minutes", text)
 
     # the 3D character's runs go beside, and the report keeps the planar tables
@@ -59,6 +69,8 @@ def test_stored_paths_load_as_example_experiments(tmp_path, database_url):
                        "wall_s": 0.0, "kind": "advance"} for i, g in enumerate((0.0, 0.5, 1.0))]}
     (folder / "hill-stoc2-seed0.json").write_text(json.dumps(doc))
     (folder / "hill-hybrid-seed0.json").write_text(json.dumps({**doc, "method": "HYBRID"}))
+    # a path scored under the old success test is never shown as an example
+    (folder / "hill-stoc3-seed0.json").write_text(json.dumps({**doc, "method": "STOC3", "schema": "stepstone.path/1"}))
     storage = Storage(database_url)
     assert load_examples(storage, folder) == 1
     assert load_examples(storage, folder) == 0  # only into an empty database

@@ -236,9 +236,9 @@ def _task_section(task: str, runs: dict, *, folder: Path, out: Path, js: Path, l
             f"| {method} | {PAPER[task].get(method, '(beyond the paper)')} | {other}{_fmt(r['gamma_reached'])} | "
             f"{r['stop_reason']} | {r['evaluations']} | "
             + " | ".join(_fmt(r["landmarks"][str(g)]) for g in LANDMARKS[task])
-            + f" | {_done_cell(r)} | {_walk_cell(r['walks_on'])}; {_walk_cell(r['walks_on_compare'])}"
+            + f" | {_done_cell(r)} | {_walk_cell(r.get('walks_on'))}; {_walk_cell(r.get('walks_on_compare'))}"
             f" | {_ratio_cell(r, folder / 'paths')} | {_fmt(r['robustness'])} | "
-            f"{_fmt(interp['share'])} ({interp.get('samples', 0)}) | {_body_cells(r['walks_on'])} | "
+            f"{_fmt(interp['share'])} ({interp.get('samples', 0)}) | {_body_cells(r.get('walks_on'))} | "
             f"{r['wall_s']:.0f} |")
     lines += _terms_table(task, rows, folder / "paths")
     if len(runs) > 1:
@@ -254,7 +254,7 @@ def _task_section(task: str, runs: dict, *, folder: Path, out: Path, js: Path, l
 
 
 def _done_cell(row: dict) -> str:
-    w = row["walks_on"]
+    w = row.get("walks_on")
     if not w:
         return "–"
     return "yes" if w["done"] else f"no: {w['reason']}"
@@ -324,6 +324,47 @@ def load_summaries(root: Path) -> dict[str, dict]:
     return out
 
 
+TARGET_METHODS = ("HYBRID", "STOC2", "STOC3")  # the paper's: these reach every target
+
+
+def _reached(task, row: dict) -> bool:
+    """The run reached the target and its final controller, re-simulated, does the task."""
+    return (task.advance(row["gamma_reached"]) >= task.advance(task.gamma_target) - 1e-9
+            and bool(row.get("walks_on")) and row["walks_on"]["done"])
+
+
+def targets_section(summaries: dict[str, dict]) -> list[str]:
+    """Per character and task: did HYBRID, STOC2 and STOC3 reach the target with the task
+    done (on every seed), and how far they got; the deepest penetration of the task's final runs."""
+    lines = ["## The targets, under the completion rules", "",
+             "Every path point was accepted only if its motion completed the task "
+             "(`workers/stepstone/completion.py`); *γ reached* is therefore a γ at which the task is done. "
+             "A cell reads `γ reached ✓` when the run reached the paper's target and its final controller, "
+             "re-simulated, does the task; seeds are separated by `/`.", "",
+             "| character | task | target | " + " | ".join(TARGET_METHODS) + " | target met | "
+             "worst penetration of the final runs (mm) |",
+             "|---|---|---|" + "---|" * len(TARGET_METHODS) + "---|---|"]
+    for character, doc in summaries.items():
+        for name, runs in doc["tasks"].items():
+            task = get_task(name, character)
+            cells, met = [], True
+            for m in TARGET_METHODS:
+                rows = [runs[s][m] for s in sorted(runs) if m in runs[s]]
+                if not rows:
+                    cells.append("–")
+                    continue
+                cells.append(" / ".join(f"{_fmt(r['gamma_reached'])}{' ✓' if _reached(task, r) else ''}"
+                                        for r in rows))
+                met &= all(_reached(task, r) for r in rows)
+            pens = [r["walks_on"]["measures"].get("max_penetration_m", 0.0) for seed_rows in runs.values()
+                    for r in seed_rows.values() if r.get("walks_on")]
+            pen = f"{1000 * max(pens):.1f}" if pens else "–"
+            lines.append(f"| {character} | {name} | {task.gamma_target:g} {task.gamma_unit} | " + " | ".join(cells)
+                         + f" | {'yes' if met else '**no**'} | {pen} |")
+    lines.append("")
+    return lines
+
+
 def report(summaries: dict[str, dict], *, root: Path, out: Path) -> str:
     """REPRODUCTION.md from each character's summary ({"tasks", "wall_s", "command"})."""
     js = plotly_js(root / "figures")
@@ -334,6 +375,7 @@ def report(summaries: dict[str, dict], *, root: Path, out: Path) -> str:
         lines += ["", f"* {character}: `{doc.get('command', 'stepstone reproduce')}`, "
                   f"{doc['wall_s'] / 60:.1f} minutes on this machine, paths in `{_rel(folder, out)}/paths/`."]
     lines.append("")
+    lines += targets_section(summaries)
     planar = summaries.get("planar")
     if planar:
         for task, runs in planar["tasks"].items():
