@@ -58,3 +58,16 @@ export function progressTexts(job) {
     evals: `${job.evaluations} of ${job.budget} evals`,
   };
 }
+
+/** What a finished job's final report says about the task under the completion rules. */
+export function completionFacts(final) {
+  if (!final) return [];
+  const out = [];
+  const w = final.walks_on;
+  if (w) out.push(w.done ? `final controller: task done, walks on ${w.walked_on} of ${w.of}` : `final controller fails: ${w.reason}`);
+  const c = final.walks_on_compare;
+  if (c) out.push(c.done ? `at γ compare: walks on ${c.walked_on} of ${c.of}` : `at γ compare: fails (${c.reason})`);
+  const i = final.interpolation;
+  if (i && i.samples) out.push(`interpolated: ${Math.round(100 * i.share)}% of ${i.samples} γ do the task`);
+  return out;
+}

@@ -28,3 +28,16 @@ test("texts, numbers and ages", () => {
   assert.equal(formatAge(200000), "2 d");
   assert.equal(ageOf("2026-01-01T00:00:10Z", Date.parse("2026-01-01T00:01:10Z")), 60);
 });
+
+test("a final report's completion facts: task done, walks on, interpolation", async () => {
+  const { completionFacts } = await import("../js/format.js");
+  assert.deepEqual(completionFacts(null), []);
+  assert.deepEqual(completionFacts({
+    walks_on: { done: true, walked_on: 20, of: 20 },
+    walks_on_compare: { done: false, reason: "fell" },
+    interpolation: { share: 0.95, samples: 40 },
+  }), ["final controller: task done, walks on 20 of 20", "at γ compare: fails (fell)",
+    "interpolated: 95% of 40 γ do the task"]);
+  assert.deepEqual(completionFacts({ walks_on: { done: false, reason: "did not climb" } }),
+    ["final controller fails: did not climb"]);
+});

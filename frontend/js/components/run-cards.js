@@ -1,7 +1,7 @@
 // Summary cards of jobs (used by the experiment page and the job page).
 
 import { jobHref } from "../router.js";
-import { evalFraction, fmt, gammaFraction, progressTexts } from "../format.js";
+import { completionFacts, evalFraction, fmt, gammaFraction, progressTexts } from "../format.js";
 import { bar, h, stateBadge } from "../dom.js";
 import { methodColor } from "../figures.js";
 
@@ -12,6 +12,7 @@ export function jobCard(job, { link = true } = {}) {
     job.best_f !== null && job.best_f !== undefined ? `f = ${fmt(job.best_f)}` : null,
     job.final?.f_compare !== null && job.final?.f_compare !== undefined ? `f at γ compare = ${fmt(job.final.f_compare)}` : null,
     job.final?.robustness ? `robust in ${Math.round(job.final.robustness.share * 100)}% of perturbed runs` : null,
+    ...completionFacts(job.final),
     job.cancel_requested && job.state === "running" ? "cancelling…" : null].filter(Boolean);
   return h("div", { class: "card job-card", dataset: { job: job.id, method: job.method, state: job.state },
     style: `border-left-color:${methodColor(job.method)}` },
