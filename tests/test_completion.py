@@ -108,7 +108,11 @@ def _records(xs, zs=None):
 
 
 def _check(goal, scene, rec, n):
-    return completion.check(goal, scene, status=kn.DONE, rec=rec, k0=1, steps=n, window_end=n, fail_t=9.0,
+    """The window: footfalls 1..n-1; footfall n settles it (one stride on)."""
+    rec[n] = rec[n - 1]
+    rec[n, kn.R_LAND_X] += 0.44
+    rec[n, kn.R_TIME] += 0.4
+    return completion.check(goal, scene, status=kn.DONE, rec=rec, k0=1, steps=n + 1, window_end=n, fail_t=9.0,
                             fail_what=-1, summary=np.zeros(kn.N_SUMMARY), joints=[], prop_travel_m=0.0, n_extra=0)
 
 

@@ -82,7 +82,7 @@ def _inputs(n: int, t_max_s: float) -> simulation.EpisodeInputs:
 
 
 def test_3d_serial_equals_batched_bit_for_bit():
-    inputs = _inputs(4, t_max_s=4.0)
+    inputs = _inputs(4, t_max_s=6.0)
     batched = simulation.run_episodes(inputs, chunk_steps=7, nthread=2)
     serial = simulation.run_serial(inputs)
     for field in ("status", "steps", "invoked", "records", "end_time_s", "distance_m"):
@@ -90,7 +90,7 @@ def test_3d_serial_equals_batched_bit_for_bit():
         assert a.shape == b.shape and np.array_equal(a, b, equal_nan=True), field
     assert batched.sim_steps == serial.sim_steps
     assert batched.status[-1] == kn.DIVERGED
-    assert (batched.status[:-1] == kn.DONE).all() and (batched.steps[:-1] == 8).all()
+    assert (batched.status[:-1] == kn.DONE).all() and (batched.steps[:-1] == 9).all()  # 2 + 6 + the settling footfall
     # the modifiable table ran for the scored steps: the records differ from row to row
     assert len({tuple(r) for r in batched.records[:-1, 3, :2]}) == 3
 

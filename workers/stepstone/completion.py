@@ -19,14 +19,22 @@ The rules, in the order a failure is reported:
    `n_region` footfalls land in it, covering `region_m` (along the ground); on an
    incline each footfall lands higher than the last; a swing foot that never
    passed the edge fails (its height is not made up);
-5. the obstacle (STEPOVER): no footfall on the sill, and the sill carries at
-   most `max_obstacle_load_ns` of vertical impulse;
-6. the prop (PUSH): the box moves at least `prop_travel_m`, and the bodies other
-   than the hands deliver at most `max_prop_other_share` of the horizontal impulse.
+5. the obstacle (STEPOVER): no footfall on the sill, and the walker's contact
+   with it (any body, feet included, any direction) totals at most
+   `max_obstacle_load_ns`; on STEPUP no footfall before the step top lands off
+   the floor (on the riser);
+6. the prop (PUSH): the box moves at least `prop_travel_m`, and the walker's
+   bodies other than the hands (feet included) deliver at most
+   `max_prop_other_share` of its horizontal impulse on the box;
+7. per step: no contact sinks deeper than `MAX_PENETRATION_M`; no stance foot
+   slides farther than the task's `max_slip_m` from where it touched down.
+
+A window counts only if the run then reaches the next footfall: its last
+landing is held.
 
 "Walks on": a run evaluated with extra footfalls (`Candidate.extra_footfalls`)
-goes on past the window; the footfalls after it that keep rules 3-5 before the
-first that does not (or the run's end) are counted.
+goes on past the window; the footfalls after it that keep rules 3-5 and 7 before
+the first that does not (or the run's end) are counted.
 """
 
 from __future__ import annotations
@@ -63,7 +71,9 @@ class Goal:
     max_obstacle_load_ns: float = math.inf
     prop_joint: str = ""  # the prop's slide joint along x (PUSH)
     prop_travel_m: float = 0.0
-    max_prop_other_share: float = 1.0
+    max_prop_other_share: float = 1.0  # of the walker's horizontal impulse on the prop, not by the hands
+    min_speed_m_s: float = 0.0  # the task's own floor on the mean speed (beside MIN_SPEED_SHARE's)
+    max_slip_m: float = math.inf  # a stance foot sliding farther from its touch-down has lost its footing
 
     def public(self) -> dict:
         out = {k: v for k, v in dataclasses.asdict(self).items() if v not in ("", math.inf)}
@@ -122,6 +132,10 @@ def _footfall_rules(goal: Goal, scene: Scene, rec: np.ndarray, progress: np.ndar
     """Rules 3-5 for footfall i alone (stride, staying in the region, rising, the sill). Strides
     and progress count along the ground (along the slope on an incline)."""
     x, z = rec[:, kn.R_LAND_X], rec[:, kn.R_LAND_Z]
+    if rec[i, kn.R_PEN] > MAX_PENETRATION_M:
+        return f"sank {1000 * rec[i, kn.R_PEN]:.0f} mm into the scene (step {i - k0})"
+    if rec[i, kn.R_SLIP] > goal.max_slip_m:
+        return f"slipped (a stance foot slid {rec[i, kn.R_SLIP]:.3f} m, step {i - k0})"
     stride = float(progress[i] - prev_same[i])
     if stride < MIN_STRIDE_SHARE * scene.nominal_stride_m:
         word = "stepped backwards" if stride < 0 else "stepped in place"
@@ -144,7 +158,9 @@ def check(goal: Goal, scene: Scene, *, status: int, rec: np.ndarray, k0: int, st
           n_extra: int, limits: list[float] | None = None) -> Check:
     """The completion check of one run (see the module's rules)."""
     measures = _measures(summary, joints, prop_travel_m, goal)
-    window_done = window_end >= 0 and (status == kn.DONE or fail_t > rec[window_end - 1, kn.R_TIME])
+    # the window is done when the run reached the footfall after its last one (the settle)
+    window_done = window_end >= 0 and steps > window_end and (status == kn.DONE
+                                                              or fail_t > rec[window_end, kn.R_TIME])
     x, z, t = rec[:, kn.R_LAND_X], rec[:, kn.R_LAND_Z], rec[:, kn.R_TIME]
     p = _progress(goal, scene, x, z)
     start = _progress(goal, scene, np.array([scene.left_start_x, 0.0]), np.full(2, scene.flat_land_z_m))
@@ -156,21 +172,26 @@ def check(goal: Goal, scene: Scene, *, status: int, rec: np.ndarray, k0: int, st
     first_in = next((i for i in window if inside[i]), None) if goal.region else k0
     if goal.region and (first_in - k0 if first_in is not None else len(window) - 1) > goal.enter_by:
         return Check(False, goal.missing or f"did not get {goal.region}", measures)
+    if goal.on_top:  # before the first footfall on the step, the feet stay on the floor (not on the riser)
+        for i in range(k0, first_in if first_in is not None else k0):
+            if abs(z[i] - scene.flat_land_z_m) > _Z_TOL_M:
+                return Check(False, f"footfall on the riser (footfall {i - k0}, at {z[i]:.2f} m)", measures)
     for i in window:
         reason = _footfall_rules(goal, scene, rec, p, prev_same, i, first_in, k0)
         if reason:
             return Check(False, reason, measures)
     if not window_done:
         return Check(False, _status_reason(status, fail_what, summary, joints, limits), measures)
-    if measures["max_penetration_m"] > MAX_PENETRATION_M:
-        return Check(False, f"sank {1000 * measures['max_penetration_m']:.0f} mm into the scene", measures)
+    before = float(rec[:k0, kn.R_PEN].max()) if k0 > 0 else 0.0
+    if before > MAX_PENETRATION_M:
+        return Check(False, f"sank {1000 * before:.0f} mm into the scene", measures)
     for i in range(k0, min(k0 + goal.edge_heights, window_end)):
         if not math.isfinite(rec[i, kn.R_H_EDGE]):
             return Check(False, f"a swing foot never passed the edge (footfall {i - k0})", measures)
     a, b = k0 - 1, window_end - 1
     speed = (p[b] - p[a]) / (t[b] - t[a]) if t[b] > t[a] else 0.0
     measures["speed_m_s"] = float(speed)
-    if speed < MIN_SPEED_SHARE * scene.nominal_speed_m_s:
+    if speed < max(MIN_SPEED_SHARE * scene.nominal_speed_m_s, goal.min_speed_m_s):
         return Check(False, f"stopped walking forward (mean speed {speed:.2f} m/s)", measures)
     if goal.region:
         n_in = int(inside[first_in:window_end].sum())
@@ -181,13 +202,13 @@ def check(goal: Goal, scene: Scene, *, status: int, rec: np.ndarray, k0: int, st
         if covered < goal.region_m - 1e-9:
             return Check(False, f"covered only {covered:.2f} m {goal.region}", measures)
     if scene.gamma > _FLUSH_M and measures.get("obstacle_load_ns", 0.0) > goal.max_obstacle_load_ns:
-        return Check(False, f"the sill carried weight ({measures['obstacle_load_ns']:.1f} N·s)", measures)
+        return Check(False, f"the sill was stood or pushed on ({measures['obstacle_load_ns']:.1f} N·s)", measures)
     if goal.prop_joint:
         if prop_travel_m < goal.prop_travel_m:
             return Check(False, f"the box moved only {prop_travel_m:.2f} m", measures)
         share = measures["prop_other_share"]
         if share > goal.max_prop_other_share:
-            return Check(False, f"box pushed by the {measures['worst_body']} ({100 * share:.0f} % of the push)",
+            return Check(False, f"box pushed by other bodies than the hands ({100 * share:.0f} % of the push)",
                          measures)
     walked = None
     if n_extra > 0:
@@ -215,11 +236,11 @@ def _measures(summary: np.ndarray, joints: list[str], prop_travel_m: float, goal
                    worst_stop_nm=float(summary[kn.S_STOP_PEAK + j]),
                    worst_stop_any_nm=float(summary[kn.S_STOP_PEAK:kn.S_STOP_PEAK + len(joints)].max()))
     if goal.obstacle_width_m:
-        out["obstacle_load_ns"] = float(summary[kn.S_OBSTACLE_Z])
+        out["obstacle_load_ns"] = float(summary[kn.S_OBSTACLE])
     if goal.prop_joint:
-        total = summary[kn.S_HAND_X] + summary[kn.S_OTHER_X]
+        total, hands = summary[kn.S_OBSTACLE_X], summary[kn.S_PROP_HANDS_X]
         out.update(prop_travel_m=float(prop_travel_m),
-                   prop_other_share=float(summary[kn.S_OTHER_X] / total) if total > 0 else 0.0)
+                   prop_other_share=float(max(0.0, 1.0 - hands / total)) if total > 0 else 0.0)
     return out
 
 

@@ -179,15 +179,7 @@ def score(task: Task, candidates: Sequence[Candidate], episodes: simulation.Epis
         failed, reason, terms = not verdict.passed, verdict.reason, {}
         if not failed:
             terms = task.style(rec, k0, float(c.gamma))
-            a, b = k0 + 1, k0 + task.n_task - 1
-            dt = rec[b, kn.R_TIME] - rec[a, kn.R_TIME]
-            speed = (rec[b, kn.R_LAND_X] - rec[a, kn.R_LAND_X]) / dt if dt > 0 else 0.0
-            slips = rec[k0: k0 + task.n_task, kn.R_SLIP]
-            if task.min_speed_m_s > 0 and speed < task.min_speed_m_s:
-                failed, reason = True, f"stopped walking forward (mean speed {speed:.2f} m/s)"
-            elif task.max_slip_m and slips.max() > task.max_slip_m:
-                failed, reason = True, f"slipped (a stance foot slid {slips.max():.3f} m)"
-            elif not all(math.isfinite(v) for v in terms.values()):
+            if not all(math.isfinite(v) for v in terms.values()):
                 failed, reason = True, kn.STATUS_REASON[kn.DIVERGED]
         if failed:
             f = math.nan

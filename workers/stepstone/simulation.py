@@ -249,8 +249,8 @@ def walk_flat(*, character_name: str = "planar", steps: int = 30, t_max_s: float
 
     character = get_character(character_name)
     params = kn.open_ended_params(1, t_max_s=t_max_s)
-    params[0, kn.P_N_WARM] = 1  # the footfall count: 1 + the steps after it
-    params[0, kn.P_N_TASK] = steps - 1
+    params[0, kn.P_N_WARM] = 1  # the footfall count: 1 + the steps after it + the settling one
+    params[0, kn.P_N_TASK] = max(steps - 2, 0)
     params[0, kn.P_N_ACTIVE] = 0
     nominal = character.nominal_table()
     inputs = EpisodeInputs(character=character, models=[gait.flat_model(character)],

@@ -28,7 +28,8 @@ One millisecond of one simulation (`_step_one`):
    of the run: after `P_N_TASK` scored footfalls, once `P_N_REGION` of them
    landed in the task's region (`P_REGION_X` on) covering `P_REGION_DX`
    horizontally, the scored window ends; the run goes on `P_N_EXTRA` footfalls
-   more (the "walks on" check), then it is DONE.
+   more (the "walks on" check) and one to settle (the window's last landing is
+   held through to the next footfall), then it is DONE.
 
 A simulation is found through its userdata row (`userdata_rows`): the
 character's MAGIC, then the addresses of its rows of the controller's arrays,
@@ -99,13 +100,15 @@ N_PARAMS = 14
 # R_SLIP: the stance foot's farthest excursion in the ground plane from its touch-down point during
 # the step (a foot sliding back and forth slips, even if it ends where it landed).
 MAX_STEPS = 64
-R_LEN, R_LAND_X, R_LAND_Z, R_H_EDGE, R_CONTACT, R_SLIP, R_TIME, R_FOOT, R_IMPULSE = range(9)
-N_RECORD = 9
+R_LEN, R_LAND_X, R_LAND_Z, R_H_EDGE, R_CONTACT, R_SLIP, R_TIME, R_FOOT, R_IMPULSE, R_PEN = range(10)
+N_RECORD = 10  # R_PEN: the deepest penetration of any contact of the walker during the step (m)
 
 # --- the run's summary (honest-body measures)
 N_BODIES = 10  # the non-foot bodies watched for contact, in BODIES order
 MAX_LOADS = 16  # joints whose torque is checked
-S_MAX_PEN, S_OBSTACLE_Z, S_HAND_X, S_OTHER_X = range(4)
+# S_OBSTACLE: impulse (norm) of the walker's contact with the task's obstacle or prop; S_OBSTACLE_X:
+# its horizontal part; S_PROP_HANDS_X: the hands' horizontal part of it
+S_MAX_PEN, S_OBSTACLE, S_OBSTACLE_X, S_PROP_HANDS_X = range(4)
 S_BODY = 4  # N_BODIES impulses (N s), one per body
 S_LOAD_PEAK = S_BODY + N_BODIES  # MAX_LOADS peaks of the filtered joint torque (N m)
 S_LOAD_FILT = S_LOAD_PEAK + MAX_LOADS  # the filters' state
@@ -171,8 +174,10 @@ A_C_HIP, A_C_KNEE, A_C_ANKLE, A_C_ROLL, A_C_SHOULDER, A_C_ELBOW = 43, 45, 47, 49
 A_C_WAIST, A_ROOT_W = 55, 56
 N_ADR_3D = 57
 # the watch layout follows the character's: sensors of the honest-body checks
-W_PEN, W_OBSTACLE = 0, 1  # sensor addresses (-1: none): penetration (found, dist), obstacle force
-W_BODY = 2  # N_BODIES contact-force sensor addresses
+# sensor addresses (-1: none): penetration (found, dist); the walker's net contact force on the
+# task's obstacle or prop; the right and left hand's on it
+W_PEN, W_OBSTACLE, W_PROP_HAND = 0, 1, 2
+W_BODY = 4  # N_BODIES contact-force sensor addresses
 W_HAND = W_BODY + N_BODIES  # N_BODIES flags: 1 for a hand
 W_N_LOADS = W_HAND + N_BODIES
 W_LOAD = W_N_LOADS + 1  # MAX_LOADS rows of (stop sensor adr, first actuator, actuators, limit N m)
@@ -363,11 +368,21 @@ def _watch(sens, ctrl, adr, w0, par, summ, rec, k):
     """The honest-body measures of one millisecond; returns OVERLOADED or BRACED
     (with I_FAIL_WHAT's value) or RUNNING."""
     pen = adr[w0 + W_PEN]
-    if pen >= 0 and sens[pen] > 0.0 and -sens[pen + 1] > summ[S_MAX_PEN]:
-        summ[S_MAX_PEN] = -sens[pen + 1]
+    if pen >= 0 and sens[pen] > 0.0:
+        depth = -sens[pen + 1]
+        if depth > summ[S_MAX_PEN]:
+            summ[S_MAX_PEN] = depth
+        if k < MAX_STEPS and depth > rec[k, R_PEN]:
+            rec[k, R_PEN] = depth
     ob = adr[w0 + W_OBSTACLE]
     if ob >= 0:
-        summ[S_OBSTACLE_Z] += abs(sens[ob + 2]) * _DT_S
+        fx, fy, fz = sens[ob], sens[ob + 1], sens[ob + 2]
+        summ[S_OBSTACLE] += np.sqrt(fx * fx + fy * fy + fz * fz) * _DT_S
+        summ[S_OBSTACLE_X] += abs(fx) * _DT_S
+    for h in range(2):
+        a = adr[w0 + W_PROP_HAND + h]
+        if a >= 0:
+            summ[S_PROP_HANDS_X] += abs(sens[a]) * _DT_S
     hands_free = par[P_HANDS_FREE] > 0.0
     braced = 0.0
     worst = -1
@@ -382,9 +397,7 @@ def _watch(sens, ctrl, adr, w0, par, summ, rec, k):
             continue
         summ[S_BODY + b] += mag * _DT_S
         if adr[w0 + W_HAND + b] == 1 and hands_free:
-            summ[S_HAND_X] += abs(fx) * _DT_S
             continue
-        summ[S_OTHER_X] += abs(fx) * _DT_S
         if k < MAX_STEPS:
             rec[k, R_IMPULSE] += mag * _DT_S
     for b in range(N_BODIES):
@@ -400,9 +413,11 @@ def _watch(sens, ctrl, adr, w0, par, summ, rec, k):
         r = w0 + W_LOAD + 4 * j
         stop = abs(sens[adr[r]])
         limit = float(adr[r + 3])
-        motor = 0.0
+        motor = 0.0  # a ball hip's three motors: the norm of the torque they apply together
         for a in range(adr[r + 1], adr[r + 1] + adr[r + 2]):
-            motor = max(motor, min(abs(ctrl[a]), limit))
+            m = min(abs(ctrl[a]), limit)
+            motor += m * m
+        motor = np.sqrt(motor)
         summ[S_LOAD_FILT + j] += alpha * (motor + stop - summ[S_LOAD_FILT + j])
         summ[S_STOP_FILT + j] += alpha * (stop - summ[S_STOP_FILT + j])
         summ[S_LOAD_PEAK + j] = max(summ[S_LOAD_PEAK + j], summ[S_LOAD_FILT + j])
@@ -467,10 +482,13 @@ def _step_one(kind, qpos, qvel, sens, ctrl, time, adr, nominal, modified, par, i
         xs[X_STANCE_START_Y] = foot_y_st
         xs[X_STANCE_Y_SET] = 1.0
     k = ist[I_STEPS]
-    sx = foot_x_st - xs[X_STANCE_START_X]
-    sy = foot_y_st - xs[X_STANCE_START_Y]
+    # the supporting foot (the one that landed last) from its touch-down: also while the state
+    # machine still dwells in the old stance after a footfall
+    f = np.int64(xs[X_STANCE_FOOT])
+    sx = sens[adr[A_FOOT_X + f]] - xs[X_STANCE_START_X]
+    sy = sens[adr[A_FOOT_X + f] + 1] - xs[X_STANCE_START_Y]
     slip = np.sqrt(sx * sx + sy * sy)
-    if stance == xs[X_STANCE_FOOT] and slip > xs[X_SLIP_MAX]:
+    if slip > xs[X_SLIP_MAX]:
         xs[X_SLIP_MAX] = slip
 
     # --- torques
@@ -556,7 +574,9 @@ def _step_one(kind, qpos, qvel, sens, ctrl, time, adr, nominal, modified, par, i
                     and (par[P_REGION_DX] <= 0.0
                          or (ist[I_REGION_N] > 0 and foot_x_sw - xs[X_REGION_X0] >= par[P_REGION_DX]))):
                 ist[I_WINDOW_END] = k + 1
-            if ist[I_WINDOW_END] >= 0 and k + 1 - ist[I_WINDOW_END] >= par[P_N_EXTRA]:
+            # after the window: P_N_EXTRA footfalls more, and one to settle (the window's last
+            # landing is held through to the next footfall)
+            if ist[I_WINDOW_END] >= 0 and k + 1 - ist[I_WINDOW_END] >= par[P_N_EXTRA] + 1:
                 ist[I_STATUS] = DONE
                 return 1
     if xs[X_TCONTACT] >= 0.0 and xs[X_TSTATE] - xs[X_TCONTACT] >= row[_DWELL]:
@@ -786,7 +806,8 @@ def _common(model, root_rot: int, root_x: int) -> list[int]:
 STOP_SENSOR_PREFIX = "lim_"
 CONTACT_SENSOR_PREFIX = "touch_"
 PENETRATION_SENSOR = "penetration"
-OBSTACLE_SENSOR = "obstacle_load"
+OBSTACLE_SENSOR = "obstacle_load"  # the walker (subtree) on the task's obstacle or prop geom
+PROP_HAND_SENSOR = "prop_hand_"  # + r / l: a hand (forearm) on the prop
 
 
 def load_joints(model) -> list[str]:
@@ -802,7 +823,7 @@ def load_joints(model) -> list[str]:
 def watch_layout(model) -> list[int]:
     """The honest-body sensors of a model (the same scheme for every character)."""
     _, _, sa, _ = _finder(model)
-    watch = [sa(PENETRATION_SENSOR), sa(OBSTACLE_SENSOR)]
+    watch = [sa(PENETRATION_SENSOR), sa(OBSTACLE_SENSOR), sa(PROP_HAND_SENSOR + "r"), sa(PROP_HAND_SENSOR + "l")]
     watch += [sa(CONTACT_SENSOR_PREFIX + b) for b in BODIES]
     watch += [1 if b in HANDS else 0 for b in BODIES]
     joints = load_joints(model)

@@ -12,6 +12,7 @@ import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
 
+import mujoco
 import numpy as np
 
 from stepstone.characters import kernel as kn
@@ -68,8 +69,6 @@ class Task:
     scene_row: Callable  # (gamma, layout) -> dict of ps.P_* inputs
     style: Callable  # (records (MAX_STEPS, N_RECORD), k0, gamma) -> dict of terms
     arm_pose: tuple[float, float] = (0.0, -0.2)  # nominal shoulder, elbow (rad)
-    min_speed_m_s: float = 0.0  # mean forward speed over the scored steps, else stalled
-    max_slip_m: float = 0.0  # a stance foot sliding farther in one step has lost its footing
     goal: Goal = Goal()  # what completing the task means (stepstone.completion)
     region_x: Callable = lambda gamma, layout: -math.inf  # (gamma, layout) -> x where the region starts
     slope_rad: Callable = lambda gamma: 0.0  # (gamma) -> the ground's incline in the region
@@ -200,6 +199,29 @@ def state_parameters(nominal: np.ndarray, fields: Sequence[str],
             out.append(Parameter(name=f"s{group[0]}_{field}", field=field, states=group,
                                  unit=unit, nominal=value, lower=lo, upper=hi, window=win * window_scale))
     return tuple(out)
+
+
+_CONTACT_FORCE, _REDUCE_NETFORCE = 2, 3  # mjtConDataBit's force bit; mjtConReduce's netforce
+
+
+def _contact_sensor(spec, name: str, objtype, objname: str, reftype, refname: str) -> None:
+    s = spec.add_sensor()
+    s.name = name
+    s.type = mujoco.mjtSensor.mjSENS_CONTACT
+    s.objtype, s.objname = objtype, objname
+    s.reftype, s.refname = reftype, refname
+    s.intprm[:3] = [_CONTACT_FORCE, _REDUCE_NETFORCE, 1]
+
+
+def add_obstacle_sensors(spec, geom: str, *, hands: bool = False) -> None:
+    """Contact sensors the kernel's watch layout reads: the net force of the whole walker (the
+    pelvis's subtree, feet included) on the scene geom `geom`, and with `hands` each hand's
+    (forearm's) part of it (kernel.OBSTACLE_SENSOR, kernel.PROP_HAND_SENSOR)."""
+    obj = mujoco.mjtObj
+    _contact_sensor(spec, kn.OBSTACLE_SENSOR, obj.mjOBJ_XBODY, "pelvis", obj.mjOBJ_GEOM, geom)
+    if hands:
+        for side in ("r", "l"):
+            _contact_sensor(spec, kn.PROP_HAND_SENSOR + side, obj.mjOBJ_BODY, f"{side}_forearm", obj.mjOBJ_GEOM, geom)
 
 
 def scored_lengths(records: np.ndarray, k0: int, first: int, last: int) -> np.ndarray:

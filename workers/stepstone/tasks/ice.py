@@ -59,7 +59,7 @@ def _region_x(gamma: float, layout: Layout) -> float:
 
 # Across the ice: the heel on it within the first three scored footfalls, then at least 8
 # footfalls on it covering 2.5 m.
-_GOAL = Goal(region="on the ice", enter_by=2, n_region=8, region_m=2.5)
+_GOAL = Goal(region="on the ice", enter_by=2, n_region=8, region_m=2.5, min_speed_m_s=0.4, max_slip_m=_MAX_SLIP_M)
 
 
 def _style(records: np.ndarray, k0: int, gamma: float) -> dict[str, float]:
@@ -79,8 +79,7 @@ def make(character: str = "planar") -> Task:
         c0=1.0, w_theta=0.05,
         parameters=state_parameters(nominal, _FIELDS[character], [(0,), (1,), (2,), (3,)], character),
         n_warm=_N_WARM, n_task=8, n_active=10**6, invoke_on_hand=False, horizon_s=16.0,
-        build_scene=_build, scene_row=_row, style=_style, min_speed_m_s=0.4, goal=_GOAL,
+        build_scene=_build, scene_row=_row, style=_style, goal=_GOAL,
         region_x=_region_x,
-        max_slip_m=_MAX_SLIP_M,
     )
 

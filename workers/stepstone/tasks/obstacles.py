@@ -8,7 +8,7 @@ import numpy as np
 from stepstone import gait
 from stepstone.characters import kernel as kn
 from stepstone.completion import Goal
-from stepstone.tasks.base import Layout, Task, state_parameters
+from stepstone.tasks.base import Layout, Task, add_obstacle_sensors, state_parameters
 
 _EDGE_AHEAD_M = 0.2  # the obstacle's near edge, ahead of the footfall that invokes
 _SILL_WIDTH_M = 0.04
@@ -23,7 +23,6 @@ _FIELDS = {"planar": ("stance_ankle", "swing_ankle", "stance_knee", "swing_knee"
            "3d": ("stance_ankle", "swing_ankle", "stance_knee", "swing_knee", "swing_hip", "waist",
                   "cd", "cd_lat", "swing_hip_lat", "dwell")}
 _N_WARM = 1
-_CONTACT_FORCE, _REDUCE_NETFORCE = 2, 3  # mjtConDataBit force, mjtSensorReduce... netforce
 _N_ON = 8  # footfalls in the region: both feet onto it, then six more
 _SILL_LOAD_NS = 10.0  # vertical impulse the sill may carry (a foot brushing it), N·s
 # A footfall is on the step when three quarters of its sole are past the edge, at the step's height.
@@ -53,7 +52,7 @@ def _build_sill(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
         name="sill", type=mujoco.mjtGeom.mjGEOM_BOX, size=[_SILL_WIDTH_M / 2, 2.0, 0.05 + gamma / 2],
         pos=[x0 + _SILL_WIDTH_M / 2, 0, gamma / 2 - 0.05], friction=gait.surface(gait.FLOOR_FRICTION),
         contype=1, conaffinity=2, rgba=[0.7, 0.45, 0.3, 1])
-    _add_sill_load_sensor(spec)
+    add_obstacle_sensors(spec, "sill")
 
 
 def _row(gamma: float, layout: Layout) -> dict:
@@ -62,16 +61,6 @@ def _row(gamma: float, layout: Layout) -> dict:
 
 def _region_x(gamma: float, layout: Layout) -> float:
     return edge_x(layout)
-
-
-def _add_sill_load_sensor(spec: mujoco.MjSpec) -> None:
-    """The vertical force the sill carries from the walker (kernel.OBSTACLE_SENSOR)."""
-    s = spec.add_sensor()
-    s.name = kn.OBSTACLE_SENSOR
-    s.type = mujoco.mjtSensor.mjSENS_CONTACT
-    s.objtype, s.objname = mujoco.mjtObj.mjOBJ_GEOM, "sill"
-    s.reftype, s.refname = mujoco.mjtObj.mjOBJ_XBODY, "pelvis"  # the walker's whole subtree
-    s.intprm[:3] = [_CONTACT_FORCE, _REDUCE_NETFORCE, 1]
 
 
 def _style(records: np.ndarray, k0: int, gamma: float) -> dict[str, float]:

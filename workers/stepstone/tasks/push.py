@@ -11,7 +11,7 @@ import numpy as np
 from stepstone import gait
 from stepstone.characters import kernel as kn
 from stepstone.completion import Goal
-from stepstone.tasks.base import Layout, Task, state_parameters
+from stepstone.tasks.base import Layout, Task, add_obstacle_sensors, state_parameters
 
 _BOX_HALF_M = (0.25, 0.6, 0.6)  # 0.5 x 1.2 x 1.2 m = 0.72 m^3
 _BOX_VOLUME_M3 = 8 * _BOX_HALF_M[0] * _BOX_HALF_M[1] * _BOX_HALF_M[2]
@@ -37,6 +37,7 @@ def _build(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
     body.add_geom(name="box", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(_BOX_HALF_M),
                   mass=box_mass_kg(gamma), friction=gait.surface(_FRICTION),
                   contype=3, conaffinity=3, rgba=[0.6, 0.45, 0.25, 1])
+    add_obstacle_sensors(spec, "box", hands=True)
 
 
 def _row(gamma: float, layout: Layout) -> dict:
@@ -46,7 +47,8 @@ def _row(gamma: float, layout: Layout) -> dict:
 # The box moves 1.5 m, pushed by the hands: other bodies deliver at most 10 % of the horizontal
 # impulse on it (and, as on every task, touch the scene for at most max_body_impulse_ns). The
 # scored window lasts until the walker has walked 1.6 m, at least 8 footfalls.
-_GOAL = Goal(n_region=8, region_m=1.6, prop_joint="box_x", prop_travel_m=1.5, max_prop_other_share=0.1)
+_GOAL = Goal(n_region=8, region_m=1.6, prop_joint="box_x", prop_travel_m=1.5, max_prop_other_share=0.1,
+             min_speed_m_s=0.2)
 
 
 def _style(records: np.ndarray, k0: int, gamma: float) -> dict[str, float]:
@@ -66,6 +68,6 @@ def make(character: str = "planar") -> Task:
         parameters=state_parameters(nominal, _FIELDS, [(0, 2), (1, 3)], character),
         n_warm=10**6, n_task=8, n_active=10**6, invoke_on_hand=True, horizon_s=16.0,
         build_scene=_build, scene_row=_row, style=_style, arm_pose=arm_pose,
-        min_speed_m_s=0.2, goal=_GOAL, hands_free=True,
+        goal=_GOAL, hands_free=True,
     )
 
