@@ -22,7 +22,9 @@ export function inspectionRows(report) {
     ok: Boolean(report.done),
   }];
   if (report.done) {
-    rows.push({ label: "walks on past the scored window", value: `${report.walked_on} of ${report.of} footfalls`,
+    const then = (report.checks || {}).walk_on_stopped;
+    rows.push({ label: "walks on past the scored window",
+      value: `${report.walked_on} of ${report.of} footfalls${then ? ` (then: ${then})` : ""}`,
       ok: report.walked_on === report.of });
   }
   for (const [key, label] of Object.entries(NAMES)) {

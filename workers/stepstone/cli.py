@@ -174,7 +174,9 @@ def cmd_inspect(args) -> int:
     print(f"{task.name} ({task.character}) at gamma {gamma:g}: "
           + ("task done" if report["done"] else f"NOT done: {report['reason']}"))
     if report["done"]:
-        print(f"  walks on: {report['walked_on']} of {report['of']} footfalls past the scored window")
+        stopped = c.get("walk_on_stopped")
+        print(f"  walks on: {report['walked_on']} of {report['of']} footfalls past the scored window"
+              + (f" (then: {stopped})" if stopped else ""))
     for key in ("footfalls_in_region", "region_covered_m", "speed_m_s", "obstacle_load_ns", "prop_travel_m",
                 "prop_other_share", "nonfoot_impulse_ns"):
         if key in c:
@@ -192,7 +194,7 @@ def cmd_inspect(args) -> int:
     print("  footfalls (index from the first scored; * scored):")
     for f in report["footfalls"]:
         print(f"    {f['index']:3d}{'*' if f['scored'] else ' '} {f['foot']:5s} x {f['x_m']:6.3f}  z {f['z_m']:6.3f}"
-              f"  step {f['step_m']:6.3f}  t {f['t_s']:6.2f}")
+              f"  step {f['step_m']:6.3f}  t {f['t_s']:6.2f}  slip {f['slip_m']:.3f}")
     return 0
 
 

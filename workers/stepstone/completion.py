@@ -214,9 +214,14 @@ def check(goal: Goal, scene: Scene, *, status: int, rec: np.ndarray, k0: int, st
     if n_extra > 0:
         walked = 0
         for i in range(window_end, min(steps, window_end + n_extra)):
-            if _footfall_rules(goal, scene, rec, p, prev_same, i, first_in, k0):
+            why = _footfall_rules(goal, scene, rec, p, prev_same, i, first_in, k0)
+            if why:
+                measures["walk_on_stopped"] = why
                 break
             walked += 1
+        else:
+            if walked < n_extra:
+                measures["walk_on_stopped"] = _status_reason(status, fail_what, summary, joints, limits)
     return Check(True, None, measures, walked)
 
 

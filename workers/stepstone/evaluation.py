@@ -218,7 +218,8 @@ def inspect_episode(task: Task, cand: Candidate, episodes: simulation.Episodes) 
     end = int(episodes.window_end[0]) if episodes.window_end[0] >= 0 else 10**9
     footfalls = [{"index": i - k0, "foot": "left" if rec[i, kn.R_FOOT] else "right",
                   "x_m": float(rec[i, kn.R_LAND_X]), "z_m": float(rec[i, kn.R_LAND_Z]),
-                  "t_s": float(rec[i, kn.R_TIME]), "step_m": float(rec[i, kn.R_LEN]), "scored": k0 <= i < end}
+                  "t_s": float(rec[i, kn.R_TIME]), "step_m": float(rec[i, kn.R_LEN]), "scored": k0 <= i < end,
+                  "slip_m": float(rec[i, kn.R_SLIP]), "penetration_m": float(rec[i, kn.R_PEN])}
                  for i in range(int(episodes.steps[0]))]
     return {"task": task.name, "character": task.character, "gamma": float(cand.gamma), "done": not result.failed,
             "reason": result.reason, "f": None if result.failed else result.f, "terms": result.terms,
