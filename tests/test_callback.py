@@ -73,22 +73,14 @@ def test_the_callback_is_installed_only_for_a_run_and_ignores_other_models():
 
 
 def test_runs_in_several_python_threads_at_once_keep_their_results():
-    import threading
+    from concurrent.futures import ThreadPoolExecutor
 
     before = mujoco.get_mjcb_control()
     task = TASKS["HILL"]
     inputs = [_inputs(task, 3, seed=s) for s in (2, 3)]
     alone = [simulation.run_episodes(x) for x in inputs]
-    together = [None, None]
-
-    def run(i):
-        together[i] = simulation.run_episodes(inputs[i])
-
-    threads = [threading.Thread(target=run, args=(i,)) for i in range(2)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
+    with ThreadPoolExecutor(2) as pool:
+        together = list(pool.map(simulation.run_episodes, inputs))
     for a, b in zip(alone, together, strict=True):
         _assert_same(a, b)
     assert mujoco.get_mjcb_control() is before

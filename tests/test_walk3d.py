@@ -118,7 +118,7 @@ def test_one_callback_runs_each_simulation_with_its_own_character():
 def test_a_planar_and_a_3d_evaluation_run_at_once_in_one_process():
     """Two job threads (or two /motion requests) with different characters: each gets its
     own results, the same as alone."""
-    import threading
+    from concurrent.futures import ThreadPoolExecutor
 
     from stepstone.evaluation import BatchedEvaluator, Candidate
     from stepstone.tasks import get_task
@@ -128,16 +128,8 @@ def test_a_planar_and_a_3d_evaluation_run_at_once_in_one_process():
 
     tasks = [get_task("STEPUP", "planar"), get_task("HILL", "3d")]
     alone = [BatchedEvaluator(character=t.character).evaluate(t, cands(t)) for t in tasks]
-    together = [None, None]
-
-    def run(i):
-        together[i] = BatchedEvaluator(character=tasks[i].character).evaluate(tasks[i], cands(tasks[i]))
-
-    threads = [threading.Thread(target=run, args=(i,)) for i in range(2)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
+    with ThreadPoolExecutor(2) as pool:
+        together = list(pool.map(lambda t: BatchedEvaluator(character=t.character).evaluate(t, cands(t)), tasks))
     for a, b in zip(alone, together, strict=True):
         assert [(r.f, r.failed, r.reason, r.steps) for r in a] == [(r.f, r.failed, r.reason, r.steps) for r in b]
     assert not alone[0][0].failed and not alone[1][0].failed

@@ -12,6 +12,7 @@ import math
 import sys
 from pathlib import Path
 
+from stepstone.completion import WALK_ON_FOOTFALLS
 from stepstone.tasks import TASK_NAMES, InvalidInput, get_task, tasks_for
 
 
@@ -395,7 +396,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--params", help="JSON object of parameter values, or a path file (default theta0)")
     p.add_argument("--at-gamma", type=_gamma, help="the gamma to inspect at (a path: default its last point's; "
                    "else gamma0); with a path file, the controller interpolated there")
-    p.add_argument("--walk-on", type=_nonnegative_int, default=20, help="footfalls past the scored window")
+    p.add_argument("--walk-on", type=_nonnegative_int, default=WALK_ON_FOOTFALLS,
+                   help="footfalls past the scored window")
     p.add_argument("--character", type=_character, default="planar", help=_CHARACTER_HELP)
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=cmd_inspect)

@@ -11,7 +11,7 @@ The rules, in the order a failure is reported:
    stride ahead of the previous footfall of the same foot (no stepping in place or
    backwards), and the mean forward speed over the scored steps is at least
    `MIN_SPEED_SHARE` of the nominal walk's (both measured from the nominal walk on
-   flat ground: planar stride 0.88 m at 1.20 m/s, 3D 0.50 m at 0.53 m/s; on an
+   flat ground: planar stride 0.86 m at 1.18 m/s, 3D 0.49 m at 0.53 m/s; on an
    incline both count along the slope);
 4. the task's region (`Goal`): the feet get into it within the first
    `enter_by + 1` scored footfalls ("onto the step", "beyond the sill", "onto the
@@ -46,6 +46,7 @@ import numpy as np
 
 from stepstone.characters import kernel as kn
 
+WALK_ON_FOOTFALLS = 20  # footfalls past the scored window a controller must keep walking
 MAX_PENETRATION_M = 0.01
 MIN_STRIDE_SHARE = 0.25
 MIN_SPEED_SHARE = 0.25
@@ -75,9 +76,13 @@ class Goal:
     min_speed_m_s: float = 0.0  # the task's own floor on the mean speed (beside MIN_SPEED_SHARE's)
     max_slip_m: float = math.inf  # a stance foot sliding farther from its touch-down has lost its footing
 
+    @property
+    def hands_free(self) -> bool:
+        """The hands may touch the scene (they push the prop)."""
+        return bool(self.prop_joint)
+
     def public(self) -> dict:
-        out = {k: v for k, v in dataclasses.asdict(self).items() if v not in ("", math.inf)}
-        return out
+        return {k: v for k, v in dataclasses.asdict(self).items() if v not in ("", math.inf)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -227,8 +232,7 @@ def check(goal: Goal, scene: Scene, *, status: int, rec: np.ndarray, k0: int, st
 
 def _measures(summary: np.ndarray, joints: list[str], prop_travel_m: float, goal: Goal) -> dict:
     bodies = {b: float(summary[kn.S_BODY + i]) for i, b in enumerate(kn.BODIES) if summary[kn.S_BODY + i] > 0}
-    hands_free = bool(goal.prop_joint)
-    braced = {b: v for b, v in bodies.items() if not (hands_free and b in kn.HANDS)}
+    braced = {b: v for b, v in bodies.items() if not (goal.hands_free and b in kn.HANDS)}
     loads = summary[kn.S_LOAD_PEAK:kn.S_LOAD_PEAK + len(joints)]
     out = {"max_penetration_m": float(summary[kn.S_MAX_PEN]),
            "nonfoot_impulse_ns": float(sum(braced.values())), "contact_impulse_ns": bodies,

@@ -11,7 +11,7 @@ import platform
 
 import numpy as np
 
-from stepstone import __version__
+from stepstone import __version__, completion
 from stepstone.errors import InvalidInput
 from stepstone.evaluation import BatchedEvaluator, Candidate, Evaluator
 from stepstone.methods import Method, Path, Problem, get_method
@@ -113,7 +113,7 @@ def robustness(task: Task, evaluator: Evaluator, gamma: float, theta: np.ndarray
             "reasons": sorted({r.reason for r in results if r.failed})}
 
 
-WALK_ON_FOOTFALLS = 20  # footfalls past the scored window a controller must keep walking
+WALK_ON_FOOTFALLS = completion.WALK_ON_FOOTFALLS
 
 
 def walks_on(task: Task, evaluator: Evaluator, gamma: float, theta: np.ndarray) -> dict:

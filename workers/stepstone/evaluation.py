@@ -103,7 +103,7 @@ def episode_inputs(task: Task, candidates: Sequence[Candidate], character_name: 
         # the window covers region_m along the ground: horizontally region_m cos(slope), less a footfall's slack
         row[kn.P_REGION_DX] = goal.region_m * math.cos(scene.slope_rad) - 1e-6 if goal.region_m else 0.0
         row[kn.P_N_EXTRA] = extra
-        row[kn.P_HANDS_FREE] = float(task.hands_free)
+        row[kn.P_HANDS_FREE] = float(goal.hands_free)
         row[kn.P_MAX_BODY_IMPULSE] = task.max_body_impulse_ns
         for key, value in task.scene_row(float(c.gamma), lay).items():
             row[key] = value
@@ -195,7 +195,8 @@ def score(task: Task, candidates: Sequence[Candidate], episodes: simulation.Epis
     return out
 
 
-def inspect(task: Task, gamma: float, theta: Sequence[float], *, extra_footfalls: int = 20) -> dict:
+def inspect(task: Task, gamma: float, theta: Sequence[float], *,
+            extra_footfalls: int = completion.WALK_ON_FOOTFALLS) -> dict:
     """One controller examined: the completion checks with what they measured, the torque each
     joint carried (motor + stop, filtered) against its limit, the non-foot contact with the
     scene per body, the deepest penetration, every footfall, and the footfalls it keeps

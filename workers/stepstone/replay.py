@@ -10,7 +10,7 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
-from stepstone import evaluation, simulation
+from stepstone import completion, evaluation, simulation
 from stepstone.tasks import get_task
 
 _TYPES = {int(mujoco.mjtGeom.mjGEOM_PLANE): "plane", int(mujoco.mjtGeom.mjGEOM_BOX): "box",
@@ -32,7 +32,7 @@ def _pose3(data: mujoco.MjData, g: int) -> list[float]:
     return [round(float(v), 4) for v in (*data.geom_xpos[g], *quat)]
 
 
-WALK_ON_FOOTFALLS = 20  # the replay goes on this many footfalls past the scored window
+WALK_ON_FOOTFALLS = completion.WALK_ON_FOOTFALLS  # the replay goes on past the scored window
 
 
 def record_motion(task_name: str, gamma: float, theta: Sequence[float], *, character: str = "planar") -> dict:

@@ -9,6 +9,7 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
+from stepstone.characters import kernel
 from stepstone.errors import InvalidInput
 
 
@@ -43,18 +44,13 @@ class Character:
     @property
     def magic(self) -> float:
         """The first userdata slot of this character's simulations."""
-        from stepstone.characters import kernel
-
         return kernel.MAGIC[self.kind]
 
     def userdata_rows(self, model, *arrays) -> np.ndarray:
-        from stepstone.characters import kernel
-
         return kernel.userdata_rows(self.kind, model, *arrays)
 
     def control_step(self, *args):
-        from stepstone.characters import kernel
-
+        """kernel.control_step for this character (the warm-up walk, between mj_step1 and 2)."""
         return kernel.control_step(self.kind, *args)
 
 

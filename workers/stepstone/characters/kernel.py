@@ -392,20 +392,16 @@ def _watch(sens, ctrl, adr, w0, par, summ, rec, k):
         if a < 0:
             continue
         fx, fy, fz = sens[a], sens[a + 1], sens[a + 2]
-        mag = np.sqrt(fx * fx + fy * fy + fz * fz)
-        if mag == 0.0:
-            continue
-        summ[S_BODY + b] += mag * _DT_S
+        imp = np.sqrt(fx * fx + fy * fy + fz * fz) * _DT_S
+        summ[S_BODY + b] += imp
         if adr[w0 + W_HAND + b] == 1 and hands_free:
             continue
         if k < MAX_STEPS:
-            rec[k, R_IMPULSE] += mag * _DT_S
-    for b in range(N_BODIES):
-        if adr[w0 + W_BODY + b] >= 0 and not (adr[w0 + W_HAND + b] == 1 and hands_free):
-            braced += summ[S_BODY + b]
-            if summ[S_BODY + b] > worst_imp:
-                worst_imp = summ[S_BODY + b]
-                worst = b
+            rec[k, R_IMPULSE] += imp
+        braced += summ[S_BODY + b]
+        if summ[S_BODY + b] > worst_imp:
+            worst_imp = summ[S_BODY + b]
+            worst = b
     if braced > par[P_MAX_BODY_IMPULSE]:
         return BRACED, worst
     alpha = _DT_S / LOAD_FILTER_S

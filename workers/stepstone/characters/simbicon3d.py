@@ -19,7 +19,7 @@ and the arms are PD-servoed locally.
 
 States 1 and 3 take the swing leg over from states 0 and 2 gradually: its
 targets (hip pitch, knee, ankle) move linearly from the previous state's to
-their own over `_BLEND_S`. Switched at once, the swing hip's jump from 0.5 to
+their own over `kernel.BLEND_3D_S`. Switched at once, the swing hip's jump from 0.5 to
 -0.1 rad (and the knee's from -1.1 to -0.05) loads the stance hip, whose
 torque is the swing hip's reaction, and the stance foot slid 1-1.5 cm per step
 on sound ground, up to the friction limit on ice (ratio of ground shear to load

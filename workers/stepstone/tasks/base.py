@@ -25,7 +25,7 @@ class Parameter:
     """One modifiable controller parameter: a field of some FSM states."""
 
     name: str
-    field: str  # FSM table field (ps.FIELDS)
+    field: str  # FSM table field (the character's fields)
     states: tuple[int, ...]  # the states it sets (two for a symmetric parameter)
     unit: str
     nominal: float
@@ -66,7 +66,7 @@ class Task:
     invoke_on_hand: bool
     horizon_s: float
     build_scene: Callable  # (spec, gamma, layout) -> None
-    scene_row: Callable  # (gamma, layout) -> dict of ps.P_* inputs
+    scene_row: Callable  # (gamma, layout) -> dict of kernel.P_* inputs
     style: Callable  # (records (MAX_STEPS, N_RECORD), k0, gamma) -> dict of terms
     arm_pose: tuple[float, float] = (0.0, -0.2)  # nominal shoulder, elbow (rad)
     goal: Goal = Goal()  # what completing the task means (stepstone.completion)
@@ -75,7 +75,6 @@ class Task:
     # non-foot contact with the scene past this impulse fails the run (bracing a thigh on the
     # step): about 1.5 % of the body-weight impulse of one nominal step
     max_body_impulse_ns: float = 10.0
-    hands_free: bool = False  # the hands may touch the scene (pushing)
 
     # --- gamma
     @property

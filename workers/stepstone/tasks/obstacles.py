@@ -95,11 +95,12 @@ def _make(name: str, title: str, target: float, build, character: str, *, c0: fl
 
 
 # Tuning, measured on the planar character (seed 0, STOC2, 4000 evaluations) under the completion
-# rules (stepstone.completion): STEPUP with the default windows (0.05 rad) reached 0.475 m, with
-# doubled windows 0.636 (HYBRID did worse with them: 0.152 against 0.30, but reaches neither
-# target); STEPOVER reached 0.422 m with doubled windows and c0 = 1, 0.194 with tripled
-# windows, 0.298 with c0 = 3. c0 = 3 for STEPUP is the first reproduction's choice (STOC2
-# crawled at c0 = 1, its contact term then outweighing the reward for advancing).
+# rules (stepstone.completion), contacts at solref 0.005: STEPUP with the default windows (0.05
+# rad) reached 0.475 m, with doubled windows 0.636 (HYBRID did worse with them: 0.152 against
+# 0.30, but reaches neither target); STEPOVER reached 0.194 with tripled windows and 0.298 with
+# c0 = 3, against 0.422 with doubled windows and c0 = 1 (that one measured at solref 0.01).
+# c0 = 3 for STEPUP is the first reproduction's choice (STOC2 crawled at c0 = 1, its contact
+# term then outweighing the reward for advancing).
 def stepup(character: str = "planar") -> Task:
     return _make("STEPUP", "a large step up", 0.65, _build_step, character, c0=3.0, window_scale=2.0,
                  goal=_STEP_GOAL)

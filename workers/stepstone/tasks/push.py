@@ -68,6 +68,6 @@ def make(character: str = "planar") -> Task:
         parameters=state_parameters(nominal, _FIELDS, [(0, 2), (1, 3)], character),
         n_warm=10**6, n_task=8, n_active=10**6, invoke_on_hand=True, horizon_s=16.0,
         build_scene=_build, scene_row=_row, style=_style, arm_pose=arm_pose,
-        goal=_GOAL, hands_free=True,
+        goal=_GOAL,
     )
 
