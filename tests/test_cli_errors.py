@@ -49,3 +49,28 @@ def test_missing_names_keep_theta0(run_cli, tmp_path):
     assert report["theta"]["s0_swing_hip"] == 0.45
     assert report["theta"]["s1_swing_hip"] == -0.7
     assert report["terms"]["delta_theta"] > 0
+
+
+@pytest.mark.parametrize("command", ["serve", "runner", "reproduce"])
+def test_service_commands_are_mounted_into_stepstone(run_cli, command):
+    out = run_cli(command, "--help")
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith(f"usage: stepstone {command}")
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["reproduce", "--methods", "stoc2"], "needs HYBRID"),
+    (["reproduce", "--task", "moonwalk"], "unknown task"),
+    (["runner", "--jobs", "0"], "at least 1"),
+])
+def test_service_commands_errors_are_one_line(run_cli, args, needle):
+    out = run_cli(*args)
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1 and needle in out.stderr
+
+
+def test_algorithm_cli_does_not_know_the_service():
+    from pathlib import Path
+
+    source = (Path(__file__).resolve().parents[1] / "workers" / "stepstone" / "cli.py").read_text()
+    assert "stepstone_service" not in source

@@ -4,16 +4,14 @@ import json
 
 import pytest
 
-from stepstone import continuation
 from stepstone.evaluation import BatchedEvaluator, Candidate
+from stepstone.runspec import RunSpec
 from stepstone.tasks import get_task
 
 
 @pytest.fixture(scope="module")
 def stepup_path(tmp_path_factory):
-    method = continuation.make_method("STEPUP", "STOC2", continuation.Options(budget=1000, seed=0))
-    method.run()
-    return method.path()
+    return RunSpec(task="STEPUP", method="STOC2", budget=1000, seed=0).method_for().run()
 
 
 def test_stoc2_climbs_a_15cm_step_within_1000_evaluations(stepup_path):
@@ -24,7 +22,7 @@ def test_stoc2_climbs_a_15cm_step_within_1000_evaluations(stepup_path):
 def test_final_theta_of_a_path_does_not_fail_when_evaluated_again(stepup_path):
     task = get_task("STEPUP")
     last = stepup_path.points[-1]
-    again = BatchedEvaluator().evaluate(task, [Candidate(last.gamma, last.theta)])[0]
+    again = BatchedEvaluator().evaluate(task, [Candidate(last.gamma, tuple(last.vector(task.parameter_names)))])[0]
     assert not again.failed and again.f == last.f
 
 
@@ -58,7 +56,7 @@ def test_hill_passes_12_degrees_and_the_cli_path_evaluates(run_cli, tmp_path):
 
 def test_continue_rejects_bad_options(run_cli, tmp_path):
     for args, needle in ((["--method", "annealing"], "unknown method"),
-                         (["--method", "grad", "--gamma-target", "99"], "outside"),
+                         (["--method", "grad", "--gamma-target", "99"], "gamma_target: must lie in STEPUP"),
                          (["--method", "grad", "--delta-gamma", "-1"], "sign")):
         out = run_cli("continue", "--task", "stepup", *args, "--budget", "10",
                       "--out", str(tmp_path / "x.json"), "--quiet")

@@ -12,8 +12,8 @@ import time
 import httpx
 import pytest
 
-from stepstone import continuation
 from stepstone.evaluation import BatchedEvaluator
+from stepstone.runspec import RunSpec
 from stepstone_service.storage import Storage
 
 JOB = {"task": "HILL", "method": "STOC2", "budget": 150, "seed": 3,
@@ -47,10 +47,7 @@ def _wait_for(pred, timeout, what):
 
 
 def _reference_points():
-    opts = continuation.Options(budget=JOB["budget"], seed=JOB["seed"], batch_size=4)
-    method = continuation.make_method(JOB["task"], JOB["method"], opts, BatchedEvaluator())
-    method.run()
-    return method.state["points"]
+    return RunSpec(**JOB).method_for(BatchedEvaluator()).run().points
 
 
 def _free_port():
@@ -69,7 +66,7 @@ def db(tmp_path):
 
 def test_a_runner_killed_mid_job_is_resumed_to_the_same_path(db, tmp_path):
     url, storage = db
-    job = storage.create_job(**JOB)
+    job = storage.create_job(RunSpec(**JOB).check())
     first = _spawn(["runner"], _env(url), tmp_path)
     try:
         _wait_for(lambda: storage.get_job(job.id).points_count >= 4, 120, "the first points")
@@ -89,8 +86,8 @@ def test_a_runner_killed_mid_job_is_resumed_to_the_same_path(db, tmp_path):
     reference = _reference_points()
     assert len(stored) == len(reference)
     for p, q in zip(stored, reference, strict=True):
-        assert (p.gamma, list(p.theta.values()), p.f, p.evaluations, p.simulations, p.kind) == \
-               (q["gamma"], q["theta"], q["f"], q["evaluations"], q["simulations"], q["kind"])
+        assert (p.gamma, p.theta, p.f, p.evaluations, p.simulations, p.kind) == \
+               (q.gamma, q.theta, q.f, q.evaluations, q.simulations, q.kind)
 
 
 def _read_sse(resp, events, stop_after_points=None):

@@ -26,7 +26,8 @@ def _same_path(a, b):
 def test_hybrid_predictor_is_exact_on_a_straight_valley():
     a, b = np.array([0.3, -0.2]), np.array([1.0, -0.5])
     method = Hybrid(problem(valley(a, b)), seed=0, budget=10_000)
-    method.state.update(gamma=0.4, theta=list(a + b * 0.4), prev=[0.1, list(a + b * 0.1)], f=0.0)
+    method.state.gamma, method.state.theta, method.state.f = 0.4, list(a + b * 0.4), 0.0
+    method.state.prev = (0.1, list(a + b * 0.1))
     for gamma in (0.42, 0.5, 0.8):
         np.testing.assert_allclose(method.predict(gamma), a + b * gamma, rtol=0, atol=1e-12)
 
@@ -48,7 +49,7 @@ def test_grad_stops_at_a_failure_wall_that_stoc_crosses():
     stoc, _ = _run("STOC2", problem(wall, gamma_target=1.0), seed=0, budget=5000)
     assert stoc.stop_reason == "reached target" and stoc.gamma_reached == 1.0
     # every point it kept is feasible: it went around the wall, not through it
-    assert all(wall(p.gamma, np.array(p.theta)) is not None for p in stoc.points)
+    assert all(wall(p.gamma, p.vector(stoc.parameter_names)) is not None for p in stoc.points)
 
 
 def test_a_larger_c_gamma_advances_faster():
@@ -104,9 +105,10 @@ def test_path_interpolates_and_rejects_gammas_outside():
     path, _ = _run("HYBRID", problem(valley(), gamma_target=0.5), seed=0, budget=3000)
     g = [p.gamma for p in path.points]
     mid = 0.5 * (g[1] + g[2])
-    expected = 0.5 * (np.array(path.points[1].theta) + np.array(path.points[2].theta))
+    names = path.parameter_names
+    expected = 0.5 * (path.points[1].vector(names) + path.points[2].vector(names))
     np.testing.assert_allclose(path.theta_at(mid), expected)
-    np.testing.assert_allclose(path.theta_at(g[-1]), path.points[-1].theta)
+    np.testing.assert_allclose(path.theta_at(g[-1]), path.points[-1].vector(names))
     with pytest.raises(InvalidInput, match="outside the path"):
         path.theta_at(g[-1] + 0.1)
     with pytest.raises(InvalidInput):

@@ -4,6 +4,7 @@ import pytest
 import schemathesis
 from hypothesis import HealthCheck, given, settings
 
+from stepstone.runspec import RunSpec
 from stepstone.tasks import get_task
 from stepstone_service.api.app import create_app
 from stepstone_service.settings import Settings
@@ -15,7 +16,7 @@ def app(tmp_path_factory):
     url = f"sqlite:///{tmp_path_factory.mktemp('fuzz') / 'fuzz.db'}"
     storage = Storage(url)
     # a job with points, so the job routes have something real to answer about
-    job = storage.create_job(task="HILL", method="GRAD", budget=10, seed=0)
+    job = storage.create_job(RunSpec(task="HILL", method="GRAD", budget=10, seed=0))
     theta = get_task("HILL").named(get_task("HILL").theta0())
     storage.claim_job("fuzz", lease_s=3600)
     storage.record_step(job.id, "fuzz", lease_s=3600, checkpoint={}, progress={"gamma_reached": 1.0}, points=[

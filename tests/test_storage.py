@@ -5,13 +5,14 @@ import time
 
 import pytest
 
+from stepstone.runspec import ExperimentSpec, RunSpec
 from stepstone_service.storage import Conflict, NotFound, Storage
 
 
 def _job(storage, **kw):
     args = {"task": "HILL", "method": "STOC2", "budget": 100, "seed": 1, "options": {"batch_size": 8}}
     args.update(kw)
-    return storage.create_job(**args)
+    return storage.create_job(RunSpec(**args))
 
 
 def _point(seq, gamma=0.0):
@@ -22,7 +23,8 @@ def _point(seq, gamma=0.0):
 def test_jobs_are_created_read_and_listed(storage):
     a = _job(storage)
     b = _job(storage, task="STEPUP", method="GRAD")
-    assert storage.get_job(a.id).state == "queued" and storage.get_job(a.id).options == {"batch_size": 8}
+    assert storage.get_job(a.id).state == "queued" and storage.get_job(a.id).spec == RunSpec(
+        task="HILL", method="STOC2", budget=100, seed=1, options={"batch_size": 8})
     jobs, total = storage.list_jobs()
     assert total == 2 and [j.id for j in jobs] == [b.id, a.id]
     assert [j.id for j in storage.list_jobs(task="STEPUP")[0]] == [b.id]
@@ -34,7 +36,8 @@ def test_jobs_are_created_read_and_listed(storage):
 
 
 def test_experiments_create_their_jobs(storage):
-    exp = storage.create_experiment(task="HILL", methods=["GRAD", "HYBRID", "STOC2"], budget=50, seed=2)
+    exp = storage.create_experiment(ExperimentSpec(task="HILL", methods=["GRAD", "HYBRID", "STOC2"], budget=50,
+                                                    seed=2))
     assert len(exp.job_ids) == 3
     again = storage.get_experiment(exp.id)
     assert again.job_ids == exp.job_ids

@@ -21,6 +21,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 
+from stepstone.runspec import RunSpec
 from stepstone.tasks import get_task
 from stepstone_service.storage import Storage
 
@@ -40,7 +41,7 @@ def _populate(storage: Storage, jobs: int = 40, points: int = 60) -> list[int]:
     theta = get_task("HILL").named(get_task("HILL").theta0())
     ids = []
     for k in range(jobs):
-        job = storage.create_job(task="HILL", method="STOC2", budget=1000, seed=k)
+        job = storage.create_job(RunSpec(task="HILL", method="STOC2", budget=1000, seed=k))
         storage.claim_job("bench", lease_s=3600)
         storage.record_step(job.id, "bench", lease_s=3600, checkpoint={"k": k}, progress={"gamma_reached": 1.0},
                             points=[_point(i, theta) for i in range(points)])
@@ -75,7 +76,7 @@ async def _requests(base: str, paths: list[str]) -> list[float]:
 
 
 async def _sse(base: str, storage: Storage) -> dict:
-    job = storage.create_job(task="HILL", method="STOC2", budget=1000, seed=99)
+    job = storage.create_job(RunSpec(task="HILL", method="STOC2", budget=1000, seed=99))
     storage.claim_job("bench-sse", lease_s=3600)
     theta = get_task("HILL").named(get_task("HILL").theta0())
     written: dict[int, float] = {}

@@ -9,13 +9,18 @@ import math
 from collections import defaultdict
 from pathlib import Path
 
+from stepstone.characters import character_names
 from stepstone.methods.path import SCHEMA as PATH_SCHEMA
+from stepstone_service.reproduce.common import character_folder
 from stepstone_service.storage import Storage
 
 log = logging.getLogger("stepstone.examples")
 _REPRODUCTION = Path(__file__).resolve().parents[2] / "docs" / "reproduction"
-EXAMPLES = _REPRODUCTION / "paths"
-EXAMPLES_3D = _REPRODUCTION / "3d" / "paths"
+
+
+def example_folders() -> tuple[Path, ...]:
+    """Every registered character's reproduced paths (the reproduction's folder layout)."""
+    return tuple(character_folder(_REPRODUCTION, c) / "paths" for c in character_names())
 
 
 def _no_nan(obj):
@@ -29,10 +34,10 @@ def _no_nan(obj):
     return obj
 
 
-def load_examples(storage: Storage, folder: Path | tuple[Path, ...] = (EXAMPLES, EXAMPLES_3D)) -> int:
+def load_examples(storage: Storage, folder: Path | tuple[Path, ...] | None = None) -> int:
     """Import every (character, task, seed) group of path files as one finished experiment,
     once: only into a database that has no experiments yet. Returns how many were made."""
-    folders = [folder] if isinstance(folder, Path) else list(folder)
+    folders = [folder] if isinstance(folder, Path) else list(folder or example_folders())
     if not any(f.is_dir() for f in folders) or storage.list_experiments(limit=1)[1] > 0:
         return 0
     groups: dict[tuple[str, str, int], list[dict]] = defaultdict(list)

@@ -8,6 +8,8 @@ from typing import Any
 from sqlalchemy import JSON, BigInteger, Boolean, DateTime, Float, ForeignKey, Index, Integer, String, Text
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
+from stepstone.methods.path import point_fields
+
 # SQLite only auto-increments INTEGER PRIMARY KEY; PostgreSQL gets a BIGINT identity.
 _ID = BigInteger().with_variant(Integer(), "sqlite")
 
@@ -62,19 +64,26 @@ class Job(Base):
     final: Mapped[dict[str, Any] | None] = mapped_column(JSON)
 
 
-class Point(Base):
-    __tablename__ = "points"
+def _column_type(tp):
+    """A point field's column type, from its Python type."""
+    if tp is float:
+        return Float()
+    if tp is int:
+        return Integer()
+    if tp is str:
+        return String(32)
+    return JSON()
 
-    job_id: Mapped[int] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True)
-    seq: Mapped[int] = mapped_column(Integer, primary_key=True)
-    gamma: Mapped[float] = mapped_column(Float)
-    theta: Mapped[dict[str, Any]] = mapped_column(JSON)
-    f: Mapped[float] = mapped_column(Float)
-    terms: Mapped[dict[str, Any]] = mapped_column(JSON)
-    evaluations: Mapped[int] = mapped_column(Integer)
-    simulations: Mapped[int] = mapped_column(Integer)
-    wall_s: Mapped[float] = mapped_column(Float)
-    kind: Mapped[str] = mapped_column(String(32))
+
+# A path point's columns follow stepstone.methods.path.PathPoint: its fields are the columns (a new
+# field needs only a migration here).
+Point = type("Point", (Base,), {
+    "__doc__": "A stored path point: the job, its sequence number, and one column per PathPoint field.",
+    "__tablename__": "points",
+    "job_id": mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True),
+    "seq": mapped_column(Integer, primary_key=True),
+    **{name: mapped_column(name, _column_type(tp), nullable=False) for name, tp in point_fields().items()},
+})
 
 
 class Event(Base):

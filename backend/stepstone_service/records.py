@@ -6,6 +6,9 @@ import dataclasses
 import datetime as dt
 from typing import Any
 
+from stepstone.methods.path import PathPoint
+from stepstone.runspec import RunSpec
+
 JOB_STATES = ("queued", "running", "finished", "failed", "cancelled")
 ACTIVE_STATES = ("queued", "running")
 
@@ -38,6 +41,12 @@ class JobRecord:
     lease_expires_at: dt.datetime | None
     final: dict[str, Any] | None
 
+    @property
+    def spec(self) -> RunSpec:
+        """What the job runs, as a spec (options stored before a newer option existed get its default)."""
+        return RunSpec.from_stored(task=self.task, method=self.method, character=self.character,
+                                   budget=self.budget, seed=self.seed, options=self.options)
+
 
 @dataclasses.dataclass(frozen=True)
 class ExperimentRecord:
@@ -53,18 +62,15 @@ class ExperimentRecord:
     job_ids: list[int]
 
 
-@dataclasses.dataclass(frozen=True)
-class PointRecord:
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class PointRecord(PathPoint):
+    """A stored path point: the point itself (`PathPoint`'s fields) and where it is stored."""
+
     job_id: int
     seq: int
-    gamma: float
-    theta: dict[str, float]
-    f: float
-    terms: dict[str, float]
-    evaluations: int
-    simulations: int
-    wall_s: float
-    kind: str
+
+    def public(self) -> dict:
+        return {"seq": self.seq, **self.to_json()}
 
 
 @dataclasses.dataclass(frozen=True)

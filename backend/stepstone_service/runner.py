@@ -14,7 +14,6 @@ at the next continuation step.
 from __future__ import annotations
 
 import logging
-import math
 import os
 import socket
 import threading
@@ -22,20 +21,11 @@ import uuid
 
 from stepstone import continuation
 from stepstone.evaluation import Evaluator
-from stepstone.methods import Method
-from stepstone.tasks import get_task
+from stepstone.methods import Method, StopReason
 from stepstone_service.records import JobRecord
 from stepstone_service.storage import Storage
 
 log = logging.getLogger("stepstone.runner")
-
-RUN_OPTIONS = ("delta_gamma", "gamma_target", "c0", "window_scale", "batch_size")
-
-
-def run_options(job: JobRecord) -> continuation.Options:
-    return continuation.Options(budget=job.budget, seed=job.seed,
-                                **{k: job.options[k] for k in RUN_OPTIONS if job.options.get(k) is not None})
-
 
 def make_evaluator(settings) -> Evaluator:
     if settings.evaluator == "local":
@@ -48,34 +38,8 @@ def make_evaluator(settings) -> Evaluator:
 
 
 def point_rows(method: Method, start: int) -> list[dict]:
-    names = method.problem.parameter_names
-    return [{"seq": seq, "gamma": p["gamma"], "theta": dict(zip(names, p["theta"], strict=True)), "f": p["f"],
-             "terms": p["terms"], "evaluations": p["evaluations"], "simulations": p["simulations"],
-             "wall_s": p["wall_s"], "kind": p["kind"]}
-            for seq, p in enumerate(method.state["points"][start:], start=start)]
-
-
-def final_report(job: JobRecord, method: Method, evaluator: Evaluator) -> dict:
-    """Post-run checks, not counted in the method's evaluations: f at the comparison
-    gamma (the interpolated controller, no c_gamma term), the robustness of the
-    final controller, and the completion checks: walks on, dense interpolation."""
-    task = get_task(job.task, job.character)
-    path = method.path()
-    out: dict = {"gamma": path.gamma_reached, "f": path.points[-1].f}
-    compare = job.options.get("compare_gamma")
-    if compare is None:
-        compare = task.compare_gamma
-    out["compare_gamma"] = compare
-    reached = compare is not None and task.advance(path.gamma_reached) >= task.advance(compare) - 1e-12
-    f_compare = continuation.quality(task, evaluator, compare, path.theta_at(compare)) if reached else None
-    out["f_compare"] = None if f_compare is None or math.isnan(f_compare) else f_compare  # nan: it fails there
-    out["fails_at_compare"] = reached and out["f_compare"] is None
-    runs = int(job.options.get("robustness_runs", 16))
-    if runs > 0:
-        out["robustness"] = continuation.robustness(task, evaluator, path.gamma_reached,
-                                                    path.points[-1].theta, n=runs, seed=job.seed)
-    out.update(continuation.honest_report(path, task, evaluator, compare))
-    return out
+    """The method's points from `start` on, as storage takes them: seq and the point's fields."""
+    return [{"seq": seq, **p.to_json()} for seq, p in enumerate(method.points[start:], start=start)]
 
 
 class Runner:
@@ -179,13 +143,8 @@ class Runner:
                 self._lost.discard(job.id)
 
     def _execute(self, job: JobRecord, checkpoint: dict | None) -> None:
-        options = run_options(job)
-        method = continuation.make_method(job.task, job.method, options, self.evaluator, checkpoint=checkpoint,
-                                            character=job.character)
-        if checkpoint is not None and method.budget != job.budget:  # resumed with a larger budget
-            method.budget = job.budget
-            if method.state["stop_reason"] == "budget spent" and method.remaining() > 0:
-                method.state["stop_reason"] = None
+        spec = job.spec
+        method = spec.method_for(self.evaluator, checkpoint=checkpoint)  # a resumed job's new budget applies
         stored = job.points_count
 
         def lost() -> bool:
@@ -197,8 +156,8 @@ class Runner:
             rows = point_rows(m, stored)
             ok = self.storage.record_step(job.id, self.owner, points=rows, checkpoint=m.checkpoint(),
                                           lease_s=self.lease_s, progress={
-                                              "gamma_reached": m.state["gamma"], "evaluations": m.evaluations,
-                                              "simulations": m.state["simulations"], "best_f": m.state["f"],
+                                              "gamma_reached": m.state.gamma, "evaluations": m.evaluations,
+                                              "simulations": m.state.simulations, "best_f": m.state.f,
                                               "wall_s": m.wall_s()})
             if not ok:
                 with self._lock:
@@ -216,12 +175,12 @@ class Runner:
         if lost():
             log.warning("job %s: lease lost, another runner has it", job.id)
             return
-        if method.state["stop_reason"] == "cancelled":
+        if method.stop_reason == StopReason.CANCELLED:
             if self.storage.is_cancel_requested(job.id):
                 self.storage.finish_job(job.id, self.owner, state="cancelled", stop_reason="cancelled")
             else:  # shutting down: back to the queue, to resume from the checkpoint
                 self.storage.release_job(job.id, self.owner)
             return
-        final = final_report(job, method, self.evaluator) if method.state["points"] else None
-        self.storage.finish_job(job.id, self.owner, state="finished", stop_reason=method.state["stop_reason"],
+        final = continuation.final_report(method.path(), spec, self.evaluator) if method.points else None
+        self.storage.finish_job(job.id, self.owner, state="finished", stop_reason=str(method.stop_reason),
                                 final=final)

@@ -23,6 +23,8 @@ from typing import Any
 from sqlalchemy import and_, func, or_, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
+from stepstone.methods.path import PathPoint, point_fields
+from stepstone.runspec import ExperimentSpec, RunSpec
 from stepstone_service import db
 from stepstone_service.models import Event, Experiment, Job, Point
 from stepstone_service.records import ACTIVE_STATES, EventRecord, ExperimentRecord, JobRecord, PointRecord
@@ -56,10 +58,12 @@ def _job_record(j: Job) -> JobRecord:
         final=dict(j.final) if j.final else None)
 
 
+_POINT_FIELDS = tuple(point_fields())
+
+
 def _point_record(p: Point) -> PointRecord:
-    return PointRecord(job_id=p.job_id, seq=p.seq, gamma=p.gamma, theta=dict(p.theta), f=p.f,
-                       terms=dict(p.terms), evaluations=p.evaluations, simulations=p.simulations,
-                       wall_s=p.wall_s, kind=p.kind)
+    return PointRecord(job_id=p.job_id, seq=p.seq, **{
+        k: dict(v) if isinstance(v, dict) else v for k, v in ((k, getattr(p, k)) for k in _POINT_FIELDS)})
 
 
 def _event_record(e: Event) -> EventRecord:
@@ -103,30 +107,29 @@ class Storage:
 
     # --- creating
 
-    def create_job(self, *, task: str, method: str, budget: int, seed: int, character: str = "planar",
-                   options: dict | None = None, experiment_id: int | None = None) -> JobRecord:
+    def create_job(self, spec: RunSpec) -> JobRecord:
+        """Queue a checked spec (`RunSpec.check()`: names canonical, defaults resolved)."""
         with self._writing() as s:
-            job = self._new_job(s, task, method, budget, seed, character, options or {}, experiment_id)
-            return _job_record(job)
+            return _job_record(self._new_job(s, spec, None))
 
-    def _new_job(self, s: Session, task, method, budget, seed, character, options, experiment_id) -> Job:
-        job = Job(task=task, method=method, budget=budget, seed=seed, character=character, options=options,
-                  experiment_id=experiment_id, state="queued", created_at=utcnow(), evaluations=0,
-                  simulations=0, wall_s=0.0, points_count=0, attempts=0, cancel_requested=False)
+    def _new_job(self, s: Session, spec: RunSpec, experiment_id: int | None) -> Job:
+        job = Job(task=spec.task, method=spec.method, budget=spec.budget, seed=spec.seed, character=spec.character,
+                  options=spec.options.model_dump(), experiment_id=experiment_id, state="queued", created_at=utcnow(),
+                  evaluations=0, simulations=0, wall_s=0.0, points_count=0, attempts=0, cancel_requested=False)
         s.add(job)
         s.flush()
         self._event(s, job, "state")
         return job
 
-    def create_experiment(self, *, task: str, methods: Sequence[str], budget: int, seed: int,
-                          character: str = "planar", options: dict | None = None,
-                          compare_gamma: float | None = None) -> ExperimentRecord:
+    def create_experiment(self, spec: ExperimentSpec) -> ExperimentRecord:
+        """Queue a checked experiment spec: one job per method."""
         with self._writing() as s:
-            exp = Experiment(task=task, methods=list(methods), budget=budget, seed=seed, character=character,
-                             options=options or {}, compare_gamma=compare_gamma, created_at=utcnow())
+            exp = Experiment(task=spec.task, methods=list(spec.methods), budget=spec.budget, seed=spec.seed,
+                             character=spec.character, options=spec.options.model_dump(),
+                             compare_gamma=spec.options.compare_gamma, created_at=utcnow())
             s.add(exp)
             s.flush()
-            ids = [self._new_job(s, task, m, budget, seed, character, options or {}, exp.id).id for m in methods]
+            ids = [self._new_job(s, run, exp.id).id for run in spec.runs()]
             return self._experiment_record(exp, ids)
 
     def import_experiment(self, *, task: str, seed: int, budget: int, character: str, options: dict,
@@ -152,8 +155,7 @@ class Storage:
                 s.add(job)
                 s.flush()
                 for seq, p in enumerate(pts):
-                    s.add(Point(job_id=job.id, seq=seq, **{k: p[k] for k in (
-                        "gamma", "theta", "f", "terms", "evaluations", "simulations", "wall_s", "kind")}))
+                    s.add(Point(job_id=job.id, seq=seq, **PathPoint.from_json(p).to_json()))
                 self._event(s, job, "state")
                 ids.append(job.id)
             return self._experiment_record(exp, ids)
@@ -320,10 +322,11 @@ class Storage:
             for p in points:
                 if p["seq"] < job.points_count:
                     continue  # already stored (a retried write)
-                s.add(Point(job_id=job_id, **p))
+                row = {"seq": p["seq"], **PathPoint.from_json(p).to_json()}  # every field, defaults filled
+                s.add(Point(job_id=job_id, **row))
                 job.points_count = p["seq"] + 1
                 s.flush()
-                self._event(s, job, "point", {"point": p})
+                self._event(s, job, "point", {"point": row})
             for key, value in progress.items():
                 setattr(job, key, value)
             job.checkpoint = checkpoint

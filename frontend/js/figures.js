@@ -4,14 +4,18 @@
 
 import { fmt } from "./format.js";
 
-export const METHOD_COLORS = {
-  GRAD: "#1f77b4", HYBRID: "#2ca02c", STOC1: "#ff7f0e", STOC2: "#9467bd", STOC3: "#8c564b", CMA: "#17becf",
-};
+// Each method's colour, from the method registry (GET /api/methods, see registerMethods).
+export const METHOD_COLORS = {};
 const MARK_RED = "#d62728";
 const FONT = { family: "system-ui, -apple-system, Segoe UI, sans-serif", size: 12 };
 
 export function methodColor(method) {
   return METHOD_COLORS[method] || "#7f7f7f";
+}
+
+/** Take the methods' colours from the catalogue ([{name, colour}], the API's order). */
+export function registerMethods(methods) {
+  for (const m of methods || []) if (m.colour) METHOD_COLORS[m.name] = m.colour;
 }
 
 function baseLayout(uirevision, extra = {}) {

@@ -11,9 +11,9 @@ export const OPTION_FIELDS = [
   { key: "robustness_runs", label: "robustness runs", fallback: 16, integer: true },
 ];
 
-/** JobOptions' defaults from the OpenAPI document (fallbacks when it is absent). */
+/** The run options' defaults from the OpenAPI document (fallbacks when it is absent). */
 export function schemaDefaults(openapi) {
-  const props = openapi?.components?.schemas?.JobOptions?.properties || {};
+  const props = openapi?.components?.schemas?.RunOptions?.properties || {};
   const out = {};
   for (const f of OPTION_FIELDS) {
     if (f.fromTask) continue;

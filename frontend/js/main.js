@@ -2,6 +2,7 @@
 
 import { createApi } from "./api.js";
 import { schemaDefaults } from "./forms.js";
+import { registerMethods } from "./figures.js";
 import { parseRoute } from "./router.js";
 import { clear, empty, errorBox, h, loading } from "./dom.js";
 import { mountJobList } from "./components/job-list.js";
@@ -34,6 +35,7 @@ async function loadCatalogue() {
   // each character has its own parameter sets (and may have its own task defaults)
   const lists = await Promise.all(characters.map((c) => api.tasks(c.name)));
   const tasksByCharacter = Object.fromEntries(characters.map((c, i) => [c.name, lists[i]]));
+  registerMethods(methods);
   return { tasks: tasksByCharacter.planar || lists[0], tasksByCharacter, characters, methods,
     defaults: schemaDefaults(openapi) };
 }

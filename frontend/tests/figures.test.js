@@ -107,3 +107,10 @@ test("parameters against gamma, one trace per parameter with its unit", () => {
   // without the task's parameter list, the names come from theta
   assert.deepEqual(parameterFigure({ points: pts }).data.map((t) => t.name), ["a", "b"]);
 });
+
+test("method colours come from the registry the API serves", async () => {
+  const { registerMethods, methodColor: colour } = await import("../js/figures.js");
+  assert.equal(colour("NEWMETHOD"), "#7f7f7f");
+  registerMethods([{ name: "NEWMETHOD", colour: "#123456" }]);
+  assert.equal(colour("NEWMETHOD"), "#123456");
+});

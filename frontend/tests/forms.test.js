@@ -5,7 +5,7 @@ import { buildRun, fieldErrors, fieldOf, optionDefaults, parseNumber, schemaDefa
 const HILL = { name: "HILL", delta_gamma: 3, gamma_target: 30, compare_gamma: 18, c0: 0.01 };
 
 test("advanced options are prefilled from the task and the schema's defaults", () => {
-  const openapi = { components: { schemas: { JobOptions: { properties: {
+  const openapi = { components: { schemas: { RunOptions: { properties: {
     window_scale: { default: 1 }, batch_size: { default: 16 }, robustness_runs: { default: 8 } } } } } };
   const d = optionDefaults(HILL, schemaDefaults(openapi));
   assert.deepEqual(d, { delta_gamma: "3", gamma_target: "30", compare_gamma: "18", c0: "0.01", window_scale: "1",

@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from stepstone.completion import WALK_ON_FOOTFALLS
-from stepstone.tasks import TASK_NAMES, InvalidInput, get_task, tasks_for
+from stepstone.tasks import InvalidInput, get_task, tasks_for
 
 
 class UsageError(Exception):
@@ -97,6 +97,8 @@ def cmd_walk(args) -> int:
                   "fell": status == kn.FELL, "reason": reason,
                   "distance_m": float(ep.distance_m[0]), "sim_time_s": float(ep.end_time_s[0])}
     else:
+        from stepstone.characters import kernel as kn
+
         task = get_task(args.task, args.character)
         gamma = task.check_gamma(task.gamma0 if args.gamma is None else args.gamma)
         result = evaluation.BatchedEvaluator(character=args.character).evaluate(
@@ -104,7 +106,7 @@ def cmd_walk(args) -> int:
         lengths = list(result.step_lengths_m)
         report = {"task": task.name, "gamma": gamma, "steps": result.steps,
                   "failed": result.failed,
-                  "fell": bool(result.reason) and result.reason.split()[0] in ("fell", "slipped"),
+                  "fell": result.status == kn.Status.FELL,
                   "reason": result.reason, "distance_m": result.distance_m,
                   "sim_time_s": result.sim_time_s}
     report["speed_m_s"] = report["distance_m"] / report["sim_time_s"] if report["sim_time_s"] > 0 else 0.0
@@ -204,28 +206,29 @@ def cmd_continue(args) -> int:
 
     from stepstone import continuation
     from stepstone.evaluation import BatchedEvaluator
+    from stepstone.runspec import RunSpec
 
-    task = get_task(args.task, args.character)
-    options = continuation.Options(budget=args.budget, seed=args.seed, delta_gamma=args.delta_gamma,
-                                   gamma_target=args.gamma_target, c0=args.c0,
-                                   window_scale=args.window_scale, batch_size=args.batch_size)
-    evaluator = BatchedEvaluator(character=args.character)
-    method = continuation.make_method(task.name, args.method, options, evaluator)
+    spec = RunSpec.build(task=args.task, method=args.method, character=args.character, budget=args.budget,
+                         seed=args.seed, options={
+                             "delta_gamma": args.delta_gamma, "gamma_target": args.gamma_target, "c0": args.c0,
+                             "window_scale": args.window_scale, "batch_size": args.batch_size}).check()
     out = Path(args.out)
     if not out.parent.exists():
         raise UsageError(f"no such directory: {out.parent}")
+    task = spec.task_for()
+    evaluator = BatchedEvaluator(character=spec.character)
+    method = spec.method_for(evaluator)
     target = method.problem.gamma_target
-    with tqdm(total=options.budget, unit="eval", disable=args.quiet, dynamic_ncols=True,
+    with tqdm(total=spec.budget, unit="eval", disable=args.quiet, dynamic_ncols=True,
               desc=f"{task.name} {method.name}") as bar:
         def on_step(m):
             bar.update(m.evaluations - bar.n)
             if m.gamma is not None:
                 bar.set_postfix_str(f"gamma {m.gamma:.4g}/{target:g} {task.gamma_unit}")
 
-        method.run(on_step=on_step)
-    doc = continuation.path_json(method, task.name, options, args.character)
-    if not args.no_robustness and doc["points"]:
-        doc["final"] = continuation.final_report(method.path(), task, evaluator)
+        path = method.run(on_step=on_step)
+    final = continuation.final_report(path, spec, evaluator) if not args.no_robustness and path.points else None
+    doc = continuation.path_document(path, spec, final=final)
     out.write_text(json.dumps(doc, indent=1) + "\n")
     summary = {"task": task.name, "method": method.name, "gamma_reached": doc["gamma_reached"],
                "evaluations": doc["evaluations"], "stop_reason": doc["stop_reason"], "out": str(out),
@@ -274,95 +277,14 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def cmd_serve(args) -> int:
-    import uvicorn
+def _add_commands_from_plugins(sub) -> None:
+    """Sub-commands other packages add: each entry point of the group `stepstone.commands` is a
+    function `add_commands(subparsers)` that adds its sub-parsers, each with `set_defaults(fn=...)`."""
+    from importlib.metadata import entry_points
 
-    from stepstone_service.api.app import create_app
-    from stepstone_service.settings import Settings
-
-    overrides = {"host": args.host, "port": args.port}
-    if args.no_runner:
-        overrides["embedded_runner"] = False
-    settings = Settings(**{k: v for k, v in overrides.items() if v is not None})
-    print(f"Stepstone: API and dashboard at http://{settings.host}:{settings.port}/  "
-          f"(database {settings.database_url}, evaluator {settings.evaluator}, "
-          f"runner {'embedded' if settings.embedded_runner else 'separate'})", file=sys.stderr)
-    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="warning")
-    return 0
-
-
-def cmd_runner(args) -> int:
-    import signal
-
-    from stepstone_service.runner import Runner, make_evaluator
-    from stepstone_service.settings import Settings
-    from stepstone_service.storage import Storage
-
-    settings = Settings()
-    storage = Storage(settings.database_url)
-    runner = Runner(storage, make_evaluator(settings), max_jobs=args.jobs or settings.runner_jobs,
-                    lease_s=settings.lease_s, poll_s=settings.poll_s)
-    signal.signal(signal.SIGTERM, lambda *_: runner.request_stop())
-    print(f"Stepstone runner {runner.owner}: database {settings.database_url}, evaluator {settings.evaluator}",
-          file=sys.stderr)
-    runner.run_forever()
-    return 0
-
-
-def cmd_reproduce(args) -> int:
-    import shutil
-    import time
-
-    from tqdm import tqdm
-
-    from stepstone.methods import PAPER_METHODS, get_method
-    from stepstone_service import reproduce
-    from stepstone_service.runner import make_evaluator
-    from stepstone_service.settings import Settings
-    from stepstone_service.storage import Storage
-
-    tasks = [get_task(t, args.character).name for t in args.task] if args.task else list(TASK_NAMES)
-    methods = [get_method(m).name for m in args.methods] if args.methods else list(PAPER_METHODS)
-    if args.with_cma and "CMA" not in methods:
-        methods.append("CMA")
-    if "HYBRID" not in methods:
-        raise UsageError("the comparison needs HYBRID among the methods")
-    root = Path(args.out_dir)
-    if args.report_only:  # the report again from the stored summaries and paths, no runs
-        reproduce.report(reproduce.load_summaries(root), root=root, out=Path(args.report))
-        _emit({"report": args.report}, args.json, f"wrote {args.report} from the runs stored in {root}")
-        return 0
-    out_dir = reproduce.character_folder(root, args.character)
-    db = out_dir / "runs.db"
-    out_dir.mkdir(parents=True, exist_ok=True)
-    for stale in (db, out_dir / "paths"):
-        if stale.is_dir():
-            shutil.rmtree(stale)
-        elif stale.exists():
-            stale.unlink()
-    runs = reproduce.plan(tasks, methods, args.budget, args.seed, args.seeds, args.character)
-    evaluator = make_evaluator(Settings(evaluator=args.evaluator))
-    storage = Storage(f"sqlite:///{db.resolve()}")
-    total = sum(r["budget"] * len(r["methods"]) for r in runs)
-    t0 = time.perf_counter()
-    with tqdm(total=total, unit="eval", disable=args.quiet, dynamic_ncols=True, desc="reproduce") as bar:
-        def progress(jobs):
-            bar.update(sum(j.evaluations if j.state in ("queued", "running") else j.budget for j in jobs) - bar.n)
-            running = [f"{j.task} {j.method} {j.gamma_reached or 0:.3g}" for j in jobs if j.state == "running"]
-            bar.set_postfix_str("; ".join(running))
-
-        ids = reproduce.run_experiments(storage, runs, evaluator, jobs=args.jobs, progress=progress)
-    files = reproduce.export(storage, ids, out_dir / "paths")
-    summary = reproduce.summarise(files, evaluator)
-    wall = time.perf_counter() - t0
-    command = " ".join(["stepstone", *sys.argv[1:]]) if sys.argv[1:2] == ["reproduce"] else "stepstone reproduce"
-    (out_dir / "summary.json").write_text(json.dumps(
-        {"character": args.character, "command": command, "wall_s": wall, "tasks": summary}, indent=1) + "\n")
-    reproduce.report(reproduce.load_summaries(root), root=root, out=Path(args.report))
-    storage.close()
-    _emit({"report": args.report, "paths": [str(f) for f in files], "wall_s": wall}, args.json,
-          f"wrote {args.report} and {len(files)} paths in {out_dir}/paths ({wall / 60:.1f} min)")
-    return 0
+    found = {ep.value: ep for ep in entry_points(group="stepstone.commands")}  # once, however often installed
+    for ep in sorted(found.values(), key=lambda ep: ep.name):
+        ep.load()(sub)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -419,34 +341,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=cmd_continue)
 
-    p = sub.add_parser("serve", help="serve the API and the dashboard, with an embedded runner")
-    p.add_argument("--host")
-    p.add_argument("--port", type=int)
-    p.add_argument("--no-runner", action="store_true", help="API only; run `stepstone runner` separately")
-    p.set_defaults(fn=cmd_serve)
-
-    p = sub.add_parser("runner", help="run jobs from the database (settings from the environment)")
-    p.add_argument("--jobs", type=_positive_int, help="jobs at once (default STEPSTONE_RUNNER_JOBS)")
-    p.set_defaults(fn=cmd_runner)
-
-    p = sub.add_parser("reproduce", help="every method on every task; writes REPRODUCTION.md")
-    p.add_argument("--task", action="append", help="limit to a task (repeatable)")
-    p.add_argument("--methods", nargs="+", help="default: the paper's five")
-    p.add_argument("--with-cma", action="store_true", help="add CMA, beyond the paper")
-    p.add_argument("--budget", type=_positive_int, help="evaluations per run (default: per task)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--seeds", type=_positive_int, default=3, help="seeds on STEPUP")
-    p.add_argument("--jobs", type=_positive_int, default=2, help="runs at once")
-    p.add_argument("--evaluator", choices=("ray", "local"), default="ray")
-    p.add_argument("--character", type=_character, default="planar", help=_CHARACTER_HELP)
-    p.add_argument("--out-dir", default="docs/reproduction",
-                   help="the reproduction folder (the 3d character's runs go in its 3d/ subfolder)")
-    p.add_argument("--report", default="REPRODUCTION.md")
-    p.add_argument("--report-only", action="store_true",
-                   help="rebuild the report and figures from the stored runs without running anything")
-    p.add_argument("--quiet", action="store_true")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(fn=cmd_reproduce)
+    _add_commands_from_plugins(sub)  # the service's serve, runner and reproduce
 
     p = sub.add_parser("bench", help="evaluator benchmark")
     p.add_argument("--task", action="append", help="limit to a task (repeatable)")
@@ -476,5 +371,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":  # run as stepstone.cli, whose UsageError the plugins' commands raise
+    from stepstone.cli import main as _main
+
+    sys.exit(_main())

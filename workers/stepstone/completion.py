@@ -10,9 +10,9 @@ The rules, in the order a failure is reported:
 3. walking: every scored footfall lands at least `MIN_STRIDE_SHARE` of the nominal
    stride ahead of the previous footfall of the same foot (no stepping in place or
    backwards), and the mean forward speed over the scored steps is at least
-   `MIN_SPEED_SHARE` of the nominal walk's (both measured from the nominal walk on
-   flat ground: planar stride 0.86 m at 1.18 m/s, 3D 0.49 m at 0.53 m/s; on an
-   incline both count along the slope);
+   `MIN_SPEED_SHARE` of the nominal walk's (both measured at run time from the
+   character's nominal walk on flat ground, see docs/measurements.md#nominal-walks;
+   on an incline both count along the slope);
 4. the task's region (`Goal`): the feet get into it within the first
    `enter_by + 1` scored footfalls ("onto the step", "beyond the sill", "onto the
    incline", "onto the ice"), every later footfall lands in it, at least

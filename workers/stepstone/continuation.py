@@ -1,57 +1,22 @@
-"""Running a method on a task: the glue the CLI, the service and the
-reproduction share. Builds the problem from a task and options, runs or
-resumes the method, and writes the path with everything a reader needs: the
-task, the method, every parameter with its unit, theta0, the points, the
-counts, the stop reason and the software versions."""
+"""What the CLI, the service and the reproduction share around a run (a
+`RunSpec` builds the method): the one path document, written with everything a
+reader needs (the spec, every parameter with its unit, theta0, the points, the
+counts, the stop reason, the final report and the software versions), and the
+one final report: quality at the comparison gamma, robustness, walks on and
+the dense interpolation check."""
 
 from __future__ import annotations
 
-import dataclasses
+import math
 import platform
 
 import numpy as np
 
 from stepstone import __version__, completion
-from stepstone.errors import InvalidInput
-from stepstone.evaluation import BatchedEvaluator, Candidate, Evaluator
-from stepstone.methods import Method, Path, Problem, get_method
-from stepstone.tasks import Task, get_task
-
-MAX_BUDGET = 1_000_000
-
-
-@dataclasses.dataclass(frozen=True)
-class Options:
-    """What a user may set for a run; None keeps the task's default."""
-
-    budget: int = 1000
-    seed: int = 0
-    delta_gamma: float | None = None
-    gamma_target: float | None = None
-    c0: float | None = None
-    window_scale: float = 1.0
-    batch_size: int = 16
-
-    def check(self, task: Task) -> Options:
-        if not 1 <= self.budget <= MAX_BUDGET:
-            raise InvalidInput(f"budget must be between 1 and {MAX_BUDGET}, got {self.budget}")
-        if self.delta_gamma is not None and (not np.isfinite(self.delta_gamma) or self.delta_gamma == 0
-                                             or np.sign(self.delta_gamma) != np.sign(task.delta_gamma)):
-            raise InvalidInput(f"delta_gamma must be a nonzero number with the sign of {task.name}'s "
-                               f"({task.delta_gamma:g})")
-        if self.delta_gamma is not None and abs(self.delta_gamma) > abs(task.gamma_limit - task.gamma0):
-            raise InvalidInput(f"delta_gamma {self.delta_gamma} is larger than {task.name}'s whole range")
-        if self.gamma_target is not None:
-            task.check_gamma(self.gamma_target)
-            if task.advance(self.gamma_target) <= 0:
-                raise InvalidInput(f"gamma_target must lie beyond gamma0 = {task.gamma0:g}")
-        if self.c0 is not None and (not np.isfinite(self.c0) or self.c0 < 0):
-            raise InvalidInput("c0 must be a finite number >= 0")
-        if not (np.isfinite(self.window_scale) and 0 < self.window_scale <= 10):
-            raise InvalidInput("window_scale must be in (0, 10]")
-        if not 1 <= self.batch_size <= 256:
-            raise InvalidInput("batch_size must be between 1 and 256")
-        return self
+from stepstone.evaluation import Candidate, Evaluator
+from stepstone.methods import Path
+from stepstone.runspec import RunSpec
+from stepstone.tasks import Task
 
 
 def versions() -> dict:
@@ -61,34 +26,17 @@ def versions() -> dict:
             "python": platform.python_version()}
 
 
-def make_problem(task: Task, evaluator: Evaluator, options: Options) -> Problem:
-    return Problem.from_task(task, evaluator, delta_gamma=options.delta_gamma,
-                             gamma_target=options.gamma_target, c0=options.c0,
-                             window_scale=options.window_scale)
-
-
-def make_method(task_name: str, method_name: str, options: Options, evaluator: Evaluator | None = None,
-                checkpoint: dict | None = None, character: str | None = None) -> Method:
-    """The method on `character`'s version of the task (default: the evaluator's character)."""
-    character = character or getattr(evaluator, "character", "planar")
-    task = get_task(task_name, character)
-    options.check(task)
-    cls = get_method(method_name)
-    problem = make_problem(task, evaluator or BatchedEvaluator(character=character), options)
-    if checkpoint is not None:
-        return cls.restore(problem, checkpoint)
-    return cls(problem, seed=options.seed, budget=options.budget, batch_size=options.batch_size)
-
-
-def path_json(method: Method, task_name: str, options: Options, character: str = "planar") -> dict:
-    task = get_task(task_name, character)
-    path = method.path()
+def path_document(path: Path, spec: RunSpec, *, final: dict | None = None, job: dict | None = None) -> dict:
+    """The one path document (schema stepstone.path/2), from the CLI and the service alike:
+    the path, its spec, every parameter with its unit, the resolved gammas, the final report
+    and the software versions."""
+    task = spec.task_for()
     path.meta.update({
-        "parameters": [p.public() for p in task.parameters],
-        "character": character,
-        "gamma_unit": task.gamma_unit, "gamma0": task.gamma0,
-        "delta_gamma": method.problem.delta_gamma, "gamma_target": method.problem.gamma_target,
-        "c0": method.problem.c0, "options": dataclasses.asdict(options), "versions": versions(),
+        "parameters": [p.public() for p in task.parameters], "character": spec.character,
+        "gamma_unit": task.gamma_unit, "gamma0": task.gamma0, "delta_gamma": spec.delta_gamma,
+        "gamma_target": spec.gamma_target, "options": spec.options.model_dump(),
+        "spec": spec.model_dump(mode="json"), "final": final, "versions": versions(),
+        **({"job": job} if job is not None else {}),
     })
     return path.to_json()
 
@@ -141,19 +89,24 @@ def interpolation_check(path: Path, task: Task, evaluator: Evaluator) -> dict:
             "failed_at": [{"gamma": g, "reason": r.reason} for g, r in zip(picks, results, strict=True) if r.failed]}
 
 
-def honest_report(path: Path, task: Task, evaluator: Evaluator, compare_gamma: float | None) -> dict:
-    """What the final report adds under the completion rules: the final controller and the
-    interpolated one at the comparison gamma walking on, and the dense interpolation check."""
-    out = {"walks_on": walks_on(task, evaluator, path.gamma_reached, np.asarray(path.points[-1].theta)),
-           "interpolation": interpolation_check(path, task, evaluator)}
-    if compare_gamma is not None and task.advance(path.gamma_reached) >= task.advance(compare_gamma) - 1e-12:
-        out["walks_on_compare"] = walks_on(task, evaluator, compare_gamma, path.theta_at(compare_gamma))
+def final_report(path: Path, spec: RunSpec, evaluator: Evaluator) -> dict:
+    """The post-run checks, not counted in the method's evaluations, the same from the CLI and
+    the service: f at the comparison gamma (the interpolated controller, no c_gamma term), the
+    robustness of the final controller, the final controller and the one at the comparison
+    gamma walking on, and the dense interpolation check."""
+    task = spec.task_for()
+    final_theta = np.asarray(path.points[-1].vector(path.parameter_names))
+    compare = spec.compare_gamma
+    out: dict = {"gamma": path.gamma_reached, "f": path.points[-1].f, "compare_gamma": compare}
+    reached = task.advance(path.gamma_reached) >= task.advance(compare) - 1e-12
+    f_compare = quality(task, evaluator, compare, path.theta_at(compare)) if reached else None
+    out["f_compare"] = None if f_compare is None or math.isnan(f_compare) else f_compare  # nan: it fails there
+    out["fails_at_compare"] = reached and out["f_compare"] is None
+    if spec.options.robustness_runs > 0:
+        out["robustness"] = robustness(task, evaluator, path.gamma_reached, final_theta,
+                                       n=spec.options.robustness_runs, seed=spec.seed)
+    out["walks_on"] = walks_on(task, evaluator, path.gamma_reached, final_theta)
+    out["interpolation"] = interpolation_check(path, task, evaluator)
+    if reached:
+        out["walks_on_compare"] = walks_on(task, evaluator, compare, path.theta_at(compare))
     return out
-
-
-def final_report(path: Path, task: Task, evaluator: Evaluator) -> dict:
-    theta = np.asarray(path.points[-1].theta)
-    return {"gamma": path.gamma_reached,
-            "f": quality(task, evaluator, path.gamma_reached, theta),
-            "robustness": robustness(task, evaluator, path.gamma_reached, theta),
-            **honest_report(path, task, evaluator, task.compare_gamma)}

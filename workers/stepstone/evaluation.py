@@ -50,6 +50,7 @@ class Result:
     step_lengths_m: tuple[float, ...]
     measures: dict = dataclasses.field(default_factory=dict)  # what the completion checks measured
     walked_on: int | None = None  # footfalls past the window that kept the rules (extra_footfalls > 0)
+    status: kn.Status = kn.Status.DONE  # how the simulation ended (a run that ended DONE may still fail the task)
 
     @property
     def g(self) -> float:
@@ -59,7 +60,7 @@ class Result:
         return {"f": None if self.failed else self.f, "terms": self.terms, "failed": self.failed,
                 "reason": self.reason, "steps": self.steps, "sim_time_s": self.sim_time_s,
                 "distance_m": self.distance_m, "step_lengths_m": list(self.step_lengths_m),
-                "measures": self.measures, "walked_on": self.walked_on}
+                "measures": self.measures, "walked_on": self.walked_on, "status": self.status.name.lower()}
 
 
 class Evaluator(Protocol):
@@ -78,7 +79,7 @@ def scene_model(task_name: str, character_name: str, gamma: float, shift_m: floa
 
 @functools.cache
 def layout(character_name: str, shift_m: float = 0.0) -> Layout:
-    return Layout(tuple(x + shift_m for x in gait.nominal_footfalls_x(character_name)))
+    return Layout(tuple(x + shift_m for x in simulation.nominal_footfalls_x(character_name)))
 
 
 def episode_inputs(task: Task, candidates: Sequence[Candidate], character_name: str | None = None
@@ -122,7 +123,7 @@ _EXTRA_FOOTFALL_S = 1.0  # time allowed per footfall past the window
 def completion_scene(task: Task, character_name: str, gamma: float, lay: Layout) -> completion.Scene:
     """The geometry the completion checks of `task` at gamma need."""
     character = get_character(character_name)
-    walk = gait.nominal_walk(character_name)
+    walk = simulation.nominal_walk(character_name)
     return completion.Scene(
         region_x=float(task.region_x(gamma, lay)), gamma=gamma,
         slope_rad=float(task.slope_rad(gamma)), left_start_x=gait.start_state(character_name).left_foot_x,
@@ -191,7 +192,7 @@ def score(task: Task, candidates: Sequence[Candidate], episodes: simulation.Epis
         out.append(Result(f=f, terms=terms, failed=failed, reason=reason, steps=steps,
                           sim_time_s=float(episodes.end_time_s[i]),
                           distance_m=float(episodes.distance_m[i]), step_lengths_m=lengths,
-                          measures=verdict.measures, walked_on=verdict.walked_on))
+                          measures=verdict.measures, walked_on=verdict.walked_on, status=kn.Status(status)))
     return out
 
 

@@ -1,5 +1,6 @@
-"""The nominal gait on flat ground: the start state every evaluation begins
-from, and where its footfalls land (the tasks place their obstacles by them).
+"""The nominal gait on flat ground: the floor and the start state every
+evaluation begins from (where its footfalls land, which the tasks place their
+obstacles by, is `simulation.nominal_footfalls_x`: it runs the simulator).
 
 Evaluations start at a footfall of the steady nominal walk, in state 0 (right
 stance) with the right foot's centre at x = 0, so the start-up transient of a
@@ -79,37 +80,8 @@ def start_state(character_name: str = "planar") -> StartState:
     else:
         raise RuntimeError("the nominal gait never reached a steady footfall")
     qpos = data.qpos[: character.n_char_qpos].copy()
-    right_x = data.sensordata[adr[12]]
-    left_x = data.sensordata[adr[13]]
-    qpos[adr[1]] -= right_x
+    right_x = data.sensordata[adr[kn.A_FOOT_X + kn.RIGHT]]
+    left_x = data.sensordata[adr[kn.A_FOOT_X + kn.LEFT]]
+    qpos[adr[kn.A_ROOT_X]] -= right_x
     return StartState(qpos=qpos, qvel=data.qvel[: character.n_char_qvel].copy(),
                       left_foot_x=float(left_x - right_x))
-
-
-@functools.cache
-def nominal_footfalls_x(character_name: str = "planar", n: int = 8) -> tuple[float, ...]:
-    """Where the nominal gait's first n footfalls from the start state land."""
-    from stepstone.simulation import walk_flat
-
-    result = walk_flat(character_name=character_name, steps=n)
-    return tuple(float(x) for x in result.records[0, :n, kn.R_LAND_X])
-
-
-@dataclasses.dataclass(frozen=True)
-class NominalWalk:
-    """The nominal walk on flat ground, as the completion checks measure against it."""
-
-    stride_m: float  # a foot's travel from one of its footfalls to the next
-    speed_m_s: float
-    land_z_m: float  # a footfall's recorded height on flat ground
-
-
-@functools.cache
-def nominal_walk(character_name: str = "planar") -> NominalWalk:
-    from stepstone.simulation import walk_flat
-
-    rec = walk_flat(character_name=character_name, steps=12).records[0, :12]
-    x, t = rec[:, kn.R_LAND_X], rec[:, kn.R_TIME]
-    return NominalWalk(stride_m=float(np.mean(x[4:] - x[2:-2])),
-                       speed_m_s=float((x[-1] - x[2]) / (t[-1] - t[2])),
-                       land_z_m=float(np.median(rec[:, kn.R_LAND_Z])))

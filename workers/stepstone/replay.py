@@ -19,11 +19,11 @@ _TYPES = {int(mujoco.mjtGeom.mjGEOM_PLANE): "plane", int(mujoco.mjtGeom.mjGEOM_B
 
 def _pose(data: mujoco.MjData, g: int) -> list[float]:
     x, _, z = data.geom_xpos[g]
-    r = data.geom_xmat[g].reshape(3, 3)
+    zx, _, zz = data.geom_xmat[g].reshape(3, 3)[:, 2]  # the geom's own z axis, in the world
     # the pitch of the geom's own z axis, (sin, cos) = its direction in the x-z plane: a capsule's
     # frame may be flipped (the torso's, built from an upward fromto, is turned 180 deg about x),
     # and reading the angle off the x axis then mirrored its lean
-    return [round(float(x), 4), round(float(z), 4), round(math.atan2(r[0, 2], r[2, 2]), 4)]
+    return [round(float(x), 4), round(float(z), 4), round(math.atan2(zx, zz), 4)]
 
 
 def _pose3(data: mujoco.MjData, g: int) -> list[float]:

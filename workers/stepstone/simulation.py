@@ -14,6 +14,7 @@ or thread count.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import threading
 
 import mujoco
@@ -21,7 +22,7 @@ import mujoco.batch
 import numpy as np
 
 from stepstone import gait
-from stepstone.characters import Character, mjcb
+from stepstone.characters import Character, get_character, mjcb
 from stepstone.characters import kernel as kn
 
 _NONE = mujoco.mjtStage.mjSTAGE_NONE.value
@@ -137,7 +138,7 @@ class _Controllers:
             status=ist[:, kn.I_STATUS].copy(), steps=ist[:, kn.I_STEPS].copy(),
             invoked=ist[:, kn.I_INVOKED].copy(), records=self.rec,
             end_time_s=np.where(xs[:, kn.X_FAIL_T] > 0, xs[:, kn.X_FAIL_T], np.maximum(xs[:, kn.X_LAST_T], 0.0)),
-            distance_m=self.qlast[:, self.adr[1]] - root_x0,
+            distance_m=self.qlast[:, self.adr[kn.A_ROOT_X]] - root_x0,
             window_end=ist[:, kn.I_WINDOW_END].copy(), fail_what=ist[:, kn.I_FAIL_WHAT].copy(),
             summary=self.summ, final_qpos=self.qlast, start_qpos=self.qstart,
             sim_steps=int(ist[:, kn.I_LIVE_STEPS].sum()), **extra)
@@ -171,7 +172,7 @@ def run_episodes(inputs: EpisodeInputs, *, nthread: int = 1, record: bool = Fals
     time[:] = 0.0
     batch.forward()  # before the userdata links: the callback leaves this one alone
     ctl = _Controllers(inputs, model0, slice(None), start.left_foot_x, qpos)
-    root_x0 = qpos[:, ctl.adr[1]].copy()
+    root_x0 = qpos[:, ctl.adr[kn.A_ROOT_X]].copy()
     userdata[:] = ctl.userdata(model0)
     every = int(round(1.0 / (RECORD_FPS * model0.opt.timestep)))
     chunk = 1 if record_controls else every if record else max(1, int(chunk_steps))
@@ -222,7 +223,7 @@ def run_serial(inputs: EpisodeInputs) -> Episodes:
             data.qpos[:], data.qvel[:], start = _initial_state(inputs, model, i)
             mujoco.mj_forward(model, data)
             ctl = _Controllers(inputs, model, slice(i, i + 1), start.left_foot_x, data.qpos[None])
-            root_x0 = data.qpos[ctl.adr[1]]
+            root_x0 = data.qpos[ctl.adr[kn.A_ROOT_X]]
             data.userdata[:] = ctl.userdata(model)[0]
             ist, xs, userdata = ctl.ist[0], ctl.xs[0], data.userdata
             while ist[kn.I_STATUS] == kn.RUNNING:
@@ -245,8 +246,6 @@ def run_serial(inputs: EpisodeInputs) -> Episodes:
 def walk_flat(*, character_name: str = "planar", steps: int = 30, t_max_s: float = 60.0,
               record: bool = False) -> Episodes:
     """The nominal controller on flat ground from the start state, for `steps` footfalls."""
-    from stepstone.characters import get_character
-
     character = get_character(character_name)
     params = kn.open_ended_params(1, t_max_s=t_max_s)
     params[0, kn.P_N_WARM] = 1  # the footfall count: 1 + the steps after it + the settling one
@@ -257,3 +256,28 @@ def walk_flat(*, character_name: str = "planar", steps: int = 30, t_max_s: float
                            nominal=nominal, modified=nominal[None].copy(), params=params,
                            speed_scale=np.ones(1))
     return run_episodes(inputs, record=record)
+
+
+@functools.cache
+def nominal_footfalls_x(character_name: str = "planar", n: int = 8) -> tuple[float, ...]:
+    """Where the nominal gait's first n footfalls from the start state land."""
+    result = walk_flat(character_name=character_name, steps=n)
+    return tuple(float(x) for x in result.records[0, :n, kn.R_LAND_X])
+
+
+@dataclasses.dataclass(frozen=True)
+class NominalWalk:
+    """The nominal walk on flat ground, as the completion checks measure against it."""
+
+    stride_m: float  # a foot's travel from one of its footfalls to the next
+    speed_m_s: float
+    land_z_m: float  # a footfall's recorded height on flat ground
+
+
+@functools.cache
+def nominal_walk(character_name: str = "planar") -> NominalWalk:
+    rec = walk_flat(character_name=character_name, steps=12).records[0, :12]
+    x, t = rec[:, kn.R_LAND_X], rec[:, kn.R_TIME]
+    return NominalWalk(stride_m=float(np.mean(x[4:] - x[2:-2])),
+                       speed_m_s=float((x[-1] - x[2]) / (t[-1] - t[2])),
+                       land_z_m=float(np.median(rec[:, kn.R_LAND_Z])))

@@ -4,10 +4,16 @@ from __future__ import annotations
 
 from fastapi.exceptions import RequestValidationError
 
+from stepstone.runspec import InvalidRun
 from stepstone_service import catalogue
 from stepstone_service.api.schemas import ExperimentPublic, JobPublic, PointPublic
 from stepstone_service.records import ExperimentRecord, JobRecord, PointRecord
 from stepstone_service.storage import utcnow
+
+
+def invalid_run(err: InvalidRun) -> RequestValidationError:
+    """A run spec's problems as a 422, each located in the request body."""
+    return invalid(*((("body", *loc), msg) for loc, msg in err.problems))
 
 
 def invalid(*errors: tuple[tuple, str]) -> RequestValidationError:
@@ -17,14 +23,15 @@ def invalid(*errors: tuple[tuple, str]) -> RequestValidationError:
 
 
 def job_public(job: JobRecord) -> JobPublic:
-    task = catalogue.task_public(job.task)
+    spec = job.spec
+    task = catalogue.task_public(job.task, job.character)
     return JobPublic(
         **{k: getattr(job, k) for k in (
             "id", "experiment_id", "task", "method", "character", "budget", "seed", "options", "state",
             "created_at", "started_at", "finished_at", "gamma_reached", "evaluations", "simulations", "best_f",
             "stop_reason", "failure_reason", "wall_s", "points_count", "attempts", "cancel_requested", "final")},
         age_s=(utcnow() - job.created_at).total_seconds(), gamma0=task["gamma0"],
-        gamma_target=job.options.get("gamma_target") or task["gamma_target"], gamma_unit=task["gamma_unit"])
+        gamma_target=spec.gamma_target, gamma_unit=task["gamma_unit"])
 
 
 def experiment_state(jobs: list[JobRecord]) -> str:
@@ -45,5 +52,4 @@ def experiment_public(exp: ExperimentRecord, jobs: list[JobRecord]) -> Experimen
 
 
 def point_public(p: PointRecord) -> PointPublic:
-    return PointPublic(seq=p.seq, gamma=p.gamma, theta=p.theta, f=p.f, terms=p.terms, evaluations=p.evaluations,
-                       simulations=p.simulations, wall_s=p.wall_s, kind=p.kind)
+    return PointPublic(**p.public())

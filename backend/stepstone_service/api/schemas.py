@@ -1,58 +1,27 @@
-"""Request and response schemas (the JobCreate / JobPublic / JobsPublic ladder)."""
+"""Request and response schemas (the JobCreate / JobPublic / JobsPublic ladder); requests are run specs."""
 
 from __future__ import annotations
 
 import datetime as dt
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, create_model
+
+from stepstone.methods.path import point_fields
+from stepstone.runspec import ExperimentSpec, RunOptions, RunSpec
 
 _STRICT = ConfigDict(extra="forbid")
-MAX_SEED = 2**31 - 1
 
-
-class JobOptions(BaseModel):
-    """Options shared by the jobs of a run; unset ones keep the task's defaults."""
-
-    model_config = _STRICT
-    delta_gamma: float | None = Field(None, allow_inf_nan=False, description="continuation step (signed)")
-    gamma_target: float | None = Field(None, allow_inf_nan=False, description="where to stop")
-    c0: float | None = Field(None, ge=0, le=1e6, allow_inf_nan=False, description="STOC's base reward per unit gamma")
-    window_scale: float = Field(1.0, gt=0, le=10, allow_inf_nan=False,
-                                description="multiplies every parameter's window delta-theta")
-    batch_size: int = Field(16, ge=1, le=256, description="STOC draws evaluated per batch")
-    robustness_runs: int = Field(16, ge=0, le=64, description="perturbed runs scoring the final controller")
-    compare_gamma: float | None = Field(None, allow_inf_nan=False,
-                                        description="gamma where final quality is compared (default: the task's)")
-
-
-class _RunRequest(BaseModel):
-    model_config = _STRICT
-    task: str = Field(..., min_length=1, max_length=32, examples=["STEPUP"])
-    budget: int = Field(1000, ge=1, le=1_000_000, description="evaluations")
-    seed: int = Field(0, ge=0, le=MAX_SEED)
-    character: str = Field("planar", min_length=1, max_length=32)
-    options: JobOptions = Field(default_factory=JobOptions)
-
-
-class JobCreate(_RunRequest):
-    method: str = Field(..., min_length=1, max_length=16, examples=["HYBRID"])
-
-
-class ExperimentCreate(_RunRequest):
-    methods: list[str] = Field(..., min_length=1, max_length=6, examples=[["GRAD", "HYBRID", "STOC2"]])
-
-    @field_validator("methods")
-    @classmethod
-    def _distinct(cls, v: list[str]) -> list[str]:
-        if len({m.upper() for m in v}) != len(v):
-            raise ValueError("methods must be distinct")
-        return v
+# A request body is the run spec itself: the API, the CLI and the runner build and check runs
+# through stepstone.runspec (RunSpec.check is the one validation, with the server's budget cap).
+JobOptions = RunOptions
+JobCreate = RunSpec
+ExperimentCreate = ExperimentSpec
 
 
 class ResumeRequest(BaseModel):
     model_config = _STRICT
-    budget: int | None = Field(None, ge=1, le=1_000_000, description="a new, larger budget")
+    budget: int | None = Field(None, ge=1, description="a new, larger budget (capped as a new job's)")
 
 
 class JobPublic(BaseModel):
@@ -113,16 +82,8 @@ class ExperimentsPublic(BaseModel):
     offset: int
 
 
-class PointPublic(BaseModel):
-    seq: int
-    gamma: float
-    theta: dict[str, float]
-    f: float
-    terms: dict[str, float]
-    evaluations: int
-    simulations: int
-    wall_s: float
-    kind: str
+# A point as the API shows it: its seq and PathPoint's fields (stepstone.methods.path), whatever they are.
+PointPublic = create_model("PointPublic", seq=(int, ...), **{name: (tp, ...) for name, tp in point_fields().items()})
 
 
 class PointsPublic(BaseModel):

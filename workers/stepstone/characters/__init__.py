@@ -4,6 +4,7 @@ depends on which one runs."""
 
 from __future__ import annotations
 
-from stepstone.characters.base import Character, character_names, get_character
+from stepstone.characters.base import Character
+from stepstone.characters.registry import character_names, get_character
 
 __all__ = ["Character", "get_character", "character_names"]

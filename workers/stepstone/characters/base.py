@@ -1,16 +1,15 @@
-"""What a character gives the simulation layer, and the registry by name."""
+"""What a character gives the simulation layer: the Character record (the registry
+by name is `characters.registry`)."""
 
 from __future__ import annotations
 
 import dataclasses
-import functools
 from collections.abc import Callable
 
 import mujoco
 import numpy as np
 
 from stepstone.characters import kernel
-from stepstone.errors import InvalidInput
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,29 +52,3 @@ class Character:
         """kernel.control_step for this character (the warm-up walk, between mj_step1 and 2)."""
         return kernel.control_step(self.kind, *args)
 
-
-def _planar() -> Character:
-    from stepstone.characters import planar_simbicon
-
-    return planar_simbicon.character()
-
-
-def _3d() -> Character:
-    from stepstone.characters import simbicon3d
-
-    return simbicon3d.character()
-
-
-_REGISTRY: dict[str, Callable[[], Character]] = {"planar": _planar, "3d": _3d}
-
-
-def character_names() -> list[str]:
-    return list(_REGISTRY)
-
-
-@functools.cache
-def get_character(name: str = "planar") -> Character:
-    key = name.lower()
-    if key not in _REGISTRY:
-        raise InvalidInput(f"unknown character {name!r}; known: {', '.join(_REGISTRY)}")
-    return _REGISTRY[key]()

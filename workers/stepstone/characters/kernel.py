@@ -161,6 +161,9 @@ BLEND_3D_S = 0.1
 A_ROOT_ROT, A_ROOT_X, A_PELVIS_Z, A_WAIST_Q, A_COM, A_COM_VEL = range(6)
 A_FOOT_TOUCH, A_SHANK_TOUCH, A_HAND_TOUCH = 6, 8, 10  # (r, l) pairs
 A_FOOT_X, A_ANKLE_X, A_FOOT_Z = 12, 14, 16
+RIGHT, LEFT = 0, 1  # the order within each (r, l) pair; also the values of R_FOOT and X_STANCE_FOOT
+VEC_Y, VEC_Z = 1, 2  # y and z after a position's x: in a 3-vector sensor's data, in a free joint's qpos
+FREE_ROT = 3  # a free joint's quaternion (qpos) and angular velocity (qvel) start 3 after its x
 # planar, from 18: (r, l) pairs of qpos of hip, knee, ankle, shoulder, elbow; then their actuators; waist actuator
 PA_HIP, PA_KNEE, PA_ANKLE, PA_SHOULDER, PA_ELBOW = 18, 20, 22, 24, 26
 PA_C_HIP, PA_C_KNEE, PA_C_ANKLE, PA_C_SHOULDER, PA_C_ELBOW, PA_C_WAIST = 28, 30, 32, 34, 36, 38
@@ -181,7 +184,10 @@ W_BODY = 4  # N_BODIES contact-force sensor addresses
 W_HAND = W_BODY + N_BODIES  # N_BODIES flags: 1 for a hand
 W_N_LOADS = W_HAND + N_BODIES
 W_LOAD = W_N_LOADS + 1  # MAX_LOADS rows of (stop sensor adr, first actuator, actuators, limit N m)
-N_WATCH = W_LOAD + 4 * MAX_LOADS
+W_LOAD_STOP, W_LOAD_ACT, W_LOAD_N_ACT, W_LOAD_LIMIT = range(4)  # the fields of a load row, in that order
+N_LOAD_ROW = 4  # a load row's width
+N_WATCH = W_LOAD + N_LOAD_ROW * MAX_LOADS
+PEN_FOUND, PEN_DIST = 0, 1  # the penetration sensor's data (found, dist) from its address
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -312,9 +318,9 @@ def _torques_3d(qpos, qvel, sens, ctrl, adr, row, prev, w, stance):
     # the swing thigh in the heading frame, with balance feedback
     c = adr[A_COM]
     ankle = adr[A_ANKLE_X + stance]
-    dx, dy = sens[c] - sens[ankle], sens[c + 1] - sens[ankle + 1]
+    dx, dy = sens[c] - sens[ankle], sens[c + VEC_Y] - sens[ankle + VEC_Y]
     v = adr[A_COM_VEL]
-    vx, vy = sens[v], sens[v + 1]
+    vx, vy = sens[v], sens[v + VEC_Y]
     d_fwd, d_lat = cyaw * dx + syaw * dy, cyaw * dy - syaw * dx
     v_fwd, v_lat = cyaw * vx + syaw * vy, cyaw * vy - syaw * vx
     pitch = swing_hip + row[_CD] * d_fwd + row[_CV] * v_fwd
@@ -345,7 +351,7 @@ def _torques_3d(qpos, qvel, sens, ctrl, adr, row, prev, w, stance):
 @numba.njit(cache=True, nogil=True)
 def _fell(kind, qpos, sens, adr):
     """The character's fall test: status FELL or LEFT_COURSE, RUNNING if it stands."""
-    foot_low = min(sens[adr[A_FOOT_Z]], sens[adr[A_FOOT_Z + 1]])
+    foot_low = min(sens[adr[A_FOOT_Z + RIGHT]], sens[adr[A_FOOT_Z + LEFT]])
     if sens[adr[A_PELVIS_Z]] - foot_low < _FELL_PELVIS_ABOVE_FOOT_M:
         return FELL
     if kind == PLANAR:
@@ -358,7 +364,7 @@ def _fell(kind, qpos, sens, adr):
     yaw = np.arctan2(2.0 * (p0 * p3 + p1 * p2), 1.0 - 2.0 * (p2 * p2 + p3 * p3))
     if up_z < _FELL_TILT_COS or abs(yaw) > _FELL_HEADING_RAD:
         return FELL
-    if abs(qpos[adr[A_ROOT_X] + 1]) > _LEFT_COURSE_Y_M:
+    if abs(qpos[adr[A_ROOT_X] + VEC_Y]) > _LEFT_COURSE_Y_M:
         return LEFT_COURSE  # walked off sideways
     return RUNNING
 
@@ -368,8 +374,8 @@ def _watch(sens, ctrl, adr, w0, par, summ, rec, k):
     """The honest-body measures of one millisecond; returns OVERLOADED or BRACED
     (with I_FAIL_WHAT's value) or RUNNING."""
     pen = adr[w0 + W_PEN]
-    if pen >= 0 and sens[pen] > 0.0:
-        depth = -sens[pen + 1]
+    if pen >= 0 and sens[pen + PEN_FOUND] > 0.0:
+        depth = -sens[pen + PEN_DIST]
         if depth > summ[S_MAX_PEN]:
             summ[S_MAX_PEN] = depth
         if k < MAX_STEPS and depth > rec[k, R_PEN]:
@@ -406,11 +412,11 @@ def _watch(sens, ctrl, adr, w0, par, summ, rec, k):
         return BRACED, worst
     alpha = _DT_S / LOAD_FILTER_S
     for j in range(adr[w0 + W_N_LOADS]):
-        r = w0 + W_LOAD + 4 * j
-        stop = abs(sens[adr[r]])
-        limit = float(adr[r + 3])
+        r = w0 + W_LOAD + N_LOAD_ROW * j
+        stop = abs(sens[adr[r + W_LOAD_STOP]])
+        limit = float(adr[r + W_LOAD_LIMIT])
         motor = 0.0  # a ball hip's three motors: the norm of the torque they apply together
-        for a in range(adr[r + 1], adr[r + 1] + adr[r + 2]):
+        for a in range(adr[r + W_LOAD_ACT], adr[r + W_LOAD_ACT] + adr[r + W_LOAD_N_ACT]):
             m = min(abs(ctrl[a]), limit)
             motor += m * m
         motor = np.sqrt(motor)
@@ -439,7 +445,7 @@ def _step_one(kind, qpos, qvel, sens, ctrl, time, adr, nominal, modified, par, i
     Returns 1 if the simulation stopped this step, else 0.
     """
     s = ist[I_FSM]
-    stance = 0 if s < 2 else 1
+    stance = RIGHT if s < 2 else LEFT  # states 0, 1: right stance; 2, 3: left
     swing = 1 - stance
     table = modified if ist[I_ACTIVE] == 1 else nominal
     row = table[s]
@@ -466,12 +472,12 @@ def _step_one(kind, qpos, qvel, sens, ctrl, time, adr, nominal, modified, par, i
 
     # --- sensors
     touch_sw = sens[adr[A_FOOT_TOUCH + swing]]
-    touch_shank = sens[adr[A_SHANK_TOUCH]] + sens[adr[A_SHANK_TOUCH + 1]]
-    touch_hand = sens[adr[A_HAND_TOUCH]] + sens[adr[A_HAND_TOUCH + 1]]
+    touch_shank = sens[adr[A_SHANK_TOUCH + RIGHT]] + sens[adr[A_SHANK_TOUCH + LEFT]]
+    touch_hand = sens[adr[A_HAND_TOUCH + RIGHT]] + sens[adr[A_HAND_TOUCH + LEFT]]
     foot_x_st = sens[adr[A_FOOT_X + stance]]
     foot_x_sw = sens[adr[A_FOOT_X + swing]]
-    foot_y_st = sens[adr[A_FOOT_X + stance] + 1]
-    foot_y_sw = sens[adr[A_FOOT_X + swing] + 1]
+    foot_y_st = sens[adr[A_FOOT_X + stance] + VEC_Y]
+    foot_y_sw = sens[adr[A_FOOT_X + swing] + VEC_Y]
     foot_z_sw = sens[adr[A_FOOT_Z + swing]]
     foot_z_st = sens[adr[A_FOOT_Z + stance]]
     if xs[X_STANCE_Y_SET] == 0.0:
@@ -482,7 +488,7 @@ def _step_one(kind, qpos, qvel, sens, ctrl, time, adr, nominal, modified, par, i
     # machine still dwells in the old stance after a footfall
     f = np.int64(xs[X_STANCE_FOOT])
     sx = sens[adr[A_FOOT_X + f]] - xs[X_STANCE_START_X]
-    sy = sens[adr[A_FOOT_X + f] + 1] - xs[X_STANCE_START_Y]
+    sy = sens[adr[A_FOOT_X + f] + VEC_Y] - xs[X_STANCE_START_Y]
     slip = np.sqrt(sx * sx + sy * sy)
     if slip > xs[X_SLIP_MAX]:
         xs[X_SLIP_MAX] = slip
@@ -576,7 +582,7 @@ def _step_one(kind, qpos, qvel, sens, ctrl, time, adr, nominal, modified, par, i
                 ist[I_STATUS] = DONE
                 return 1
     if xs[X_TCONTACT] >= 0.0 and xs[X_TSTATE] - xs[X_TCONTACT] >= row[_DWELL]:
-        ist[I_FSM] = (s + 1) % 4
+        ist[I_FSM] = (s + 1) % N_STATES
         xs[X_TSTATE] = 0.0
         xs[X_TCONTACT] = -1.0
     return 0
@@ -612,6 +618,8 @@ def control_step(kind, ids, qpos, qvel, sens, ctrl, time, adr, nominal, modified
 
 _N_WARNING = 7  # mjNWARNING
 _WARN_BADQPOS, _WARN_BADQVEL, _WARN_BADQACC = 3, 4, 5  # mjtWarning
+_WARN_LASTINFO, _WARN_NUMBER = 0, 1  # the two int fields of an mjWarningStat
+_N_WARN_FIELDS = 2
 (U_MAGIC, U_ISTATE, U_XSTATE, U_RECORDS, U_PARAMS, U_MODIFIED, U_NOMINAL, U_ADR, U_QLAST,
  U_NQ, U_NV, U_NU, U_NSENS, U_SUMMARY, U_NFIELDS) = range(15)
 N_USERDATA = 16  # the models' nuserdata (each character's make_spec sets it)
@@ -662,10 +670,10 @@ def mjcb_control(m, d):
         # it goes on, uncontrolled, to the end of the batch's call, where MuJoCo may
         # reset it (bad qpos, qvel or qacc): count those warnings as raised, so that
         # MuJoCo does not print them for a simulation already failed
-        warning = numba.carray(i32_ptr(da + mjcb.D_WARNING), (_N_WARNING, 2))
+        warning = numba.carray(i32_ptr(da + mjcb.D_WARNING), (_N_WARNING, _N_WARN_FIELDS))
         for w in (_WARN_BADQPOS, _WARN_BADQVEL, _WARN_BADQACC):
-            if warning[w, 1] == 0:
-                warning[w, 1] = 1
+            if warning[w, _WARN_NUMBER] == 0:
+                warning[w, _WARN_NUMBER] = 1
 
 
 @numba.njit(cache=True)
@@ -790,12 +798,12 @@ def _finder(model):
 
 def _common(model, root_rot: int, root_x: int) -> list[int]:
     jq, _, sa, _ = _finder(model)
-    return [root_rot, root_x, sa("pelvis_pos", 2),
+    return [root_rot, root_x, sa("pelvis_pos", VEC_Z),
             jq("waist"), sa("com"), sa("com_vel"),
             sa("r_foot_touch"), sa("l_foot_touch"), sa("r_shank_touch"), sa("l_shank_touch"),
             sa("r_hand_touch"), sa("l_hand_touch"),
             sa("r_foot_pos"), sa("l_foot_pos"), sa("r_ankle_pos"), sa("l_ankle_pos"),
-            sa("r_foot_pos", 2), sa("l_foot_pos", 2)]
+            sa("r_foot_pos", VEC_Z), sa("l_foot_pos", VEC_Z)]
 
 
 # joint-stop sensors and torque-checked joints: "lim_<joint>" (see characters.sensors_xml)
@@ -804,6 +812,8 @@ CONTACT_SENSOR_PREFIX = "touch_"
 PENETRATION_SENSOR = "penetration"
 OBSTACLE_SENSOR = "obstacle_load"  # the walker (subtree) on the task's obstacle or prop geom
 PROP_HAND_SENSOR = "prop_hand_"  # + r / l: a hand (forearm) on the prop
+_TRN_TARGET = 0  # actuator_trnid's column of the transmission's target (the joint)
+_RANGE_HI = 1  # actuator_ctrlrange's column of the upper bound
 
 
 def load_joints(model) -> list[str]:
@@ -828,14 +838,14 @@ def watch_layout(model) -> list[int]:
     watch.append(len(joints))
     for name in joints:
         j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
-        acts = [a for a in range(model.nu) if model.actuator_trnid[a, 0] == j
+        acts = [a for a in range(model.nu) if model.actuator_trnid[a, _TRN_TARGET] == j
                 and model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT]
         if not acts or acts != list(range(acts[0], acts[0] + len(acts))):
             raise ValueError(f"joint {name} needs consecutive motors")
-        limit = model.actuator_ctrlrange[acts[0], 1]
+        limit = model.actuator_ctrlrange[acts[0], _RANGE_HI]
         assert float(limit).is_integer()
-        watch += [sa(STOP_SENSOR_PREFIX + name), acts[0], len(acts), int(limit)]
-    watch += [-1, 0, 0, 0] * (MAX_LOADS - len(joints))
+        watch += [sa(STOP_SENSOR_PREFIX + name), acts[0], len(acts), int(limit)]  # W_LOAD_* order
+    watch += [-1, 0, 0, 0] * (MAX_LOADS - len(joints))  # no stop sensor, no actuators
     assert len(watch) == N_WATCH
     return watch
 
@@ -859,13 +869,13 @@ def layout_3d(model) -> np.ndarray:
     """The 3D character's addresses (the A_* entries), then its watch layout."""
     jq, jv, sa, act = _finder(model)
     assert jq("root") == 0 and jv("root") == 0
-    adr = _common(model, jq("root") + 3, jq("root")) + [jv("waist")]
+    adr = _common(model, jq("root") + FREE_ROT, jq("root")) + [jv("waist")]
     for joint_name in ("hip", "knee", "ankle", "ankle_roll", "shoulder", "elbow"):
         adr += [jq(f"r_{joint_name}"), jq(f"l_{joint_name}"), jv(f"r_{joint_name}"), jv(f"l_{joint_name}")]
     adr += [act("r_hip_x"), act("l_hip_x")]
     for joint_name in ("knee", "ankle", "ankle_roll", "shoulder", "elbow"):
         adr += [act(f"r_{joint_name}"), act(f"l_{joint_name}")]
-    adr += [act("waist"), jv("root") + 3]
+    adr += [act("waist"), jv("root") + FREE_ROT]
     for side in ("r", "l"):
         assert act(f"{side}_hip_y") == act(f"{side}_hip_x") + 1 and act(f"{side}_hip_z") == act(f"{side}_hip_x") + 2
     assert len(adr) == N_ADR_3D and min(adr) >= 0

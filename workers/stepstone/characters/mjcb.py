@@ -27,6 +27,8 @@ from numba.extending import intrinsic
 
 # byte offsets in mjData
 D_WARNING = 160264  # mjWarningStat warning[mjNWARNING], {int lastinfo, int number} each
+WARNING_STAT_BYTES = 8  # sizeof(mjWarningStat)
+WARNING_NUMBER = 4  # byte offset of `number` in an mjWarningStat (after `lastinfo`)
 D_TIME = 160648  # mjtNum time
 D_QPOS = 160688  # mjtNum* qpos
 D_QVEL = 160696  # mjtNum* qvel
@@ -99,8 +101,8 @@ def offsets_match(model: mujoco.MjModel, data: mujoco.MjData) -> list[str]:
     if _read(data._address + D_TIME, ctypes.c_double) != data.time:
         bad.append("mjData.time")
     for i, w in enumerate(data.warning):
-        at = data._address + D_WARNING + 8 * i
-        if (_read(at, ctypes.c_int32), _read(at + 4, ctypes.c_int32)) != (w.lastinfo, w.number):
+        at = data._address + D_WARNING + WARNING_STAT_BYTES * i
+        if (_read(at, ctypes.c_int32), _read(at + WARNING_NUMBER, ctypes.c_int32)) != (w.lastinfo, w.number):
             bad.append(f"mjData.warning[{i}]")
     if _read(model._address + M_NUSERDATA, ctypes.c_int64) != model.nuserdata:
         bad.append("mjModel.nuserdata")

@@ -91,10 +91,9 @@ def _sensors(side: str) -> str:
 # The joints whose torque (motor + stop) is checked against the limits above.
 LOAD_JOINTS = ("waist", "r_hip", "l_hip", "r_knee", "l_knee", "r_ankle", "l_ankle", "r_shoulder", "l_shoulder",
                "r_elbow", "l_elbow")
-# Contact softness: solref time constant 0.005 s (MuJoCo's default 0.02 let the planar sole sink
-# 10 mm at each heel strike of the nominal walk, and at 0.01 stepping up 0.46 m sank it 13 mm;
-# 0.005 keeps the nominal walk at 2 mm). Set in the main
-# default, so the scenes' geoms, added through MjSpec, get it too.
+# Contact softness: solref time constant 0.005 s, stiffer than MuJoCo's default 0.02, which lets
+# the sole sink at heel strikes and on stepping up (see docs/measurements.md#contact-softness).
+# Set in the main default, so the scenes' geoms, added through MjSpec, get it too.
 CONTACT_SOLREF = "0.005 1"
 
 

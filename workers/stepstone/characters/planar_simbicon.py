@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from stepstone.characters import kernel
+from stepstone.characters import kernel, planar
+from stepstone.characters.base import Character
 
 FIELDS = kernel.FIELDS_PLANAR
 F = {name: i for i, name in enumerate(FIELDS)}
@@ -46,14 +47,11 @@ _START_SPEED_M_S = 0.6
 def start_pose(model, data, adr) -> None:
     """Where the warm-up walk from rest starts: moving forward, left hip back."""
     data.qvel[adr[kernel.A_ROOT_X]] = _START_SPEED_M_S
-    data.qpos[adr[kernel.PA_HIP + 1]] = -0.3
+    data.qpos[adr[kernel.PA_HIP + kernel.LEFT]] = -0.3
 
 
-def character():
+def character() -> Character:
     """The Character record of the planar biped (registered as "planar")."""
-    from stepstone.characters import planar
-    from stepstone.characters.base import Character
-
     model = planar.make_spec().compile()
     return Character(
         name="planar",

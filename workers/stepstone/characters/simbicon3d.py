@@ -19,11 +19,9 @@ and the arms are PD-servoed locally.
 
 States 1 and 3 take the swing leg over from states 0 and 2 gradually: its
 targets (hip pitch, knee, ankle) move linearly from the previous state's to
-their own over `kernel.BLEND_3D_S`. Switched at once, the swing hip's jump from 0.5 to
--0.1 rad (and the knee's from -1.1 to -0.05) loads the stance hip, whose
-torque is the swing hip's reaction, and the stance foot slid 1-1.5 cm per step
-on sound ground, up to the friction limit on ice (ratio of ground shear to load
-0.4-0.6 at that instant, measured with mj_contactForce).
+their own over `kernel.BLEND_3D_S`. Switched at once, the jump loads the
+stance hip, whose torque is the swing hip's reaction, and the stance foot
+slides (see docs/measurements.md#swing-blend).
 
 Signs are the planar character's: hip flexion +, knee flexion -, ankle toe-up
 +, a positive torso angle tilts the torso backwards (so a forward lean is
@@ -36,7 +34,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from stepstone.characters import kernel
+from stepstone.characters import biped3d, kernel
+from stepstone.characters.base import Character
 
 # Per-state fields of the FSM table: planar's, in planar's meaning, then the lateral ones.
 FIELDS = kernel.FIELDS_3D
@@ -61,14 +60,12 @@ def nominal_table(*, shoulder: float = 0.0, elbow: float = -0.2) -> np.ndarray:
     return table
 
 
-# Forward torso lean: it sets the speed (upright, it walks in place). Measured here with the
-# blend below, on flat ground at mu 0.8: -0.08 rad walks 0.54 m/s with 0.25 m steps; -0.15
-# walked 0.85 m/s with 0.32 m steps, too fast to push a box (it fell at the 1 kg box) or to
-# hold its footing on ice (it fell at mu 0.4).
+# Forward torso lean: it sets the speed (upright, it walks in place); a larger lean walks too
+# fast to push a box or keep its footing on ice (see docs/measurements.md#torso-lean).
 _TORSO_LEAN_RAD = -0.08
-# The swing ankle as the foot comes down (state 1): the 3D ports' 0.15 lands it heel first,
-# toe 0.3 rad up, and its centre then rolls 1.3 cm forward onto the sole, which the slip
-# record counts; -0.1 lands it nearly flat (slip on flat ground 1.0 cm a step, was 3.2).
+# The swing ankle as the foot comes down (state 1): lowered so that the foot lands nearly flat;
+# landing heel first, it rolls onto the sole, which the slip record counts
+# (see docs/measurements.md#landing-ankle).
 _S1_SWING_ANKLE_RAD = -0.1
 
 
@@ -79,17 +76,14 @@ _START_SWING_HIP_RAD = -0.3  # left hip back
 def start_pose(model, data, adr) -> None:
     """Where the warm-up walk from rest starts: moving forward, left hip back."""
     data.qvel[adr[kernel.A_ROOT_X]] = _START_SPEED_M_S
-    data.qpos[adr[kernel.A_ROOT_X] + 2] -= 0.0055  # the right sole on the ground: a foot in the air spins
-    h = adr[kernel.A_HIP_Q + 1]
+    data.qpos[adr[kernel.A_ROOT_X] + kernel.VEC_Z] -= 0.0055  # the right sole on the ground: a foot in the air spins
+    h = adr[kernel.A_HIP_Q + kernel.LEFT]
     half = 0.5 * _START_SWING_HIP_RAD  # about -y
     data.qpos[h:h + 4] = (np.cos(half), 0.0, -np.sin(half), 0.0)
 
 
-def character():
+def character() -> Character:
     """The Character record of the 3D biped (registered as "3d")."""
-    from stepstone.characters import biped3d
-    from stepstone.characters.base import Character
-
     model = biped3d.make_spec().compile()
     return Character(
         name="3d",

@@ -14,6 +14,7 @@ but plain numbers sits in a checkpoint.
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import numpy as np
@@ -22,7 +23,8 @@ with warnings.catch_warnings():  # cma warns that matplotlib (for its plots) is 
     warnings.simplefilter("ignore")
     import cma
 
-from stepstone.methods.base import Method
+from stepstone.methods.base import Method, MethodState
+from stepstone.methods.path import PointKind, StopReason
 
 GENERATIONS = 3
 SIGMA0 = 0.5  # in windows
@@ -30,28 +32,35 @@ MIN_ADVANCE, MAX_ADVANCE = 0.2, 2.0  # in delta_gamma
 FAILURE_PENALTY = 1e3
 
 
+@dataclasses.dataclass
+class CmaState(MethodState):
+    advance: float = 1.0  # the next advance, in delta_gamma
+
+
 class Cma(Method):
     name = "CMA"
+    description = "beyond the paper: adaptive advance, CMA-ES on theta at each gamma"
+    colour = "#17becf"
+    state_type = CmaState
 
     def _step(self) -> None:
         p = self.problem
-        extra = self.state["extra"]
-        advance = float(extra.get("advance", 1.0))
+        advance = float(self.state.advance)
         tries = 0
         while True:
-            gamma = p.clamp_gamma(self.state["gamma"] + advance * p.delta_gamma)
+            gamma = p.clamp_gamma(self.state.gamma + advance * p.delta_gamma)
             found = self._optimise(gamma, self.predict(gamma), tries)
             if self.done:
                 return
             if found is not None:
                 theta, outcome = found
-                self.accept(gamma, theta, outcome, "advance")
-                extra["advance"] = min(MAX_ADVANCE, advance * 1.5)
+                self.accept(gamma, theta, outcome, PointKind.ADVANCE)
+                self.state.advance = min(MAX_ADVANCE, advance * 1.5)
                 return
             advance /= 2
             tries += 1
             if advance < MIN_ADVANCE - 1e-12:
-                self.stop("stalled")
+                self.stop(StopReason.STALLED)
                 return
 
     def _optimise(self, gamma: float, start: np.ndarray, attempt: int):
@@ -60,20 +69,20 @@ class Cma(Method):
         scale = p.window
         lower, upper = (p.lower - start) / scale, (p.upper - start) / scale
         popsize = 4 + int(3 * np.log(n))
-        key = np.random.SeedSequence([self.seed, self.state["step"], attempt])
+        key = np.random.SeedSequence([self.seed, self.state.step, attempt])
         seed = int(key.generate_state(1)[0]) % (2**31 - 2) + 1
         es = cma.CMAEvolutionStrategy(np.zeros(n), SIGMA0, {
             "seed": seed, "popsize": popsize, "bounds": [list(lower), list(upper)], "verbose": -9,
             "CMA_stds": None, "tolfun": 0, "tolx": 0})
         if self.remaining() < 1 + popsize:
-            self.stop("budget spent")
+            self.stop(StopReason.BUDGET)
             return None
         (first,) = self.evaluate([(gamma, start)])
         best = None if first.failed else (start, first)
         for _ in range(GENERATIONS):
             if self.remaining() < popsize:
                 if best is None:
-                    self.stop("budget spent")
+                    self.stop(StopReason.BUDGET)
                 break
             xs = es.ask()
             thetas = [p.clip(start + np.asarray(x) * scale) for x in xs]

@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from stepstone.methods.base import Method, keyed_rng
+from stepstone.methods.path import PointKind, StopReason
 from stepstone.methods.problem import Outcome
 
 FD_STEP = 0.25  # finite-difference half-step, in windows
@@ -46,7 +47,7 @@ def descend(method: Method, gamma: float, theta: np.ndarray, outcome: Outcome | 
     for _ in range(MAX_OUTER):
         need = 2 * n + (outcome is None)
         if method.remaining() < need:
-            method.stop("budget spent")
+            method.stop(StopReason.BUDGET)
             return theta, outcome, True
         probes = [theta + h * e for e in np.eye(n)] + [theta - h * e for e in np.eye(n)]
         points = [(gamma, p.clip(q)) for q in probes]
@@ -66,7 +67,7 @@ def descend(method: Method, gamma: float, theta: np.ndarray, outcome: Outcome | 
             break
         direction = -grad / norm
         if method.remaining() < len(LINE_STEPS):
-            method.stop("budget spent")
+            method.stop(StopReason.BUDGET)
             break
         trials = [p.clip(theta + s * direction * p.window) for s in LINE_STEPS]
         res = method.evaluate([(gamma, t) for t in trials])
@@ -79,49 +80,56 @@ def descend(method: Method, gamma: float, theta: np.ndarray, outcome: Outcome | 
 
 class Grad(Method):
     name = "GRAD"
+    description = "fixed advance, then centred finite-difference gradient descent with a line search"
+    paper = True
+    colour = "#1f77b4"
 
     def _step(self) -> None:
         p = self.problem
-        gamma = p.clamp_gamma(self.state["gamma"] + p.delta_gamma)
+        gamma = p.clamp_gamma(self.state.gamma + p.delta_gamma)
         theta, outcome, ok = descend(self, gamma, self.theta(), None)
         if outcome is None:  # the budget ran out before anything was evaluated
             return
         if not ok:
             if not outcome.failed:
-                self.accept(gamma, theta, outcome, "gradient failure")
+                self.accept(gamma, theta, outcome, PointKind.GRADIENT_FAILURE)
             self.event("gradient failure", gamma)
-            self.stop("failed")
+            self.stop(StopReason.FAILED)
             return
-        self.accept(gamma, theta, outcome, "advance")
+        self.accept(gamma, theta, outcome, PointKind.ADVANCE)
 
 
 class Hybrid(Method):
     name = "HYBRID"
+    description = ("linear predictor, largest failure-free advance in [0.2, 2] delta_gamma, then GRAD's descent; "
+                   "stochastic fallback when every advance fails")
+    paper = True
+    colour = "#2ca02c"
 
     def _step(self) -> None:
         p = self.problem
-        g_i = self.state["gamma"]
+        g_i = self.state.gamma
         gammas = [p.clamp_gamma(g_i + a * p.delta_gamma) for a in HYBRID_ADVANCES]
         gammas = sorted(set(gammas), key=p.advance)  # at the target several samples coincide
         if self.remaining() < len(gammas):
-            self.stop("budget spent")
+            self.stop(StopReason.BUDGET)
             return
         preds = [self.predict(g) for g in gammas]
         res = self.evaluate(list(zip(gammas, preds, strict=True)))
         ok = [k for k in range(len(gammas)) if not res[k].failed]
-        if not ok and self.state["prev"] is not None:
+        if not ok and self.state.prev is not None:
             # The prediction overshoots when the last descent moved theta far over a short
             # advance (after a fallback the slope is a refinement divided by 0.2 delta_gamma):
             # before the stochastic search, the same advances from theta_i itself.
             if self.remaining() < len(gammas):
-                self.stop("budget spent")
+                self.stop(StopReason.BUDGET)
                 return
             preds = [self.theta()] * len(gammas)
             res = self.evaluate([(g, self.theta()) for g in gammas])
             ok = [k for k in range(len(gammas)) if not res[k].failed]
         if ok:
             k = ok[-1]  # the largest failure-free advance
-            gamma, theta, outcome, kind = gammas[k], preds[k], res[k], "advance"
+            gamma, theta, outcome, kind = gammas[k], preds[k], res[k], PointKind.ADVANCE
         else:
             gamma = p.clamp_gamma(g_i + FALLBACK_ADVANCE * p.delta_gamma)
             self.event("stochastic fallback", gamma)
@@ -129,7 +137,7 @@ class Hybrid(Method):
             if found is None:
                 return
             theta, outcome = found
-            kind = "stochastic fallback"
+            kind = PointKind.STOCHASTIC_FALLBACK
         self.accept(gamma, theta, outcome, kind)
         theta, outcome, _ = descend(self, gamma, theta, outcome)
         self.refine(theta, outcome)
@@ -144,20 +152,20 @@ class Hybrid(Method):
 
     def _stochastic_search(self, gamma: float, predicted: np.ndarray, last: np.ndarray):
         """The first failure-free theta, in draw order, near the prediction or the last good theta."""
-        step = self.state["step"]
+        step = self.state.step
         drawn = 0
         while drawn < FALLBACK_SAMPLES:
             k = min(self.batch_size, FALLBACK_SAMPLES - drawn, self.remaining())
             if k <= 0:
-                self.stop("budget spent")
+                self.stop(StopReason.BUDGET)
                 return None
             cands = [self._fallback_draw(step, drawn + j, predicted, last) for j in range(k)]
             res = self.evaluate([(gamma, c) for c in cands], count=False)
             for j, r in enumerate(res):
                 if not r.failed:
-                    self.state["evaluations"] += j + 1
+                    self.state.evaluations += j + 1
                     return cands[j], r
-            self.state["evaluations"] += k
+            self.state.evaluations += k
             drawn += k
-        self.stop("stalled")
+        self.stop(StopReason.STALLED)
         return None

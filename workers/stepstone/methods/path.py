@@ -4,7 +4,8 @@ the controller for any gamma on the path by linear interpolation."""
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+import enum
+import typing
 
 import numpy as np
 
@@ -17,38 +18,76 @@ SCHEMA = "stepstone.path/2"
 OLD_SCHEMAS = {"stepstone.path/1": "its points were scored under the old success test, before the task-completion "
                                    "rules (onto the step, beyond the sill, up the hill, honest joint torques); "
                                    "run the job again to get a stepstone.path/2 path"}
-KINDS = ("start", "advance", "refinement", "stochastic fallback", "gradient failure")
-STOP_REASONS = ("reached target", "budget spent", "stalled", "failed", "cancelled")
+
+
+class PointKind(enum.StrEnum):
+    """How a path point was reached (the figures' markers)."""
+
+    START = "start"
+    ADVANCE = "advance"
+    REFINEMENT = "refinement"
+    STOCHASTIC_FALLBACK = "stochastic fallback"
+    GRADIENT_FAILURE = "gradient failure"
+
+
+class StopReason(enum.StrEnum):
+    """Why a run stopped; the text is the value (what the API, the CLI and the path say)."""
+
+    REACHED = "reached target"
+    BUDGET = "budget spent"
+    STALLED = "stalled"
+    FAILED = "failed"
+    CANCELLED = "cancelled"
+
+
+KINDS = tuple(PointKind)
+STOP_REASONS = tuple(StopReason)
 
 
 @dataclasses.dataclass(frozen=True)
 class PathPoint:
+    """One point of a solution path: the one definition of a point. Storage's columns, the
+    API's point schema, the stored records and the path document's points all follow these
+    fields (a new field here, its value in `Method.accept` and a migration is all it takes)."""
+
     gamma: float
-    theta: tuple[float, ...]
+    theta: dict[str, float]  # by parameter name, in the task's order
     f: float  # without the c_gamma term
     terms: dict[str, float]
     evaluations: int  # the method's count when the point was reached
     simulations: int  # simulations run so far, speculative ones included
     wall_s: float
-    kind: str
+    kind: str  # a PointKind
 
-    def to_json(self, names: Sequence[str]) -> dict:
-        return {"gamma": self.gamma, "theta": dict(zip(names, self.theta, strict=True)), "f": self.f,
-                "terms": self.terms, "evaluations": self.evaluations, "simulations": self.simulations,
-                "wall_s": self.wall_s, "kind": self.kind}
+    def to_json(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(PathPoint)}
 
     @classmethod
-    def from_json(cls, obj: dict, names: Sequence[str]) -> PathPoint:
-        return cls(gamma=float(obj["gamma"]), theta=tuple(float(obj["theta"][n]) for n in names),
-                   f=float(obj["f"]), terms=dict(obj.get("terms", {})),
+    def from_json(cls, obj: dict, names: typing.Sequence[str] | None = None) -> PathPoint:
+        """From a path document's (or a checkpoint's) point; `names` orders theta (and
+        reads the list form older checkpoints stored)."""
+        theta = obj["theta"]
+        if isinstance(theta, dict):
+            theta = {n: float(theta[n]) for n in (names if names is not None else theta)}
+        else:
+            theta = {n: float(v) for n, v in zip(names, theta, strict=True)}
+        return cls(gamma=float(obj["gamma"]), theta=theta, f=float(obj["f"]), terms=dict(obj.get("terms", {})),
                    evaluations=int(obj["evaluations"]), simulations=int(obj.get("simulations", 0)),
                    wall_s=float(obj.get("wall_s", 0.0)), kind=str(obj["kind"]))
+
+    def vector(self, names: typing.Sequence[str]) -> np.ndarray:
+        return np.array([self.theta[n] for n in names], dtype=float)
 
     def same_as(self, other: PathPoint) -> bool:
         """Equal in everything but how it was run: wall time and speculative simulations."""
         def key(p):
             return dataclasses.replace(p, wall_s=0.0, simulations=0)
         return key(self) == key(other)
+
+
+def point_fields() -> dict[str, type]:
+    """A point's fields and their Python types, for the schemas and columns that follow it."""
+    return typing.get_type_hints(PathPoint)
 
 
 @dataclasses.dataclass
@@ -75,7 +114,7 @@ class Path:
         if not np.isfinite(gamma) or not lo - 1e-12 <= gamma <= hi + 1e-12:
             raise InvalidInput(f"gamma {gamma} is outside the path, which covers [{lo:g}, {hi:g}]")
         order = np.argsort(gammas, kind="stable")
-        g, thetas = gammas[order], np.array([self.points[i].theta for i in order])
+        g, thetas = gammas[order], np.array([self.points[i].vector(self.parameter_names) for i in order])
         j = int(np.searchsorted(g, gamma, side="right"))
         if j == 0:
             return thetas[0].copy()
@@ -92,7 +131,7 @@ class Path:
             "schema": SCHEMA, "task": self.task, "method": self.method,
             "parameters": self.meta.get("parameters", [{"name": n} for n in self.parameter_names]),
             "theta0": dict(zip(self.parameter_names, self.theta0, strict=True)),
-            "points": [p.to_json(self.parameter_names) for p in self.points],
+            "points": [p.to_json() for p in self.points],
             "events": self.events, "evaluations": self.evaluations, "simulations": self.simulations,
             "stop_reason": self.stop_reason,
             "gamma_reached": self.gamma_reached if self.points else None,

@@ -1,9 +1,9 @@
 """A continuation problem: what the methods see of a task, and its evaluator.
 
 The methods never touch the simulator: they ask a `Problem` to evaluate
-(gamma, theta) pairs, in order, as one batch. `Problem.from_task` adapts a
-task and any evaluator (batched, serial, Ray); tests build a `Problem` around
-an analytic function instead.
+(gamma, theta) pairs, in order, as one batch. `RunSpec.problem`
+(stepstone/runspec.py) adapts a task and any evaluator (batched, serial, Ray);
+tests build a `Problem` around an analytic function instead.
 """
 
 from __future__ import annotations
@@ -76,22 +76,3 @@ class Problem:
         out = self.batch_fn([(float(g), np.asarray(t, dtype=float)) for g, t in points])
         self.simulations += len(points)
         return out
-
-    @classmethod
-    def from_task(cls, task, evaluator, *, delta_gamma: float | None = None,
-                  gamma_target: float | None = None, c0: float | None = None,
-                  window_scale: float = 1.0) -> Problem:
-        from stepstone.evaluation import Candidate
-
-        def batch_fn(points):
-            results = evaluator.evaluate(task, [Candidate(g, tuple(t)) for g, t in points])
-            return [Outcome(f=r.f, failed=r.failed, terms=r.terms, reason=r.reason) for r in results]
-
-        dg = task.delta_gamma if delta_gamma is None else float(delta_gamma)
-        target = task.gamma_target if gamma_target is None else task.check_gamma(gamma_target)
-        if window_scale <= 0:
-            raise InvalidInput("window_scale must be positive")
-        return cls(name=task.name, gamma0=task.gamma0, delta_gamma=dg, gamma_target=target,
-                   theta0=task.theta0(), lower=task.lower(), upper=task.upper(),
-                   window=task.window() * window_scale, c0=task.c0 if c0 is None else float(c0),
-                   parameter_names=task.parameter_names, batch_fn=batch_fn)

@@ -12,16 +12,26 @@ counted apart, as `simulations`.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
-from stepstone.methods.base import Method, keyed_rng
+from stepstone.methods.base import Method, MethodState, keyed_rng
+from stepstone.methods.path import PointKind, StopReason
 
 STALL_SAMPLES = 1500  # draws without an improvement before the search is called stalled
+
+
+@dataclasses.dataclass
+class StocState(MethodState):
+    last_draws: int | None = None  # draws the last accepted step needed: the next batch's size
 
 
 class Stoc(Method):
     name = "STOC"
     multiplier = 1.0
+    paper = True
+    state_type = StocState
 
     @property
     def c_gamma(self) -> float:
@@ -34,49 +44,55 @@ class Stoc(Method):
         p = self.problem
         rng = keyed_rng(self.seed, step, k)
         u = rng.uniform(0.0, 0.5)
-        gamma = p.clamp_gamma(self.state["gamma"] + u * p.delta_gamma)
+        gamma = p.clamp_gamma(self.state.gamma + u * p.delta_gamma)
         theta = p.clip(self.theta() + rng.uniform(-1.0, 1.0, len(p.theta0)) * p.window)
         return gamma, theta
 
     def _step(self) -> None:
-        step = self.state["step"]
-        current = self.objective(self.state["gamma"], self.state["f"])
+        step = self.state.step
+        current = self.objective(self.state.gamma, self.state.f)
         stall = int(self.options.get("stall_samples", STALL_SAMPLES))
         drawn = 0
         # batches start at the draws the last step needed and double: few wasted
         # simulations when samples are accepted early, full batches when they are not
-        k = max(1, min(self.batch_size, int(self.state["extra"].get("last_draws", self.batch_size))))
+        k = max(1, min(self.batch_size, int(self.state.last_draws or self.batch_size)))
         while drawn < stall:
             k = min(k, stall - drawn, self.remaining())
             if k <= 0:
-                self.stop("budget spent")
+                self.stop(StopReason.BUDGET)
                 return
             samples = [self.draw(step, drawn + j) for j in range(k)]
             res = self.evaluate(samples, count=False)
             for j, r in enumerate(res):
                 if not r.failed and self.objective(samples[j][0], r.f) < current:
-                    self.state["evaluations"] += j + 1
-                    self.state["extra"]["last_draws"] = drawn + j + 1
+                    self.state.evaluations += j + 1
+                    self.state.last_draws = drawn + j + 1
                     gamma, theta = samples[j]
-                    kind = "advance" if gamma != self.state["gamma"] else "refinement"
+                    kind = PointKind.ADVANCE if gamma != self.state.gamma else PointKind.REFINEMENT
                     self.accept(gamma, theta, r, kind)
                     return
-            self.state["evaluations"] += k
+            self.state.evaluations += k
             drawn += k
             k = min(2 * k, self.batch_size)
-        self.stop("stalled")
+        self.stop(StopReason.STALLED)
 
 
 class Stoc1(Stoc):
     name = "STOC1"
     multiplier = 1.0
+    description = "greedy windowed stochastic search rewarding the advance with c_gamma = c0"
+    colour = "#ff7f0e"
 
 
 class Stoc2(Stoc):
     name = "STOC2"
     multiplier = 10.0
+    description = "as STOC1 with c_gamma = 10 c0"
+    colour = "#9467bd"
 
 
 class Stoc3(Stoc):
     name = "STOC3"
     multiplier = 100.0
+    description = "as STOC1 with c_gamma = 100 c0"
+    colour = "#8c564b"

@@ -180,13 +180,16 @@ def state_parameters(nominal: np.ndarray, fields: Sequence[str],
                      window_scale: float = 1.0) -> tuple[Parameter, ...]:
     """Parameters `s{state}_{field}` for each group of states (a group of two
     states is one left-right symmetric parameter); `window_scale` multiplies
-    the default windows (0.05 rad, 0.1 for cd, 0.02 s)."""
+    the default windows (0.05 rad, 0.1 for cd, 0.02 s). A task names every field
+    it adapts on any character; a field the character's controller does not have
+    (the planar walker has no lateral ones) is left out, so a new character needs
+    no edit to the tasks."""
     from stepstone.characters import get_character
 
     column = get_character(character).field_index
     out = []
     for group in state_groups:
-        for field in fields:
+        for field in (f for f in fields if f in column):
             value = float(nominal[group[0], column[field]])
             if field == "dwell":
                 unit, lo, hi, win = "s", 0.0, max(0.6, value + 0.3), _DWELL_WINDOW_S

@@ -21,10 +21,8 @@ _L_HAT_M = 0.2
 _IMPRATIO = 10.0
 _MAX_SLIP_M = 0.03  # more in one step is lost footing (0.008 m is the foot's roll)
 # STEPUP's without cd (the 3D character keeps its lateral swing hip)
-_FIELDS = {"planar": ("stance_ankle", "swing_ankle", "stance_knee", "swing_knee", "swing_hip", "waist",
-                      "dwell"),
-           "3d": ("stance_ankle", "swing_ankle", "stance_knee", "swing_knee", "swing_hip", "waist",
-                  "swing_hip_lat", "dwell")}
+_FIELDS = ("stance_ankle", "swing_ankle", "stance_knee", "swing_knee", "swing_hip", "waist",
+           "swing_hip_lat", "dwell")
 
 
 def ice_x(layout: Layout) -> float:
@@ -44,9 +42,9 @@ def _build(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
 
 
 # gamma0: the lowest friction the nominal gait supports. The paper's 0.18 is its own gait's;
-# the 3D gait (simbicon3d's nominal table) walks onto the ice at every mu from 0.8 down to
-# 0.30 in steps of 0.02 and fails (falls or stalls) at 0.28 and below, as measured here.
+# the 3D gait's (simbicon3d's nominal table) is 0.30 (see docs/measurements.md#ice-gamma0).
 _GAMMA0 = {"planar": 0.18, "3d": 0.3}
+_GAMMA0_NEW = 0.3  # a character not measured yet starts where the surer one does
 
 
 def _row(gamma: float, layout: Layout) -> dict:
@@ -75,9 +73,10 @@ def make(character: str = "planar") -> Task:
     nominal = get_character(character).nominal_table()
     return Task(
         name="ICE", character=character, title="walking on ice", gamma_unit="friction coefficient",
-        gamma0=_GAMMA0[character], delta_gamma=-0.03, gamma_target=0.08, gamma_limit=0.04, compare_gamma=0.11,
+        gamma0=_GAMMA0.get(character, _GAMMA0_NEW), delta_gamma=-0.03, gamma_target=0.08, gamma_limit=0.04,
+        compare_gamma=0.11,
         c0=1.0, w_theta=0.05,
-        parameters=state_parameters(nominal, _FIELDS[character], [(0,), (1,), (2,), (3,)], character),
+        parameters=state_parameters(nominal, _FIELDS, [(0,), (1,), (2,), (3,)], character),
         n_warm=_N_WARM, n_task=8, n_active=10**6, invoke_on_hand=False, horizon_s=16.0,
         build_scene=_build, scene_row=_row, style=_style, goal=_GOAL,
         region_x=_region_x,

@@ -18,10 +18,8 @@ _L_HAT_M = (0.4, 0.1, 0.2, 0.2, 0.2, 0.2)
 _H_CLEARANCE_M = 0.2  # h-hat = gamma + 0.2 m
 # per state (SPEC §2): sagittal targets, cd, dwell; the 3D character adds the
 # lateral swing hip and lateral cd (10 per state, 40 in all)
-_FIELDS = {"planar": ("stance_ankle", "swing_ankle", "stance_knee", "swing_knee", "swing_hip", "waist",
-                      "cd", "dwell"),
-           "3d": ("stance_ankle", "swing_ankle", "stance_knee", "swing_knee", "swing_hip", "waist",
-                  "cd", "cd_lat", "swing_hip_lat", "dwell")}
+_FIELDS = ("stance_ankle", "swing_ankle", "stance_knee", "swing_knee", "swing_hip", "waist",
+           "cd", "cd_lat", "swing_hip_lat", "dwell")
 _N_WARM = 1
 _N_ON = 8  # footfalls in the region: both feet onto it, then six more
 _SILL_LOAD_NS = 10.0  # vertical impulse the sill may carry (a foot brushing it), N·s
@@ -87,20 +85,16 @@ def _make(name: str, title: str, target: float, build, character: str, *, c0: fl
         name=name, character=character, title=title, gamma_unit="m", gamma0=0.0, delta_gamma=0.02,
         gamma_target=target, gamma_limit=target + 0.15, compare_gamma=round(target * 0.6, 2),
         c0=c0, w_theta=0.05,
-        parameters=state_parameters(nominal, _FIELDS[character], [(0,), (1,), (2,), (3,)], character,
+        parameters=state_parameters(nominal, _FIELDS, [(0,), (1,), (2,), (3,)], character,
                                     window_scale),
         n_warm=_N_WARM, n_task=_N_ON, n_active=2, invoke_on_hand=False, horizon_s=10.0,
         build_scene=build, scene_row=_row, style=_style, goal=goal, region_x=_region_x,
     )
 
 
-# Tuning, measured on the planar character (seed 0, STOC2, 4000 evaluations) under the completion
-# rules (stepstone.completion), contacts at solref 0.005: STEPUP with the default windows (0.05
-# rad) reached 0.475 m, with doubled windows 0.636 (HYBRID did worse with them: 0.152 against
-# 0.30, but reaches neither target); STEPOVER reached 0.194 with tripled windows and 0.298 with
-# c0 = 3, against 0.422 with doubled windows and c0 = 1 (that one measured at solref 0.01).
-# c0 = 3 for STEPUP is the first reproduction's choice (STOC2 crawled at c0 = 1, its contact
-# term then outweighing the reward for advancing).
+# Tuning: both tasks use doubled windows, the farthest STOC2 got; c0 = 3 for STEPUP (at c0 = 1
+# STOC2 crawled, its contact term outweighing the reward for advancing), 1 for STEPOVER
+# (see docs/measurements.md#obstacle-tuning).
 def stepup(character: str = "planar") -> Task:
     return _make("STEPUP", "a large step up", 0.65, _build_step, character, c0=3.0, window_scale=2.0,
                  goal=_STEP_GOAL)

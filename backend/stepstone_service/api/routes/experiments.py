@@ -5,7 +5,7 @@ from fastapi import APIRouter, Query, Request
 from stepstone_service.api.convert import experiment_public
 from stepstone_service.api.deps import EventsAfter, ExperimentId, Guard, Offset, SettingsDep, StorageDep
 from stepstone_service.api.events import stream
-from stepstone_service.api.routes.jobs import checked_run
+from stepstone_service.api.routes.jobs import checked
 from stepstone_service.api.schemas import ExperimentCreate, ExperimentPublic, ExperimentsPublic
 
 router = APIRouter(prefix="/api/experiments", tags=["experiments"])
@@ -19,10 +19,7 @@ def _public(storage, exp):
 @router.post("", status_code=201, dependencies=[Guard])
 def create_experiment(body: ExperimentCreate, storage: StorageDep, settings: SettingsDep) -> ExperimentPublic:
     """One task run by several methods with shared settings: one of the paper's figures."""
-    task, methods, character, options = checked_run(body, settings, body.methods)
-    exp = storage.create_experiment(task=task, methods=methods, budget=body.budget, seed=body.seed,
-                                    character=character, options=options, compare_gamma=options["compare_gamma"])
-    return _public(storage, exp)
+    return _public(storage, storage.create_experiment(checked(body, settings)))
 
 
 @router.get("")

@@ -4,8 +4,9 @@ from fastapi import APIRouter, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse
 
-from stepstone_service import catalogue, motion, paths
-from stepstone_service.api.convert import invalid, job_public, point_public
+from stepstone.runspec import InvalidRun
+from stepstone_service import motion, paths
+from stepstone_service.api.convert import invalid, invalid_run, job_public, point_public
 from stepstone_service.api.deps import (
     EventsAfter,
     ExperimentFilter,
@@ -30,45 +31,19 @@ router = APIRouter(prefix="/api/jobs", tags=["jobs"])
 Gamma = Annotated[float, Query(allow_inf_nan=False, description="a gamma on the job's path")]
 
 
-def checked_run(body, settings, methods: list[str]) -> tuple[str, list[str], str, dict]:
-    """Names normalised and options checked against the task, or a 422 naming the field."""
-    errors = []
+def checked(spec, settings):
+    """The spec checked (names canonical, the comparison gamma resolved), or a 422 naming every
+    field and reason."""
     try:
-        task = catalogue.task_name(body.task)
-    except ValueError as err:
-        raise invalid((("body", "task"), str(err))) from None
-    names = []
-    field = "method" if isinstance(body, JobCreate) else "methods"
-    for i, m in enumerate(methods):
-        try:
-            names.append(catalogue.method_name(m))
-        except ValueError as err:
-            errors.append((("body", field) if field == "method" else ("body", field, i), str(err)))
-    try:
-        character = catalogue.check_character(body.character)
-    except ValueError as err:
-        errors.append((("body", "character"), str(err)))
-        character = None
-    if body.budget > settings.max_budget:
-        errors.append((("body", "budget"), f"must be at most {settings.max_budget} evaluations"))
-    options = body.options.model_dump()
-    if character is not None:
-        errors += [(("body", "options", f), msg)
-                   for f, msg in catalogue.check_options(task, options, character)]
-        if options["compare_gamma"] is None:  # stored, so every job of an experiment compares at one gamma
-            options["compare_gamma"] = catalogue.task_public(task, character)["compare_gamma"]
-    if errors:
-        raise invalid(*errors)
-    return task, names, character, options
+        return spec.check(max_budget=settings.max_budget)
+    except InvalidRun as err:
+        raise invalid_run(err) from None
 
 
 @router.post("", status_code=201, dependencies=[Guard])
 def create_job(body: JobCreate, storage: StorageDep, settings: SettingsDep) -> JobPublic:
     """Queue one continuation run."""
-    task, (method,), character, options = checked_run(body, settings, [body.method])
-    job = storage.create_job(task=task, method=method, budget=body.budget, seed=body.seed, character=character,
-                             options=options)
-    return job_public(job)
+    return job_public(storage.create_job(checked(body, settings)))
 
 
 @router.get("")
@@ -94,10 +69,14 @@ def cancel_job(job_id: JobId, storage: StorageDep) -> JobPublic:
 
 
 @router.post("/{job_id}/resume", dependencies=[Guard])
-def resume_job(job_id: JobId, storage: StorageDep, body: ResumeRequest | None = None) -> JobPublic:
+def resume_job(job_id: JobId, storage: StorageDep, settings: SettingsDep,
+               body: ResumeRequest | None = None) -> JobPublic:
     """Queue a cancelled or failed job again (or a finished one with a larger budget);
     it carries on from its last checkpoint."""
-    return job_public(storage.resume_job(job_id, budget=body.budget if body else None))
+    budget = body.budget if body else None
+    if budget is not None:  # capped as a new job's budget is
+        checked(storage.get_job(job_id).spec.replace(budget=budget), settings)
+    return job_public(storage.resume_job(job_id, budget=budget))
 
 
 @router.get("/{job_id}/points")

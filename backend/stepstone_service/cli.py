@@ -1,0 +1,117 @@
+"""The service's sub-commands of `stepstone`: `serve`, `runner` and `reproduce`.
+
+Mounted into the one `stepstone` command through the entry-point group
+`stepstone.commands` (pyproject.toml), so the algorithm-level CLI (`stepstone.cli`)
+never imports the service. Errors are reported by `stepstone.cli.main`, as one line
+and exit status 2.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from stepstone.cli import _CHARACTER_HELP, UsageError, _character, _emit, _positive_int
+
+
+def cmd_serve(args) -> int:
+    import uvicorn
+
+    from stepstone_service.api.app import create_app
+    from stepstone_service.settings import Settings
+
+    overrides = {"host": args.host, "port": args.port}
+    if args.no_runner:
+        overrides["embedded_runner"] = False
+    settings = Settings(**{k: v for k, v in overrides.items() if v is not None})
+    print(f"Stepstone: API and dashboard at http://{settings.host}:{settings.port}/  "
+          f"(database {settings.database_url}, evaluator {settings.evaluator}, "
+          f"runner {'embedded' if settings.embedded_runner else 'separate'})", file=sys.stderr)
+    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="warning")
+    return 0
+
+
+def cmd_runner(args) -> int:
+    import signal
+
+    from stepstone_service.runner import Runner, make_evaluator
+    from stepstone_service.settings import Settings
+    from stepstone_service.storage import Storage
+
+    settings = Settings()
+    storage = Storage(settings.database_url)
+    runner = Runner(storage, make_evaluator(settings), max_jobs=args.jobs or settings.runner_jobs,
+                    lease_s=settings.lease_s, poll_s=settings.poll_s)
+    signal.signal(signal.SIGTERM, lambda *_: runner.request_stop())
+    print(f"Stepstone runner {runner.owner}: database {settings.database_url}, evaluator {settings.evaluator}",
+          file=sys.stderr)
+    runner.run_forever()
+    return 0
+
+
+def cmd_reproduce(args) -> int:
+    from tqdm import tqdm
+
+    from stepstone.methods import PAPER_METHODS, get_method
+    from stepstone.tasks import TASK_NAMES, get_task
+    from stepstone_service.reproduce import common, report, run
+
+    tasks = [get_task(t, args.character).name for t in args.task] if args.task else list(TASK_NAMES)
+    methods = [get_method(m).name for m in args.methods] if args.methods else list(PAPER_METHODS)
+    if args.with_cma and "CMA" not in methods:
+        methods.append("CMA")
+    if "HYBRID" not in methods:
+        raise UsageError("the comparison needs HYBRID among the methods")
+    root = Path(args.out_dir)
+    if args.report_only:  # the report again from the stored summaries and paths, no runs
+        report.report(common.load_summaries(root), root=root, out=Path(args.report))
+        _emit({"report": args.report}, args.json, f"wrote {args.report} from the runs stored in {root}")
+        return 0
+    runs = run.plan(tasks, methods, args.budget, args.seed, args.seeds, args.character)
+    total = sum(r["budget"] * len(r["methods"]) for r in runs)
+    command = " ".join(["stepstone", *sys.argv[1:]]) if sys.argv[1:2] == ["reproduce"] else "stepstone reproduce"
+    with tqdm(total=total, unit="eval", disable=args.quiet, dynamic_ncols=True, desc="reproduce") as bar:
+        def progress(jobs):
+            bar.update(sum(j.evaluations if j.state in ("queued", "running") else j.budget for j in jobs) - bar.n)
+            running = [f"{j.task} {j.method} {j.gamma_reached or 0:.3g}" for j in jobs if j.state == "running"]
+            bar.set_postfix_str("; ".join(running))
+
+        files, wall = run.run(root, runs, character=args.character, jobs=args.jobs, evaluator=args.evaluator,
+                                    command=command, progress=progress)
+    report.report(common.load_summaries(root), root=root, out=Path(args.report))
+    out_dir = common.character_folder(root, args.character)
+    _emit({"report": args.report, "paths": [str(f) for f in files], "wall_s": wall}, args.json,
+          f"wrote {args.report} and {len(files)} paths in {out_dir}/paths ({wall / 60:.1f} min)")
+    return 0
+
+
+def add_commands(sub) -> None:
+    """The `stepstone.commands` entry point: add serve, runner and reproduce to `stepstone`'s sub-parsers."""
+    p = sub.add_parser("serve", help="serve the API and the dashboard, with an embedded runner")
+    p.add_argument("--host")
+    p.add_argument("--port", type=int)
+    p.add_argument("--no-runner", action="store_true", help="API only; run `stepstone runner` separately")
+    p.set_defaults(fn=cmd_serve)
+
+    p = sub.add_parser("runner", help="run jobs from the database (settings from the environment)")
+    p.add_argument("--jobs", type=_positive_int, help="jobs at once (default STEPSTONE_RUNNER_JOBS)")
+    p.set_defaults(fn=cmd_runner)
+
+    p = sub.add_parser("reproduce", help="every method on every task; writes REPRODUCTION.md")
+    p.add_argument("--task", action="append", help="limit to a task (repeatable)")
+    p.add_argument("--methods", nargs="+", help="default: the paper's five")
+    p.add_argument("--with-cma", action="store_true", help="add CMA, beyond the paper")
+    p.add_argument("--budget", type=_positive_int, help="evaluations per run (default: per task)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seeds", type=_positive_int, default=3, help="seeds on STEPUP")
+    p.add_argument("--jobs", type=_positive_int, default=2, help="runs at once")
+    p.add_argument("--evaluator", choices=("ray", "local"), default="ray")
+    p.add_argument("--character", type=_character, default="planar", help=_CHARACTER_HELP)
+    p.add_argument("--out-dir", default="docs/reproduction",
+                   help="the reproduction folder (the 3d character's runs go in its 3d/ subfolder)")
+    p.add_argument("--report", default="REPRODUCTION.md")
+    p.add_argument("--report-only", action="store_true",
+                   help="rebuild the report and figures from the stored runs without running anything")
+    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(fn=cmd_reproduce)

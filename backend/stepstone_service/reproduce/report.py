@@ -1,0 +1,227 @@
+"""REPRODUCTION.md from the stored summaries (and the path files beside them), beside the
+paper's results; it runs nothing. Each task's facts (title, unit, γ0, target, parameters)
+come from the task registry, the methods and their order from the method registry, the
+paper's numbers from `paper.PAPER`: a newly registered task needs no edit here."""
+
+from __future__ import annotations
+
+import json
+import statistics
+from pathlib import Path
+
+from stepstone.completion import WALK_ON_FOOTFALLS
+from stepstone.methods import PAPER_METHODS
+from stepstone.tasks import TASK_NAMES, get_task
+from stepstone_service.reproduce.common import character_folder, fmt, ordered_methods, ordered_tasks
+from stepstone_service.reproduce.figures import figures, plotly_js
+from stepstone_service.reproduce.paper import TARGET_METHODS, landmarks, paper_result
+
+_WORDS = ("no", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten")
+
+
+def _count(n: int) -> str:
+    return _WORDS[n] if n < len(_WORDS) else str(n)
+
+
+def _rel(path: Path, out: Path) -> Path:
+    return path.relative_to(out.parent) if path.is_relative_to(out.parent) else path
+
+
+def _task_section(task: str, runs: dict, *, folder: Path, out: Path, js: Path, level: str = "##",
+                  planar: dict | None = None) -> list[str]:
+    """One task's table (first seed), its figure and, with several seeds, the spread.
+    `planar`: the planar character's rows for the same task, shown beside a 3D table."""
+    first_seed = sorted(runs)[0]
+    rows = runs[first_seed]
+    character = next(iter(rows.values())).get("character", "planar")
+    t = get_task(task, character)
+    marks = landmarks(task, character)
+    png, html = figures(task, rows, folder / "figures", js)
+    rel = _rel(folder / "figures", out)
+    beside = planar is not None
+    lines = [f"{level} {task}: {t.title} (γ in {t.gamma_unit}, γ0 {t.gamma0:g}, target {t.gamma_target:g}, "
+             f"{len(t.parameters)} parameters)", "",
+             f"![{task}]({rel}/{png}) — [interactive]({rel}/{html})", "",
+             "| method | paper | " + ("γ reached (planar) | " if beside else "") + "γ reached (ours) | stop | "
+             "evaluations | " + " | ".join(f"evals to {g:g}" for g in marks)
+             + " | task done | walks on (final; at compare γ) | f at compare γ / HYBRID | robustness | "
+             "interpolation done | worst joint (N·m, stop) | worst penetration (mm) | wall s |",
+             "|---|---|" + ("---|" if beside else "") + "---|---|---|" + "---|" * len(marks)
+             + "---|---|---|---|---|---|---|---|"]
+    for method in ordered_methods(rows):
+        r = rows[method]
+        interp = r["interpolation"]
+        other = ""
+        if beside:
+            p = (planar or {}).get(method)
+            other = f"{fmt(p['gamma_reached']) if p else '–'} | "
+        lines.append(
+            f"| {method} | {paper_result(task, method)} | {other}{fmt(r['gamma_reached'])} | "
+            f"{r['stop_reason']} | {r['evaluations']} | "
+            + " | ".join(fmt(r["landmarks"].get(str(g))) for g in marks)
+            + f" | {_done_cell(r)} | {_walk_cell(r.get('walks_on'))}; {_walk_cell(r.get('walks_on_compare'))}"
+            f" | {_ratio_cell(r, folder / 'paths')} | {fmt(r['robustness'])} | "
+            f"{fmt(interp['share'])} ({interp.get('samples', 0)}) | {_body_cells(r.get('walks_on'))} | "
+            f"{r['wall_s']:.0f} |")
+    lines += _terms_table(task, rows, folder / "paths")
+    if len(runs) > 1:
+        lines += ["", f"Seeds {', '.join(str(s) for s in sorted(runs))}: γ reached, mean ± sd (min – max)", "",
+                  "| method | mean | sd | min | max |", "|---|---|---|---|---|"]
+        methods = sorted({m for seed_rows in runs.values() for m in seed_rows})
+        for m in methods:
+            gs = [runs[s][m]["gamma_reached"] for s in runs if m in runs[s]]
+            sd = statistics.stdev(gs) if len(gs) > 1 else 0.0
+            lines.append(f"| {m} | {statistics.mean(gs):.3g} | {sd:.2g} | {min(gs):.3g} | {max(gs):.3g} |")
+    lines.append("")
+    return lines
+
+
+def _done_cell(row: dict) -> str:
+    w = row.get("walks_on")
+    if not w:
+        return "–"
+    return "yes" if w["done"] else f"no: {w['reason']}"
+
+
+def _walk_cell(w: dict) -> str:
+    if not w:
+        return "–"
+    return f"{w['walked_on']}/{w['of']}" if w["done"] else "fails"
+
+
+def _body_cells(w: dict) -> str:
+    m = (w or {}).get("measures") or {}
+    if "worst_joint" not in m:
+        return "– | –"
+    return (f"{m['worst_joint']} {m['worst_joint_nm']:.0f} ({m['worst_stop_any_nm']:.0f}) | "
+            f"{1000 * m['max_penetration_m']:.1f}")
+
+
+def _ratio_cell(row: dict, paths: Path) -> str:
+    """The quality ratio, or why there is none: the method's interpolated controller fails at
+    the comparison γ ("fails at γc"), or it never got there (–)."""
+    if row["ratio_to_hybrid"] is not None:
+        return fmt(row["ratio_to_hybrid"])
+    f = paths / row["file"]
+    final = (json.loads(f.read_text()).get("final") or {}) if f.exists() else {}
+    return "fails at γc" if final.get("fails_at_compare") else "–"
+
+
+def _terms_table(task: str, rows: dict, paths: Path) -> list[str]:
+    """Where each method's f comes from near the comparison γ: the terms of its last path
+    point at or before it (read from the path files), so a quality ratio can be read
+    as style against distance from θ0."""
+    found = {}
+    for method in ordered_methods(rows):
+        r = rows[method]
+        f = paths / r["file"]
+        if r["compare_gamma"] is None or not f.exists():
+            continue
+        doc = json.loads(f.read_text())
+        t = get_task(task, doc.get("character", "planar"))
+        before = [p for p in doc["points"] if t.advance(p["gamma"]) <= t.advance(r["compare_gamma"]) + 1e-12]
+        if before and t.advance(doc["gamma_reached"]) >= t.advance(r["compare_gamma"]) - 1e-12:
+            found[method] = before[-1]
+    if len(found) < 2:
+        return []
+    names = sorted({k for p in found.values() for k in p["terms"]}, key=lambda k: (k == "delta_theta", k))
+    out = ["", f"Terms of f at each method's last path point at or before the comparison γ "
+           f"({fmt(next(iter(rows.values()))['compare_gamma'])}):", "",
+           "| method | γ | " + " | ".join(names) + " | f |", "|---|---|" + "---|" * len(names) + "---|"]
+    for method, p in found.items():
+        out.append(f"| {method} | {fmt(p['gamma'])} | " + " | ".join(fmt(p["terms"].get(k)) for k in names)
+                   + f" | {fmt(p['f'])} |")
+    return out
+
+
+def _reached(task, row: dict) -> bool:
+    """The run reached the target and its final controller, re-simulated, does the task."""
+    return (task.advance(row["gamma_reached"]) >= task.advance(task.gamma_target) - 1e-9
+            and bool(row.get("walks_on")) and row["walks_on"]["done"])
+
+
+def targets_section(summaries: dict[str, dict]) -> list[str]:
+    """Per character and task: did HYBRID, STOC2 and STOC3 reach the target with the task
+    done (on every seed), and how far they got; the deepest penetration of the task's final runs."""
+    lines = ["## The targets, under the completion rules", "",
+             "Every path point was accepted only if its motion completed the task "
+             "(`workers/stepstone/completion.py`); *γ reached* is therefore a γ at which the task is done. "
+             "A cell reads `γ reached ✓` when the run reached the paper's target and its final controller, "
+             "re-simulated, does the task; seeds are separated by `/`.", "",
+             "| character | task | target | " + " | ".join(TARGET_METHODS) + " | target met | "
+             "worst penetration of the final runs (mm) |",
+             "|---|---|---|" + "---|" * len(TARGET_METHODS) + "---|---|"]
+    for character, doc in summaries.items():
+        for name in ordered_tasks(doc["tasks"]):
+            runs = doc["tasks"][name]
+            task = get_task(name, character)
+            cells, met = [], True
+            for m in TARGET_METHODS:
+                rows = [runs[s][m] for s in sorted(runs) if m in runs[s]]
+                if not rows:
+                    cells.append("–")
+                    continue
+                cells.append(" / ".join(f"{fmt(r['gamma_reached'])}{' ✓' if _reached(task, r) else ''}"
+                                        for r in rows))
+                met &= all(_reached(task, r) for r in rows)
+            pens = [r["walks_on"]["measures"].get("max_penetration_m", 0.0) for seed_rows in runs.values()
+                    for r in seed_rows.values() if r.get("walks_on")]
+            pen = f"{1000 * max(pens):.1f}" if pens else "–"
+            lines.append(f"| {character} | {name} | {task.gamma_target:g} {task.gamma_unit} | " + " | ".join(cells)
+                         + f" | {'yes' if met else '**no**'} | {pen} |")
+    lines.append("")
+    return lines
+
+
+def report(summaries: dict[str, dict], *, root: Path, out: Path) -> str:
+    """REPRODUCTION.md from each character's summary ({"tasks", "wall_s", "command"}), with
+    the figures redrawn beside each character's paths."""
+    js = plotly_js(root / "figures")
+    lines = ["# Reproduction", "", "Generated from the stored runs; do not edit by hand. Every number below is "
+             "read from the path files beside each summary."]
+    for character, doc in summaries.items():
+        folder = character_folder(root, character)
+        lines += ["", f"* {character}: `{doc.get('command', 'stepstone reproduce')}`, "
+                  f"{doc['wall_s'] / 60:.1f} minutes on this machine, paths in `{_rel(folder, out)}/paths/`."]
+    lines.append("")
+    lines += targets_section(summaries)
+    planar = summaries.get("planar")
+    if planar:
+        for task in ordered_tasks(planar["tasks"]):
+            lines += _task_section(task, planar["tasks"][task], folder=root, out=out, js=js)
+    for character, doc in summaries.items():
+        if character == "planar":
+            continue
+        lines += [f"## The {character} character", "",
+                  f"The same {_count(len(PAPER_METHODS))} methods on the same {_count(len(TASK_NAMES))} tasks "
+                  f"with the {character} character's parameter sets (SPEC §2, 3D column), its γ reached beside "
+                  "the planar character's.", ""]
+        for task in ordered_tasks(doc["tasks"]):
+            planar_rows = (planar or {}).get("tasks", {}).get(task, {})
+            first = planar_rows[sorted(planar_rows)[0]] if planar_rows else {}
+            lines += _task_section(task, doc["tasks"][task], folder=character_folder(root, character), out=out,
+                                   js=js, level="###", planar=first)
+    lines += ["## Reading the tables", "",
+              "* *γ reached*: the last path point; *stop*: why the run ended (reached target, budget spent, "
+              "stalled, failed — GRAD's red ×).",
+              "* *evals to X*: evaluations when the path first reached γ = X; – if never.",
+              "* *f at compare γ / HYBRID*: f (no c_γ term) of each method's interpolated controller at the "
+              "comparison γ (the dashed line), divided by HYBRID's; – where a method did not reach it, or where "
+              "HYBRID's own controller fails there (its cell then says *fails at γc*) and no ratio exists. "
+              "The terms table under each task shows where f comes from along each path.",
+              "* *robustness*: the share of 16 perturbed runs the final controller survives "
+              "(γ ± Δγ/2, starting speed ± 10 %, obstacle ± 5 cm).",
+              "* *task done*: the final controller, re-simulated, completes the task under the completion rules "
+              "(`stepstone/completion.py`: onto the step, beyond the sill, up the incline, across the ice, the "
+              "box moved by the hands; no stepping in place; no joint over its limit, stops included; no body "
+              "but the feet pressing on the scene).",
+              f"* *walks on*: of {WALK_ON_FOOTFALLS} footfalls past the scored window, how many the final "
+              "controller (and the controller interpolated at the comparison γ) keeps walking in the new condition.",
+              "* *interpolation done*: the share of interpolated controllers, at every midpoint between "
+              "consecutive path points and at both ends, that complete the task (samples in brackets).",
+              "* *worst joint*: the joint with the largest filtered torque (motor + stop, 20 ms) in the final "
+              "controller's walk-on run, and in brackets the largest stop torque of any joint; *worst "
+              "penetration*: the deepest contact penetration in that run.", ""]
+    text = "\n".join(lines)
+    out.write_text(text)
+    return text
