@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 
 .PHONY: setup test lint bench run clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml setup.py
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[dev]'
@@ -16,8 +16,8 @@ setup: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/ruff check workers backend tests scripts
-	node --test frontend/tests/
-	sh scripts/ensure-chromium.sh
+	node --test frontend/tests/*.test.js
+	sh scripts/ensure-chromium.sh || echo "make test: no browser, so tests/test_dashboard.py is skipped"
 	$(BIN)/pytest -q
 
 lint: $(STAMP)

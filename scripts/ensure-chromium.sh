@@ -1,21 +1,69 @@
 #!/bin/sh
-# Installs Debian's Chromium for the dashboard's browser tests, when missing.
-# Usage: scripts/ensure-chromium.sh   (needs root or sudo; a no-op when installed)
+# Finds a Chromium-family browser for the dashboard's browser tests (tests/test_dashboard.py)
+# and prints its path. Looked for, in order: $STEPSTONE_CHROMIUM, then chromium,
+# chromium-browser, google-chrome, google-chrome-stable on PATH (and the macOS app bundles).
+# None found: where apt-get exists and this user is root or may sudo without a password, it
+# installs Debian's/Ubuntu's `chromium` package; anywhere else it says what to install and
+# exits 1. Nothing is ever installed on a system without apt-get.
+# Usage: sh scripts/ensure-chromium.sh      (prints the path; exit 0 when one is found)
 set -eu
-CHROMIUM=${CHROMIUM:-/usr/bin/chromium}
-if [ -x "$CHROMIUM" ]; then
-    exit 0
-fi
-SUDO=""
-if [ "$(id -u)" -ne 0 ]; then
-    if command -v sudo >/dev/null 2>&1; then
-        SUDO="sudo"
-    else
-        echo "ensure-chromium: $CHROMIUM is missing and this user cannot install it (no root, no sudo)" >&2
+
+find_chromium() {
+    if [ -n "${STEPSTONE_CHROMIUM:-}" ]; then
+        if [ -x "$STEPSTONE_CHROMIUM" ] && [ ! -d "$STEPSTONE_CHROMIUM" ]; then
+            echo "$STEPSTONE_CHROMIUM"
+            return 0
+        fi
+        echo "ensure-chromium: STEPSTONE_CHROMIUM=$STEPSTONE_CHROMIUM is not an executable file" >&2
         exit 1
     fi
+    for name in chromium chromium-browser google-chrome google-chrome-stable; do
+        if found=$(command -v "$name" 2>/dev/null); then
+            echo "$found"
+            return 0
+        fi
+    done
+    for app in "/Applications/Chromium.app/Contents/MacOS/Chromium" \
+               "/Applications/Google Chrome.app/Contents/MacOS/Google Chrome"; do
+        if [ -x "$app" ]; then
+            echo "$app"
+            return 0
+        fi
+    done
+    return 1
+}
+
+if find_chromium; then
+    exit 0
 fi
-echo "ensure-chromium: installing chromium with apt-get" >&2
-$SUDO apt-get update
-DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y chromium
-"$CHROMIUM" --version
+
+if command -v apt-get >/dev/null 2>&1; then
+    SUDO=""
+    if [ "$(id -u)" -ne 0 ]; then
+        if command -v sudo >/dev/null 2>&1 && sudo -n true 2>/dev/null; then
+            SUDO="sudo -n"
+        else
+            SUDO="none"
+        fi
+    fi
+    if [ "$SUDO" != "none" ]; then
+        echo "ensure-chromium: no Chromium found; installing the chromium package with apt-get" >&2
+        $SUDO apt-get update >&2
+        DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y chromium >&2
+        if find_chromium; then
+            exit 0
+        fi
+    fi
+fi
+
+cat >&2 <<'MSG'
+ensure-chromium: no Chromium or Google Chrome found, so the dashboard's browser tests
+(tests/test_dashboard.py) cannot run. Install one of them, e.g.
+  Debian / Ubuntu:  sudo apt-get install chromium   (Ubuntu: chromium-browser)
+  Fedora:           sudo dnf install chromium
+  Arch:             sudo pacman -S chromium
+  macOS:            brew install --cask chromium    (or Google Chrome)
+  anywhere:         .venv/bin/playwright install chromium, then set STEPSTONE_CHROMIUM to the browser it prints
+or point STEPSTONE_CHROMIUM at any Chromium-based browser's executable.
+MSG
+exit 1

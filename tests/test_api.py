@@ -124,7 +124,7 @@ def test_token_guards_every_state_change(app_parts):
         assert c.post("/api/jobs", json=body, headers={"Authorization": "Bearer wrong"}).status_code == 401
         ok = c.post("/api/jobs", json=body, headers={"Authorization": "Bearer s3cret"})
         assert ok.status_code == 201
-        assert c.post(f"/api/jobs/{ok.json()['id']}/cancel").status_code == 401
+        assert c.post(f"/api/jobs/{ok.json()['id']}/cancel", json={}).status_code == 401
         assert c.get("/api/jobs").status_code == 200  # reads stay open
 
 
@@ -179,11 +179,11 @@ def test_cancel_stops_a_running_job_and_resume_finishes_it(client, runner):
     _wait(client, job["id"], states=("running",), timeout=60)
     while client.get(f"/api/jobs/{job['id']}").json()["points_count"] < 2:
         time.sleep(0.1)
-    assert client.post(f"/api/jobs/{job['id']}/cancel").json()["cancel_requested"] is True
+    assert client.post(f"/api/jobs/{job['id']}/cancel", json={}).json()["cancel_requested"] is True
     cancelled = _wait(client, job["id"], timeout=120)
     assert cancelled["state"] == "cancelled" and cancelled["evaluations"] < 400
-    assert client.post(f"/api/jobs/{job['id']}/cancel").status_code == 409
-    resumed = client.post(f"/api/jobs/{job['id']}/resume")
+    assert client.post(f"/api/jobs/{job['id']}/cancel", json={}).status_code == 409
+    resumed = client.post(f"/api/jobs/{job['id']}/resume", json={})
     assert resumed.status_code == 200 and resumed.json()["state"] == "queued"
     finished = _wait(client, job["id"], timeout=300)
     assert finished["state"] == "finished" and finished["evaluations"] >= cancelled["evaluations"]

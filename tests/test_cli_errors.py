@@ -74,3 +74,102 @@ def test_algorithm_cli_does_not_know_the_service():
 
     source = (Path(__file__).resolve().parents[1] / "workers" / "stepstone" / "cli.py").read_text()
     assert "stepstone_service" not in source
+
+
+# --- usage: the version, a bare call, the defaults in every help
+
+def test_version_and_a_bare_call(run_cli):
+    from stepstone import __version__
+
+    out = run_cli("--version")
+    assert out.returncode == 0 and out.stdout.strip() == f"stepstone {__version__}"
+    bare = run_cli()
+    assert bare.returncode == 2 and "Traceback" not in bare.stderr
+    assert bare.stderr.startswith("usage: stepstone")
+    for command in ("tasks", "evaluate", "continue", "submit", "watch", "download", "serve", "reproduce"):
+        assert f"    {command}" in bare.stderr, command
+
+
+def test_every_help_shows_its_defaults():
+    import argparse
+
+    from stepstone.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name, p in sub.choices.items():
+        formatter = p._get_formatter()
+        for action in p._actions:
+            if action.option_strings and action.option_strings[0] != "-h":
+                assert action.help, f"stepstone {name} {action.option_strings[0]} has no help"
+                if action.default not in (None, False):
+                    assert "(default: %(default)s)" in formatter._get_help_string(action), \
+                        f"stepstone {name} {action.option_strings[0]}: its default is not shown"
+    assert "--evaluator {ray,local}" in sub.choices["reproduce"].format_help()
+    assert "(default: 1000)" in sub.choices["continue"].format_help()
+
+
+# --- output paths are checked before any work
+
+@pytest.mark.parametrize("out,needle", [
+    (".", "is a directory"),
+    ("no/such/dir/path.json", "no such directory"),
+    ("/proc/stepstone-path.json", "cannot be written"),
+])
+def test_continue_checks_out_before_spending_the_budget(run_cli, tmp_path, out, needle):
+    import time
+
+    t0 = time.monotonic()
+    res = run_cli("continue", "--task", "HILL", "--method", "STOC2", "--budget", "100000", "--out", out,
+                  timeout=60)
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and needle in res.stderr, res.stderr
+    assert time.monotonic() - t0 < 30  # 100000 evaluations would take hours
+
+
+def test_reproduce_and_bench_check_their_outputs_first(run_cli, tmp_path):
+    res = run_cli("reproduce", "--report", str(tmp_path), "--task", "HILL", "--evaluator", "local")
+    assert res.returncode == 2 and "--report" in res.stderr and "is a directory" in res.stderr
+    res = run_cli("bench", "--out", str(tmp_path))
+    assert res.returncode == 2 and "is a directory" in res.stderr
+
+
+# --- a path file carries its character
+
+@pytest.fixture(scope="module")
+def path_3d(tmp_path_factory):
+    import subprocess
+    import sys
+
+    out = tmp_path_factory.mktemp("path3d") / "hill3d.json"
+    res = subprocess.run([sys.executable, "-m", "stepstone", "continue", "--character", "3d", "--task", "HILL",
+                          "--method", "STOC2", "--budget", "6", "--batch-size", "4", "--no-robustness", "--quiet",
+                          "--out", str(out)], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    return out
+
+
+def test_evaluate_and_inspect_take_the_character_from_a_path_file(run_cli, path_3d):
+    import json
+
+    doc = json.loads(path_3d.read_text())
+    assert doc["character"] == "3d"
+    implicit = run_cli("evaluate", "--task", "HILL", "--gamma", "1", "--params", str(path_3d), "--json")
+    assert implicit.returncode == 0, implicit.stderr
+    explicit = run_cli("evaluate", "--task", "HILL", "--gamma", "1", "--params", str(path_3d), "--character", "3d",
+                       "--json")
+    assert explicit.returncode == 0, explicit.stderr
+    a, b = json.loads(implicit.stdout), json.loads(explicit.stdout)
+    assert a["character"] == "3d" and a == b
+    inspected = run_cli("inspect", "--task", "HILL", "--params", str(path_3d), "--walk-on", "0", "--json")
+    assert inspected.returncode == 0, inspected.stderr
+    assert json.loads(inspected.stdout)["character"] == "3d"
+
+
+@pytest.mark.parametrize("command", ["evaluate", "inspect"])
+def test_a_character_that_disagrees_with_the_path_file_is_an_error(run_cli, path_3d, command):
+    args = ["--gamma", "1"] if command == "evaluate" else []
+    out = run_cli(command, "--task", "HILL", *args, "--params", str(path_3d), "--character", "planar")
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+    assert "a path of the 3d character, not planar" in out.stderr

@@ -1,4 +1,4 @@
-"""The dashboard in a real browser (Debian's Chromium via Playwright) against a
+"""The dashboard in a real browser (Chromium or Chrome via Playwright) against a
 real server this module starts: submit an experiment from the form, watch its
 curves grow live, replay a job, download its path, cancel a running job.
 
@@ -23,7 +23,6 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 ARTIFACTS = ROOT / "tests" / "artifacts"
 DOCS_SHOT = ROOT / "docs" / "img" / "experiment.png"
-CHROMIUM = os.environ.get("STEPSTONE_CHROMIUM", "/usr/bin/chromium")
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                  "--disable-component-update", "--disable-sync", "--no-first-run"]
 LAPTOP = {"width": 1280, "height": 900}
@@ -33,16 +32,22 @@ pytestmark = pytest.mark.slow
 
 
 def _chromium() -> str:
-    """Chromium's path; installs it with scripts/ensure-chromium.sh when missing, skips when that fails."""
-    if not Path(CHROMIUM).exists():
-        script = ROOT / "scripts" / "ensure-chromium.sh"
-        try:
-            subprocess.run(["sh", str(script)], check=True, timeout=900, capture_output=True)
-        except (subprocess.SubprocessError, OSError) as err:
-            pytest.skip(f"browser tests skipped: {CHROMIUM} is missing and {script.name} could not install it ({err})")
-    if not Path(CHROMIUM).exists():
-        pytest.skip(f"browser tests skipped: {CHROMIUM} is missing after {script.name}")
-    return CHROMIUM
+    """The browser, as scripts/ensure-chromium.sh finds it (STEPSTONE_CHROMIUM, else chromium,
+    chromium-browser, google-chrome on PATH; installed with apt-get only where apt-get exists).
+    None: skipped, with the script's message naming what to install (a failure under CI)."""
+    script = ROOT / "scripts" / "ensure-chromium.sh"
+    try:
+        out = subprocess.run(["sh", str(script)], capture_output=True, text=True, timeout=900)
+    except (subprocess.SubprocessError, OSError) as err:
+        out = None
+        why = f"{script.name} did not run ({err})"
+    else:
+        why = out.stderr.strip() or f"{script.name} exited {out.returncode}"
+    if out is not None and out.returncode == 0 and out.stdout.strip():
+        return out.stdout.strip().splitlines()[-1]
+    if os.environ.get("CI"):
+        pytest.fail(f"no browser for the dashboard tests: {why}")
+    pytest.skip(f"browser tests skipped: {why}")
 
 
 def _free_port() -> int:

@@ -53,7 +53,7 @@ LAYERS = (
                           "stepstone_service")),
     Layer("runs",
           tuple(f"stepstone/{m}.py" for m in ("continuation", "runspec", "distributed", "cli", "__main__",
-                                               "bench_ray")),
+                                               "bench_ray", "client")),
           may_import=("algorithms", "simulation", "shared"),
           must_not_reach=("sqlalchemy", "alembic", *HTTP, "stepstone_service")),
     Layer("service", ("stepstone_service/*",),

@@ -1,21 +1,22 @@
 """The Ray evaluator, on a real local Ray: equal to the batched evaluator bit for bit,
-thread-safe and fair between concurrent calls, exact through a killed worker, and
-usable on a separately started two-node cluster.
+thread-safe and fair between concurrent calls, exact through a killed worker, on the
+loopback interface only when it starts its own Ray, usable on a separately started
+two-node cluster, and following a cluster whose nodes join and leave.
 
 One local Ray session serves the module (4 logical CPUs on whatever cores there
-are); the cluster test, last, shuts it down first because `ray stop --force`
-stops every Ray process on the machine.
+are); the cluster tests, last, shut it down first and start their nodes one by one
+(`ray_nodes`), stopping only those, never `ray stop`.
 """
 
 import dataclasses
 import functools
+import ipaddress
+import json
 import math
 import os
 import pickle
-import re
 import secrets
 import signal
-import socket
 import subprocess
 import sys
 import textwrap
@@ -26,6 +27,7 @@ from pathlib import Path
 
 import pytest
 import ray
+import ray_nodes
 from candidates import near_theta0
 
 from stepstone.distributed import RayEvaluator
@@ -73,7 +75,7 @@ def _ray_module():
 @pytest.fixture
 def ray_session(_ray_module):
     if not ray.is_initialized():
-        ray.init(num_cpus=4, include_dashboard=False, log_to_driver=False)
+        ray.init(address="local", num_cpus=4, include_dashboard=False, log_to_driver=False)
     yield
 
 
@@ -81,7 +83,7 @@ def ray_session(_ray_module):
 def shared(_ray_module):
     """Two workers with small chunks (4 candidates), shared by the non-destructive tests."""
     if not ray.is_initialized():
-        ray.init(num_cpus=4, include_dashboard=False, log_to_driver=False)
+        ray.init(address="local", num_cpus=4, include_dashboard=False, log_to_driver=False)
     with RayEvaluator(num_workers=2, max_batch=4) as ev:
         _SHARED.append(ev)
         yield ev
@@ -197,71 +199,194 @@ def test_a_killed_worker_loses_and_duplicates_nothing(ray_session, ray_retries):
         ev.evaluate("STEPOVER", cands[:1])
 
 
-def _free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+def _cluster_env(tmp_path):
+    """Token authentication on, with a token of the test's own."""
+    token = tmp_path / "auth_token"
+    token.write_text(secrets.token_hex(32))
+    env = {**os.environ, "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN_PATH": str(token),
+           "RAY_USAGE_STATS_ENABLED": "0"}
+    env.pop("RAY_ADDRESS", None)
+    return env
 
 
-def _ray(*args, env, timeout=90):
-    return subprocess.run([str(RAY_BIN), *args], env=env, capture_output=True, text=True, timeout=timeout)
+def _leave_no_ray(port):
+    deadline = time.monotonic() + 20
+    while ray_nodes.processes_mentioning(rf":{port}\b") and time.monotonic() < deadline:
+        time.sleep(0.5)
+    assert not ray_nodes.processes_mentioning(rf":{port}\b"), "the cluster left processes running"
 
 
-def _processes_mentioning(pattern):
-    found = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-            except OSError:
-                continue
-            if re.search(pattern, cmd):
-                found.append((int(d.name), cmd[:120]))
-    return found
+def _driver(script, env, timeout=240):
+    done = subprocess.run([sys.executable, "-c", textwrap.dedent(script)], env=env, capture_output=True,
+                          text=True, timeout=timeout)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    return done
+
+
+def test_a_local_ray_listens_on_the_loopback_interface_only(tmp_path):
+    """Without an address the evaluator starts its own Ray: every port its processes listen on
+    (the driver, GCS, raylet, agents, the worker actors) is a loopback one."""
+    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
+    env.pop("RAY_ADDRESS", None)
+    out = tmp_path / "ports.json"
+    _driver(f"""
+        import json, ray
+        import psutil  # Ray's own (ray/thirdparty_files), on the path once ray is imported
+        from stepstone.distributed import RayEvaluator
+        from stepstone.evaluation import Candidate
+        from stepstone.tasks import TASKS
+        with RayEvaluator(num_workers=1) as ev:
+            task = TASKS["HILL"]
+            assert len(ev.evaluate("HILL", [Candidate(task.gamma0, tuple(task.theta0()))])) == 1
+            me = psutil.Process()
+            ports = []
+            for p in [me, *me.children(recursive=True)]:
+                try:
+                    ports += [[p.pid, p.name(), c.laddr.ip, c.laddr.port]
+                              for c in p.net_connections(kind="inet") if c.status == psutil.CONN_LISTEN]
+                except psutil.Error:
+                    pass
+            json.dump({{"ports": ports, "node": ray.nodes()[0]["NodeManagerAddress"]}}, open({str(out)!r}, "w"))
+    """, env)
+    found = json.loads(out.read_text())
+    assert found["node"] == "127.0.0.1"
+    assert len({p[1] for p in found["ports"]}) >= 3, found  # the driver, gcs_server, raylet, ... were seen
+    wide = [p for p in found["ports"] if not ipaddress.ip_address(p[2].removeprefix("::ffff:")).is_loopback]
+    assert not wide, f"listening beyond loopback: {wide}"
 
 
 @pytest.mark.slow
 def test_a_separately_started_two_node_cluster(tmp_path):
     """`ray start --head` plus a second `ray start --address` node (one CPU each), token auth on;
     a driver subprocess connects by address, and each worker lands on its own node."""
-    for ev in _SHARED:  # `ray stop --force` below stops every Ray process on this machine
+    for ev in _SHARED:  # this module's Ray session is not needed any more
         ev.close()
     ray.shutdown()
-    token = tmp_path / "auth_token"
-    token.write_text(secrets.token_hex(32))
-    env = {**os.environ, "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN_PATH": str(token),
-           "RAY_USAGE_STATS_ENABLED": "0"}
-    env.pop("RAY_ADDRESS", None)
-    port = _free_port()
+    env = _cluster_env(tmp_path)
+    port = ray_nodes.free_port()
     address = f"127.0.0.1:{port}"
     cands, want = _reference("HILL", 5, 51)
     (tmp_path / "cands.pkl").write_bytes(pickle.dumps(cands))
-    script = textwrap.dedent(f"""
-        import pickle, sys
-        from stepstone.distributed import RayEvaluator
-        cands = pickle.load(open({str(tmp_path / "cands.pkl")!r}, "rb"))
-        with RayEvaluator(address={address!r}, num_workers=2, max_batch=4, ready_timeout_s=60) as ev:
-            results = ev.evaluate("HILL", cands)
-            nodes = {{w["node_id"] for w in ev.workers()}}
-            stats = ev.stats()
-        pickle.dump((results, nodes, stats), open({str(tmp_path / "out.pkl")!r}, "wb"))
-    """)
+    head = node = None
     try:
-        head = _ray("start", "--head", f"--port={port}", "--num-cpus=1", "--disable-usage-stats",
-                    "--include-dashboard=false", env=env)
-        assert head.returncode == 0, head.stdout + head.stderr
-        node = _ray("start", f"--address={address}", "--num-cpus=1", "--disable-usage-stats", env=env)
-        assert node.returncode == 0, node.stdout + node.stderr
-        driver = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True,
-                                timeout=180)
-        assert driver.returncode == 0, driver.stdout + driver.stderr
+        head = ray_nodes.start([str(RAY_BIN), "start", "--head", f"--port={port}", "--num-cpus=1",
+                                "--disable-usage-stats", "--include-dashboard=false", "--block"],
+                               env, tmp_path / "head.log")
+        node = ray_nodes.start([str(RAY_BIN), "start", f"--address={address}", "--num-cpus=1",
+                                "--disable-usage-stats", "--block"], env, tmp_path / "node.log")
+        _driver(f"""
+            import pickle, sys
+            from stepstone.distributed import RayEvaluator
+            cands = pickle.load(open({str(tmp_path / "cands.pkl")!r}, "rb"))
+            with RayEvaluator(address={address!r}, num_workers=2, max_batch=4, ready_timeout_s=60) as ev:
+                results = ev.evaluate("HILL", cands)
+                nodes = {{w["node_id"] for w in ev.workers()}}
+                stats = ev.stats()
+            pickle.dump((results, nodes, stats), open({str(tmp_path / "out.pkl")!r}, "wb"))
+        """, env, timeout=180)
     finally:
-        _ray("stop", "--force", env=env, timeout=60)
+        ray_nodes.stop(node)
+        ray_nodes.stop(head)
     results, nodes, stats = pickle.loads((tmp_path / "out.pkl").read_bytes())
     assert _all_same(results, want)
     assert len(nodes) == 2  # one worker per node
     assert stats["evaluations"] == len(cands) and stats["retries"] == 0
-    deadline = time.monotonic() + 20
-    while _processes_mentioning(rf":{port}\b") and time.monotonic() < deadline:
-        time.sleep(0.5)
-    assert not _processes_mentioning(rf":{port}\b"), "the cluster left processes running"
+    _leave_no_ray(port)
+
+
+@pytest.mark.slow
+def test_the_pool_follows_the_cluster_as_nodes_join_and_leave(tmp_path):
+    """A head with no CPUs: the pool starts empty and a call waits. A node joins: its CPU gets a
+    worker and the call is answered. A second joins and is used too; it is killed while a call is
+    in flight: its worker is retired, its chunk goes back, and the answer is still exact."""
+    ray.shutdown()
+    env = _cluster_env(tmp_path)
+    port = ray_nodes.free_port()
+    address = f"127.0.0.1:{port}"
+    cands, want = _reference("STEPOVER", 46, 41)
+    (tmp_path / "cands.pkl").write_bytes(pickle.dumps(cands))
+    steps = tmp_path / "steps"
+    steps.mkdir()
+    node_cmd = [str(RAY_BIN), "start", f"--address={address}", "--num-cpus=1", "--disable-usage-stats", "--block"]
+    head = a = b = driver = None
+
+    def reached(name, timeout=120):
+        deadline = time.monotonic() + timeout
+        while not (steps / name).exists():
+            assert driver.poll() is None, (tmp_path / "driver.log").read_text()[-3000:]
+            assert time.monotonic() < deadline, f"the driver did not reach {name}: " + (
+                tmp_path / "driver.log").read_text()[-3000:]
+            time.sleep(0.2)
+
+    try:
+        # the node's death is noticed within a few seconds (Ray's default is 30 s)
+        env = {**env, "RAY_health_check_period_ms": "1000", "RAY_health_check_failure_threshold": "3",
+               "RAY_health_check_timeout_ms": "1000"}
+        head = ray_nodes.start([str(RAY_BIN), "start", "--head", f"--port={port}", "--num-cpus=0",
+                                "--disable-usage-stats", "--include-dashboard=false", "--block"],
+                               env, tmp_path / "head.log")
+        script = textwrap.dedent(f"""
+            import pickle, threading, time
+            from pathlib import Path
+            from stepstone.distributed import RayEvaluator
+            steps = Path({str(steps)!r})
+            cands = pickle.load(open({str(tmp_path / "cands.pkl")!r}, "rb"))
+            def until(cond, what, timeout=120):
+                deadline = time.monotonic() + timeout
+                while not cond():
+                    assert time.monotonic() < deadline, (what, ev.stats())
+                    time.sleep(0.1)
+            out = {{}}
+            with RayEvaluator(address={address!r}, max_batch=4, resize_interval_s=0.5, ready_timeout_s=60) as ev:
+                assert ev.num_workers == 0 and ev.elastic
+                call = threading.Thread(target=lambda: out.setdefault("first", ev.evaluate("STEPOVER", cands)))
+                call.start()
+                time.sleep(2)
+                assert call.is_alive() and ev.stats()["evaluations"] == 0  # waiting: no CPUs anywhere
+                (steps / "waiting").touch()
+                call.join(240)  # node A joins: its worker answers the call
+                assert not call.is_alive()
+                out["after_a"] = ev.stats()
+                (steps / "answered").touch()
+                until(lambda: ev.num_workers == 2, "node B's worker")  # node B joins
+                out["second"] = ev.evaluate("STEPOVER", cands)
+                out["after_b"] = ev.stats()
+                out["nodes"] = {{w["node_id"] for w in ev.workers()}}
+                call = threading.Thread(target=lambda: out.setdefault("third", ev.evaluate("STEPOVER", cands)))
+                call.start()
+                until(lambda: ev.stats()["chunks"] >= out["after_b"]["chunks"] + 2
+                      and ev.stats()["in_flight"] == 2, "both workers busy")
+                (steps / "kill_b").touch()
+                call.join(240)
+                assert not call.is_alive()
+                until(lambda: ev.num_workers == 1, "node B's worker retired")
+                out["after_kill"] = ev.stats()
+            pickle.dump(out, open({str(tmp_path / "out.pkl")!r}, "wb"))
+            (steps / "done").touch()
+        """)
+        log = open(tmp_path / "driver.log", "w")
+        driver = subprocess.Popen([sys.executable, "-c", script], env=env, stdout=log, stderr=subprocess.STDOUT,
+                                  start_new_session=True)
+        log.close()
+        reached("waiting")
+        a = ray_nodes.start(node_cmd, env, tmp_path / "a.log")
+        reached("answered", 240)
+        b = ray_nodes.start(node_cmd, env, tmp_path / "b.log")
+        reached("kill_b", 240)
+        ray_nodes.kill(b)
+        reached("done", 240)
+        assert driver.wait(60) == 0, (tmp_path / "driver.log").read_text()[-3000:]
+    finally:
+        for proc in (driver, b, a, head):
+            ray_nodes.stop(proc)
+    out = pickle.loads((tmp_path / "out.pkl").read_bytes())
+    for name in ("first", "second", "third"):
+        assert _all_same(out[name], want), name
+    assert out["after_a"]["workers"] == 1 and out["after_a"]["evaluations"] == len(cands)
+    assert len(out["nodes"]) == 2  # a worker on each node
+    b_used = [w for w in out["after_b"]["per_worker"] if w["evaluations"] > 0]
+    assert len(b_used) == 2  # node B's worker took part
+    kill = out["after_kill"]
+    assert kill["evaluations"] == 3 * len(cands)  # every candidate answered exactly once, per call
+    assert kill["workers_removed"] >= 1
+    _leave_no_ray(port)

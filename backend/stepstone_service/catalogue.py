@@ -9,7 +9,7 @@ import functools
 from stepstone import methods
 from stepstone.characters import character_names
 from stepstone.errors import InvalidInput
-from stepstone.tasks import get_task, tasks_for
+from stepstone.tasks import TASK_NAMES, get_task, tasks_for
 
 
 def tasks_public(character: str = "planar") -> list[dict]:
@@ -39,6 +39,11 @@ def characters_public() -> list[dict]:
 
     return [{"name": n, "description": get_character(n).description,
              "torque_limits_nm": get_character(n).torque_limits_nm} for n in character_names()]
+
+
+def names() -> dict[str, tuple[str, ...]]:
+    """The registries' canonical names, for the API's filters: task, method, character."""
+    return {"task": TASK_NAMES, "method": tuple(methods.METHODS), "character": tuple(character_names())}
 
 
 def check_character(name: str) -> str:

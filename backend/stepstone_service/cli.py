@@ -11,10 +11,12 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from stepstone.cli import _CHARACTER_HELP, UsageError, _character, _emit, _positive_int
+from stepstone.cli import _CHARACTER_HELP, UsageError, _character, _emit, _positive_int, _writable
 
 
 def cmd_serve(args) -> int:
+    import ipaddress
+
     import uvicorn
 
     from stepstone_service.api.app import create_app
@@ -24,6 +26,14 @@ def cmd_serve(args) -> int:
     if args.no_runner:
         overrides["embedded_runner"] = False
     settings = Settings(**{k: v for k, v in overrides.items() if v is not None})
+    host = settings.host.strip("[]").lower()
+    try:
+        loopback = host in ("localhost", "localhost.") or ipaddress.ip_address(host).is_loopback
+    except ValueError:  # any other name may resolve to anything
+        loopback = False
+    if not settings.api_token and not loopback:
+        raise UsageError(f"refusing to serve on {settings.host} without STEPSTONE_API_TOKEN: anyone who can reach "
+                         "it could submit and cancel jobs; set a token, or serve on 127.0.0.1")
     print(f"Stepstone: API and dashboard at http://{settings.host}:{settings.port}/  "
           f"(database {settings.database_url}, evaluator {settings.evaluator}, "
           f"runner {'embedded' if settings.embedded_runner else 'separate'})", file=sys.stderr)
@@ -63,6 +73,9 @@ def cmd_reproduce(args) -> int:
     if "HYBRID" not in methods:
         raise UsageError("the comparison needs HYBRID among the methods")
     root = Path(args.out_dir)
+    _writable(args.report, "--report")  # before any run: a bad --report must not cost the runs
+    if root.exists() and not root.is_dir():
+        raise UsageError(f"--out-dir {args.out_dir} is not a directory")
     if args.report_only:  # the report again from the stored summaries and paths, no runs
         report.report(common.load_summaries(root), root=root, out=Path(args.report))
         _emit({"report": args.report}, args.json, f"wrote {args.report} from the runs stored in {root}")
@@ -88,8 +101,8 @@ def cmd_reproduce(args) -> int:
 def add_commands(sub) -> None:
     """The `stepstone.commands` entry point: add serve, runner and reproduce to `stepstone`'s sub-parsers."""
     p = sub.add_parser("serve", help="serve the API and the dashboard, with an embedded runner")
-    p.add_argument("--host")
-    p.add_argument("--port", type=int)
+    p.add_argument("--host", help="the address to listen on (default: STEPSTONE_HOST, else 127.0.0.1)")
+    p.add_argument("--port", type=int, help="the port to listen on (default: STEPSTONE_PORT, else 8000)")
     p.add_argument("--no-runner", action="store_true", help="API only; run `stepstone runner` separately")
     p.set_defaults(fn=cmd_serve)
 
@@ -99,19 +112,20 @@ def add_commands(sub) -> None:
 
     p = sub.add_parser("reproduce", help="every method on every task; writes REPRODUCTION.md")
     p.add_argument("--task", action="append", help="limit to a task (repeatable)")
-    p.add_argument("--methods", nargs="+", help="default: the paper's five")
+    p.add_argument("--methods", nargs="+", help="the methods to run (default: the paper's five)")
     p.add_argument("--with-cma", action="store_true", help="add CMA, beyond the paper")
     p.add_argument("--budget", type=_positive_int, help="evaluations per run (default: per task)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="the first seed")
     p.add_argument("--seeds", type=_positive_int, default=3, help="seeds on STEPUP")
     p.add_argument("--jobs", type=_positive_int, default=2, help="runs at once")
-    p.add_argument("--evaluator", choices=("ray", "local"), default="ray")
+    p.add_argument("--evaluator", choices=("ray", "local"), default="ray",
+                   help="Ray actors, or in-process batches")
     p.add_argument("--character", type=_character, default="planar", help=_CHARACTER_HELP)
     p.add_argument("--out-dir", default="docs/reproduction",
                    help="the reproduction folder (the 3d character's runs go in its 3d/ subfolder)")
-    p.add_argument("--report", default="REPRODUCTION.md")
+    p.add_argument("--report", default="REPRODUCTION.md", help="the report to write (checked before the runs)")
     p.add_argument("--report-only", action="store_true",
                    help="rebuild the report and figures from the stored runs without running anything")
-    p.add_argument("--quiet", action="store_true")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(fn=cmd_reproduce)

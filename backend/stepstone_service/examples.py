@@ -11,11 +11,12 @@ from pathlib import Path
 
 from stepstone.characters import character_names
 from stepstone.methods.path import SCHEMA as PATH_SCHEMA
+from stepstone_service import bundled
 from stepstone_service.reproduce.common import character_folder
 from stepstone_service.storage import Storage
 
 log = logging.getLogger("stepstone.examples")
-_REPRODUCTION = Path(__file__).resolve().parents[2] / "docs" / "reproduction"
+_REPRODUCTION = bundled.folder("reproduction", "docs/reproduction")  # the wheel's copy, or the repository's
 
 
 def example_folders() -> tuple[Path, ...]:

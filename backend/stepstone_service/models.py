@@ -20,6 +20,7 @@ class Base(DeclarativeBase):
 
 class Experiment(Base):
     __tablename__ = "experiments"
+    __table_args__ = (Index("ix_experiments_created_at_id", "created_at", "id"),)
 
     id: Mapped[int] = mapped_column(_ID, primary_key=True, autoincrement=True)
     task: Mapped[str] = mapped_column(String(32))
@@ -34,7 +35,8 @@ class Experiment(Base):
 
 class Job(Base):
     __tablename__ = "jobs"
-    __table_args__ = (Index("ix_jobs_state_id", "state", "id"), Index("ix_jobs_experiment", "experiment_id"))
+    __table_args__ = (Index("ix_jobs_state_id", "state", "id"), Index("ix_jobs_experiment", "experiment_id"),
+                      Index("ix_jobs_created_at_id", "created_at", "id"))
 
     id: Mapped[int] = mapped_column(_ID, primary_key=True, autoincrement=True)
     experiment_id: Mapped[int | None] = mapped_column(ForeignKey("experiments.id", ondelete="CASCADE"))
@@ -58,7 +60,7 @@ class Job(Base):
     points_count: Mapped[int] = mapped_column(Integer, default=0)
     attempts: Mapped[int] = mapped_column(Integer, default=0)
     cancel_requested: Mapped[bool] = mapped_column(Boolean, default=False)
-    lease_owner: Mapped[str | None] = mapped_column(String(64))
+    lease_owner: Mapped[str | None] = mapped_column(Text)  # a runner's name, any length (hostname:pid:uuid)
     lease_expires_at: Mapped[dt.datetime | None] = mapped_column(DateTime(timezone=True))
     checkpoint: Mapped[dict[str, Any] | None] = mapped_column(JSON)
     final: Mapped[dict[str, Any] | None] = mapped_column(JSON)

@@ -34,7 +34,9 @@ def make_evaluator(settings) -> Evaluator:
         return BatchedEvaluator()
     from stepstone.distributed import RayEvaluator
 
-    return RayEvaluator(address=settings.ray_address, num_workers=settings.ray_workers)
+    # STEPSTONE_RAY_WORKERS: a fixed pool; unset, the pool follows the cluster as nodes join and leave
+    return RayEvaluator(address=settings.ray_address, num_workers=settings.ray_workers,
+                        max_workers=settings.ray_max_workers)
 
 
 def point_rows(method: Method, start: int) -> list[dict]:

@@ -10,7 +10,12 @@ The rules every backend keeps (the storage test suite runs on both):
   old runner must drop the job.
 - A continuation step's points, progress, checkpoint and events are written in
   one transaction, so a checkpoint never lags or leads the stored path.
-- Event ids only grow; SSE clients resume after the last id they saw.
+- Event ids only grow, and within a stream (one experiment's events, or one job's) they become
+  visible in id order: an id is never committed after a larger id of the same stream was readable.
+  So a reader that has seen id N will never see a new id below N, and SSE clients resume after the
+  last id they saw without losing or repeating an event. SQLite gets this from BEGIN IMMEDIATE (one
+  writer at a time, holding the lock from before the insert to the commit); PostgreSQL, where ids
+  are assigned at INSERT and become visible at COMMIT, from `_order_events`.
 """
 
 from __future__ import annotations
@@ -20,14 +25,18 @@ from collections.abc import Iterable, Sequence
 from contextlib import contextmanager
 from typing import Any
 
-from sqlalchemy import and_, func, or_, select, update
+from sqlalchemy import and_, func, or_, select, text, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from stepstone.methods.path import PathPoint, point_fields
 from stepstone.runspec import ExperimentSpec, RunSpec
 from stepstone_service import db
 from stepstone_service.models import Event, Experiment, Job, Point
-from stepstone_service.records import ACTIVE_STATES, EventRecord, ExperimentRecord, JobRecord, PointRecord
+from stepstone_service.records import ACTIVE_STATES, JOB_STATES, EventRecord, ExperimentRecord, JobRecord, PointRecord
+
+# Advisory lock spaces (pg_advisory_xact_lock(space, key)) for the event streams; 727274, the
+# migration lock (db.py), is a one-key lock and never meets these two-key ones.
+_STREAM_EXPERIMENT, _STREAM_JOB = 0x57E9, 0x57EA
 
 
 class NotFound(LookupError):
@@ -35,7 +44,11 @@ class NotFound(LookupError):
 
 
 class Conflict(RuntimeError):
-    pass
+    """The request conflicts with the stored state; `loc` names the field that does, if one does."""
+
+    def __init__(self, message: str, loc: tuple = ()):
+        super().__init__(message)
+        self.loc = loc
 
 
 def utcnow() -> dt.datetime:
@@ -71,10 +84,64 @@ def _event_record(e: Event) -> EventRecord:
                        data=dict(e.data), created_at=_aware(e.created_at))
 
 
+def resume_refusal(job: Job | JobRecord, budget: int | None) -> Conflict | None:
+    """Why resuming this job (with this new budget) is refused, or None: only a job that is not
+    queued or running resumes; a finished one only if it spent its budget, and with a larger one;
+    a new budget must be larger than the evaluations already spent."""
+    if job.state in ACTIVE_STATES:
+        return Conflict(f"job {job.id} is {job.state}; only finished, failed or cancelled jobs resume")
+    if job.state == "finished" and job.stop_reason != "budget spent":
+        return Conflict(f"job {job.id} finished ({job.stop_reason}); resuming would not change it")
+    if budget is not None and budget <= job.evaluations:
+        return Conflict(f"budget {budget} must be larger than the {job.evaluations} evaluations already spent",
+                        ("body", "budget"))
+    if job.state == "finished" and (budget is None or budget <= job.budget):
+        return Conflict(f"job {job.id} spent its budget of {job.budget}; resume it with a larger one",
+                        ("body", "budget"))
+    return None
+
+
 def _job_summary(j: Job) -> dict[str, Any]:
     return {"id": j.id, "state": j.state, "method": j.method, "task": j.task,
             "gamma_reached": j.gamma_reached, "evaluations": j.evaluations, "best_f": j.best_f,
             "stop_reason": j.stop_reason, "failure_reason": j.failure_reason, "points_count": j.points_count}
+
+
+# The orders a list can be sorted in ("-" for descending); ties go by id in the same direction.
+SORTS = ("-created_at", "created_at", "-id", "id")
+
+
+def _order(model, sort: str) -> tuple:
+    if sort not in SORTS:
+        raise ValueError(f"unknown sort {sort!r}; known: {', '.join(SORTS)}")
+    desc = sort.startswith("-")
+    cols = (model.created_at, model.id) if sort.lstrip("-") == "created_at" else (model.id,)
+    return tuple(c.desc() if desc else c.asc() for c in cols)
+
+
+def _has_job(*conds):
+    """The experiment has a job meeting the conditions."""
+    return select(Job.id).where(Job.experiment_id == Experiment.id, *conds).exists()
+
+
+def _experiment_in_state(state: str):
+    """An experiment's state from its jobs', as the API shows it (api/convert.experiment_state):
+    running if any job runs, else queued if any is queued, else failed if any failed, else
+    cancelled if every job was cancelled, else finished."""
+    def any_in(*states):
+        return _has_job(Job.state.in_(states))
+
+    if state == "running":
+        return any_in("running")
+    if state == "queued":
+        return and_(~any_in("running"), any_in("queued"))
+    if state == "failed":
+        return and_(~any_in(*ACTIVE_STATES), any_in("failed"))
+    if state == "cancelled":
+        return and_(any_in("cancelled"), ~any_in(*(s for s in JOB_STATES if s != "cancelled")))
+    if state == "finished":
+        return and_(~any_in(*ACTIVE_STATES, "failed"), or_(any_in("finished"), ~any_in(*JOB_STATES)))
+    raise ValueError(f"unknown state {state!r}; known: {', '.join(JOB_STATES)}")
 
 
 class Storage:
@@ -86,6 +153,7 @@ class Storage:
         self._read = sessionmaker(self._read_engine, expire_on_commit=False)
         self._write = sessionmaker(self._write_engine, expire_on_commit=False)
         self.dialect = self._write_engine.dialect.name
+        self.writes = 0  # write transactions this Storage has run (the API's response cache reads it)
 
     def close(self) -> None:
         self._read_engine.dispose()
@@ -98,12 +166,29 @@ class Storage:
 
     @contextmanager
     def _writing(self):
-        with self._write() as s, s.begin():
-            yield s
+        try:
+            with self._write() as s, s.begin():
+                yield s
+        finally:  # committed or not: a reader of this process must not trust what it cached before
+            self.writes += 1
 
     def ping(self) -> bool:
         with self._reading() as s:
             return s.execute(select(1)).scalar() == 1
+
+    def changes_since(self, after: int) -> dict[int, int]:
+        """Each job with events after id `after`, and its newest event id (the API's response
+        cache drops what changed). One grouped query on a plain connection."""
+        with self._read_engine.connect() as conn:
+            q = select(Event.job_id, func.max(Event.id)).where(Event.id > after).group_by(Event.job_id)
+            return {int(job): int(last) for job, last in conn.execute(q)}
+
+    def latest_event_id(self) -> int:
+        """The newest event's id: every write to a job or an experiment adds an event, so this
+        changes whenever anything a read shows does (the API's response cache keys on it). One
+        indexed query on a plain connection, no session: it is asked for often."""
+        with self._read_engine.connect() as conn:
+            return int(conn.execute(select(func.max(Event.id))).scalar() or 0)
 
     # --- creating
 
@@ -170,15 +255,19 @@ class Storage:
             return _job_record(job)
 
     def list_jobs(self, *, state: str | None = None, task: str | None = None, method: str | None = None,
-                  experiment_id: int | None = None, limit: int = 50, offset: int = 0) -> tuple[list[JobRecord], int]:
+                  character: str | None = None, experiment_id: int | None = None, sort: str = "-created_at",
+                  limit: int = 50, offset: int = 0) -> tuple[list[JobRecord], int]:
+        """A page of jobs and how many match. Filters take canonical names (the API checks them)."""
         conds = [c for c in (Job.state == state if state else None, Job.task == task if task else None,
                              Job.method == method if method else None,
+                             Job.character == character if character else None,
                              Job.experiment_id == experiment_id if experiment_id is not None else None)
                  if c is not None]
         with self._reading() as s:
             where = and_(*conds) if conds else True
             total = s.execute(select(func.count()).select_from(Job).where(where)).scalar_one()
-            rows = s.execute(select(Job).where(where).order_by(Job.id.desc()).limit(limit).offset(offset)).scalars()
+            rows = s.execute(select(Job).where(where).order_by(*_order(Job, sort)).limit(limit)
+                             .offset(offset)).scalars()
             return [_job_record(j) for j in rows], total
 
     def get_checkpoint(self, job_id: int) -> dict | None:
@@ -202,10 +291,19 @@ class Storage:
             ids = list(s.execute(select(Job.id).where(Job.experiment_id == exp.id).order_by(Job.id)).scalars())
             return self._experiment_record(exp, ids)
 
-    def list_experiments(self, *, limit: int = 50, offset: int = 0) -> tuple[list[ExperimentRecord], int]:
+    def list_experiments(self, *, state: str | None = None, task: str | None = None, method: str | None = None,
+                         character: str | None = None, sort: str = "-created_at", limit: int = 50,
+                         offset: int = 0) -> tuple[list[ExperimentRecord], int]:
+        """A page of experiments and how many match: `method` is one of its methods, `state` the
+        experiment's state as `_experiment_in_state` derives it from its jobs'."""
+        conds = [c for c in (Experiment.task == task if task else None,
+                             Experiment.character == character if character else None,
+                             _has_job(Job.method == method) if method else None,
+                             _experiment_in_state(state) if state else None) if c is not None]
         with self._reading() as s:
-            total = s.execute(select(func.count()).select_from(Experiment)).scalar_one()
-            exps = list(s.execute(select(Experiment).order_by(Experiment.id.desc()).limit(limit)
+            where = and_(*conds) if conds else True
+            total = s.execute(select(func.count()).select_from(Experiment).where(where)).scalar_one()
+            exps = list(s.execute(select(Experiment).where(where).order_by(*_order(Experiment, sort)).limit(limit)
                                   .offset(offset)).scalars())
             ids: dict[int, list[int]] = {e.id: [] for e in exps}
             if exps:
@@ -238,33 +336,62 @@ class Storage:
     def request_cancel(self, job_id: int) -> JobRecord:
         with self._writing() as s:
             job = self._locked(s, job_id)
-            if job.state == "queued":
-                job.state, job.stop_reason, job.finished_at = "cancelled", "cancelled", utcnow()
-                job.lease_owner = job.lease_expires_at = None
-                self._event(s, job, "state")
-            elif job.state == "running":
-                job.cancel_requested = True
-            else:
+            if job.state not in ACTIVE_STATES:
                 raise Conflict(f"job {job_id} is {job.state}; only queued or running jobs can be cancelled")
+            self._cancel(s, job)
             return _job_record(job)
+
+    def cancel_experiment(self, experiment_id: int) -> ExperimentRecord:
+        """Cancel every active job of an experiment in one transaction: queued ones at once, running
+        ones at their next step. Conflict if none is queued or running."""
+        with self._writing() as s:
+            exp = s.get(Experiment, experiment_id)
+            if exp is None:
+                raise NotFound(f"no experiment {experiment_id}")
+            q = select(Job).where(Job.experiment_id == experiment_id, Job.state.in_(ACTIVE_STATES)).order_by(Job.id)
+            if self.dialect == "postgresql":
+                q = q.with_for_update()  # every row first, then the stream lock (_order_events)
+            active = list(s.execute(q).scalars())
+            if not active:
+                raise Conflict(f"experiment {experiment_id} has no queued or running job to cancel")
+            for job in active:
+                self._cancel(s, job)
+            ids = list(s.execute(select(Job.id).where(Job.experiment_id == exp.id).order_by(Job.id)).scalars())
+            return self._experiment_record(exp, ids)
+
+    def _cancel(self, s: Session, job: Job) -> None:
+        """A locked, active job: a queued one is cancelled now, a running one flagged for its runner."""
+        if job.state == "queued":
+            job.state, job.stop_reason, job.finished_at = "cancelled", "cancelled", utcnow()
+            job.lease_owner = job.lease_expires_at = None
+            self._event(s, job, "state")
+        else:
+            job.cancel_requested = True
+            self._event(s, job, "state")  # every change a read shows writes an event (the API caches on them)
 
     def resume_job(self, job_id: int, *, budget: int | None = None) -> JobRecord:
         """Queue a cancelled, failed or finished job again; it carries on from its checkpoint.
-        A larger budget lets a finished run that spent its budget go further."""
+        A new budget must be larger than the evaluations spent; a finished job resumes only if it
+        spent its budget, and only with a larger one. A resume that could change nothing is a
+        Conflict (the server's budget cap is the API's check, as for a new job)."""
         with self._writing() as s:
             job = self._locked(s, job_id)
-            if job.state in ACTIVE_STATES:
-                raise Conflict(f"job {job_id} is {job.state}; only finished, failed or cancelled jobs resume")
+            refusal = resume_refusal(job, budget)
+            if refusal is not None:
+                raise refusal
             if budget is not None:
-                if budget < job.evaluations:
-                    raise Conflict(f"budget {budget} is below the {job.evaluations} evaluations already spent")
                 job.budget = budget
-            if job.state == "finished" and job.stop_reason != "budget spent" and budget is None:
-                raise Conflict(f"job {job_id} finished ({job.stop_reason}); resuming would not change it")
             job.state, job.cancel_requested, job.failure_reason = "queued", False, None
             job.finished_at = None
             self._event(s, job, "state")
             return _job_record(job)
+
+    def queued_evaluations(self) -> int:
+        """Evaluations the queued and running jobs may still spend (budget minus spent), server-wide."""
+        with self._reading() as s:
+            left = func.sum(func.max(Job.budget - Job.evaluations, 0)) if self.dialect == "sqlite" else \
+                func.sum(func.greatest(Job.budget - Job.evaluations, 0))
+            return int(s.execute(select(func.coalesce(left, 0)).where(Job.state.in_(ACTIVE_STATES))).scalar())
 
     def is_cancel_requested(self, job_id: int) -> bool:
         with self._reading() as s:
@@ -369,6 +496,31 @@ class Storage:
             raise NotFound(f"no job {job_id}")
         return job
 
+    def _order_events(self, s: Session, job: Job) -> None:
+        """On PostgreSQL, serialise the event writers of the job's stream until they commit.
+
+        An event id comes from a sequence at INSERT and becomes visible at COMMIT, so two writers can
+        commit out of id order, and a reader resuming after the highest id it saw would skip the
+        smaller one. Before its first event insert, a transaction takes a transaction-level advisory
+        lock keyed by its stream (the experiment, or the job when it has none) and holds it until it
+        commits or rolls back. The next writer of the stream draws its id only after that, and
+        PostgreSQL releases a transaction's locks after its commit is visible, so any snapshot that
+        sees an id also sees every smaller committed id of its stream. Job streams are covered too: a
+        job's events are a subset of its experiment's. Writers of other streams are not held up.
+        Every caller has locked the job's row first (FOR UPDATE, or the row is new), and a transaction
+        writes events of one stream only, so the lock order is always row, then stream.
+        The per-point events of a step and its commit are inside the lock: measured cost in
+        docs/measurements.md#event-order."""
+        if self.dialect != "postgresql":
+            return  # SQLite: BEGIN IMMEDIATE already admits one writer at a time
+        key = (_STREAM_EXPERIMENT, job.experiment_id) if job.experiment_id is not None else (_STREAM_JOB, job.id)
+        held = s.info.setdefault("event_streams", set())  # one session per transaction (_writing)
+        if key not in held:
+            s.execute(text("SELECT pg_advisory_xact_lock(:space, :key)"),
+                      {"space": key[0], "key": key[1] % 2**31})  # int4 keys; a collision only waits
+            held.add(key)
+
     def _event(self, s: Session, job: Job, type_: str, extra: dict | None = None) -> None:
+        self._order_events(s, job)  # before the INSERT that draws the id (at the next flush)
         s.add(Event(job_id=job.id, experiment_id=job.experiment_id, type=type_,
                     data={"job": _job_summary(job), **(extra or {})}, created_at=utcnow()))

@@ -32,7 +32,9 @@ export function createApi({ base = "", fetchImpl = (...a) => fetch(...a), storag
     const headers = { Accept: "application/json" };
     const token = storage?.getItem?.(TOKEN_KEY);
     if (token) headers.Authorization = `Bearer ${token}`;
-    if (body !== undefined) headers["Content-Type"] = "application/json";
+    // every POST says JSON, even without a body: the API refuses anything else (415), which is
+    // what keeps another site's form or no-cors fetch from cancelling or resuming a job
+    if (body !== undefined || method !== "GET") headers["Content-Type"] = "application/json";
     let res;
     try {
       res = await fetchImpl(base + path, { method, headers, body: body === undefined ? undefined : JSON.stringify(body) });

@@ -46,3 +46,26 @@ test("points are read incrementally after a seq", async () => {
   assert.deepEqual(pts.map((p) => p.seq), [3, 4]);
   assert.deepEqual(urls, ["/api/jobs/7/points?after=2"]);
 });
+
+test("a POST without a body still says JSON (the API refuses other content types)", async () => {
+  const calls = [];
+  const api = createApi({ storage: null, fetchImpl: async (url, init) => { calls.push([url, init]); return respond(200, {})(); } });
+  await api.cancel(3);
+  await api.resume(3);
+  await api.resume(3, 500);
+  await api.job(3);
+  assert.deepEqual(calls.map(([url, init]) => [url, init.method, init.headers["Content-Type"], init.body]), [
+    ["/api/jobs/3/cancel", "POST", "application/json", undefined],
+    ["/api/jobs/3/resume", "POST", "application/json", undefined],
+    ["/api/jobs/3/resume", "POST", "application/json", '{"budget":500}'],
+    ["/api/jobs/3", "GET", undefined, undefined],
+  ]);
+});
+
+test("an error's detail list gives the message, whatever the status", async () => {
+  const detail = [{ type: "busy", loc: [], msg: "200 event streams are open" }];
+  const api = createApi({ fetchImpl: respond(503, { detail }), storage: null });
+  const err = await api.job(1).catch((e) => e);
+  assert.equal(err.status, 503);
+  assert.equal(err.message, "200 event streams are open");
+});

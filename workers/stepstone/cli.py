@@ -9,9 +9,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
+from stepstone import __version__
 from stepstone.completion import WALK_ON_FOOTFALLS
 from stepstone.tasks import InvalidInput, get_task, tasks_for
 
@@ -61,6 +63,25 @@ def _read_json(path: str):
 
 def _emit(obj, as_json: bool, text: str) -> None:
     print(json.dumps(obj, indent=2) if as_json else text)
+
+
+def _writable(path: str, flag: str = "--out") -> Path:
+    """An output file, checked before any work starts: not a folder, in a folder that exists,
+    and writable (tried: opened for appending, and removed again if it was not there)."""
+    out = Path(path)
+    if out.is_dir():
+        raise UsageError(f"{flag} {path} is a directory; name a file in it")
+    if not out.parent.is_dir():
+        raise UsageError(f"{flag} {path}: no such directory: {out.parent}")
+    existed = out.exists()
+    try:
+        with open(out, "a"):
+            pass
+    except OSError as err:
+        raise UsageError(f"{flag} {path} cannot be written: {err.strerror or err}") from None
+    if not existed:
+        out.unlink()
+    return out
 
 
 # --- commands
@@ -119,18 +140,42 @@ def cmd_walk(args) -> int:
     return 0
 
 
-def _controller(args, task, gamma_default):
+def _is_path(data) -> bool:
+    return isinstance(data, dict) and "points" in data
+
+
+def _task_and_params(args):
+    """The task for --task on the right character, and --params read: a path file carries its
+    character (its `character` field), which an explicit --character must match."""
+    data = _read_json(args.params) if args.params else None
+    character = args.character
+    if _is_path(data):
+        stored = data.get("character") or (data.get("spec") or {}).get("character")
+        if stored is not None:
+            try:
+                stored = _character(str(stored))
+            except argparse.ArgumentTypeError as err:
+                raise UsageError(f"{args.params}: {err}") from None
+            if character is not None and character != stored:
+                raise UsageError(f"{args.params} is a path of the {stored} character, not {character}: "
+                                 f"leave out --character, or pass --character {stored}")
+            character = stored
+    return get_task(args.task, character or "planar"), data
+
+
+def _controller(args, task, data, gamma_default):
     """(gamma, theta) from --params (a JSON object of parameters, or a path file) and --at-gamma."""
     theta = task.theta0()
     gamma = gamma_default
     if args.params:
-        data = _read_json(args.params)
-        if isinstance(data, dict) and "points" in data:
+        if _is_path(data):
             from stepstone.methods.path import Path as SolutionPath
 
             path = SolutionPath.from_json(data)
             if path.task != task.name:
                 raise UsageError(f"{args.params} is a {path.task} path, not {task.name}")
+            if not path.points:
+                raise UsageError(f"{args.params} is a path without points")
             at = args.at_gamma if args.at_gamma is not None else path.points[-1].gamma
             theta = path.theta_at(at)
             gamma = at if gamma is None else gamma
@@ -150,11 +195,11 @@ def _controller(args, task, gamma_default):
 def cmd_evaluate(args) -> int:
     from stepstone import evaluation
 
-    task = get_task(args.task, args.character)
-    gamma, theta = _controller(args, task, task.check_gamma(args.gamma))
-    result = evaluation.BatchedEvaluator(character=args.character).evaluate(
+    task, data = _task_and_params(args)
+    gamma, theta = _controller(args, task, data, task.check_gamma(args.gamma))
+    result = evaluation.BatchedEvaluator(character=task.character).evaluate(
         task, [evaluation.Candidate(gamma, tuple(theta))])[0]
-    report = {"task": task.name, "gamma": gamma, **result.public(),
+    report = {"task": task.name, "character": task.character, "gamma": gamma, **result.public(),
               "theta": task.named(theta)}
     text = (f"{task.name} at gamma {gamma:g}: " +
             (f"failed ({result.reason})" if result.failed else
@@ -166,8 +211,8 @@ def cmd_evaluate(args) -> int:
 def cmd_inspect(args) -> int:
     from stepstone import evaluation
 
-    task = get_task(args.task, args.character)
-    gamma, theta = _controller(args, task, None)
+    task, data = _task_and_params(args)
+    gamma, theta = _controller(args, task, data, None)
     report = evaluation.inspect(task, gamma, theta, extra_footfalls=args.walk_on)
     report["theta"] = task.named(theta)
     if args.json:
@@ -208,13 +253,11 @@ def cmd_continue(args) -> int:
     from stepstone.evaluation import BatchedEvaluator
     from stepstone.runspec import RunSpec
 
+    out = _writable(args.out)  # before any simulation: a bad --out must not cost the budget
     spec = RunSpec.build(task=args.task, method=args.method, character=args.character, budget=args.budget,
                          seed=args.seed, options={
                              "delta_gamma": args.delta_gamma, "gamma_target": args.gamma_target, "c0": args.c0,
                              "window_scale": args.window_scale, "batch_size": args.batch_size}).check()
-    out = Path(args.out)
-    if not out.parent.exists():
-        raise UsageError(f"no such directory: {out.parent}")
     task = spec.task_for()
     evaluator = BatchedEvaluator(character=spec.character)
     method = spec.method_for(evaluator)
@@ -243,10 +286,17 @@ def cmd_bench(args) -> int:
     from stepstone import bench
 
     tasks = [get_task(t).name for t in args.task] if args.task else None
-    result = bench.run(tasks=tasks, batch=args.batch, repeats=args.repeats, characters=args.character)
     if args.out:
         out = Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            if not out.is_dir():
+                out.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise UsageError(f"--out {args.out}: cannot make its directory ({err.strerror or err})") from None
+        _writable(args.out)
+        _writable(str(out.with_suffix(".md")))
+    result = bench.run(tasks=tasks, batch=args.batch, repeats=args.repeats, characters=args.character)
+    if args.out:
         out.write_text(json.dumps(result, indent=2) + "\n")
         out.with_suffix(".md").write_text(
             "# Evaluator benchmark\n\nMade by `" + " ".join(["stepstone", *sys.argv[1:]]) +
@@ -258,7 +308,93 @@ def cmd_bench(args) -> int:
     return 0
 
 
-_CHARACTER_HELP = "the walker: planar (default) or 3d"
+# --- a server's client: submit, watch, download (stepstone.client)
+
+def _client(args):
+    from stepstone.client import Client
+
+    return Client(args.server, args.token)
+
+
+def _job_line(job: dict) -> str:
+    reached = job.get("gamma_reached")
+    return (f"job {job['id']} {job['state']}: {job['task']} {job['method']} ({job['character']}), "
+            f"{job['evaluations']} of {job['budget']} evaluations"
+            + (f", gamma {reached:g} {job.get('gamma_unit', '')}".rstrip() if reached is not None else "")
+            + (f" ({job['stop_reason']})" if job.get("stop_reason") else "")
+            + (f": {job['failure_reason']}" if job.get("failure_reason") else ""))
+
+
+def cmd_submit(args) -> int:
+    from stepstone.runspec import ExperimentSpec, RunSpec
+
+    options = {k: v for k, v in {
+        "delta_gamma": args.delta_gamma, "gamma_target": args.gamma_target, "c0": args.c0,
+        "window_scale": args.window_scale, "batch_size": args.batch_size,
+        "robustness_runs": args.robustness_runs, "compare_gamma": args.compare_gamma}.items() if v is not None}
+    fields = {"task": args.task, "character": args.character, "budget": args.budget, "seed": args.seed,
+              "options": options}
+    experiment = len(args.method) > 1 or args.experiment
+    spec = (ExperimentSpec.build(methods=args.method, **fields) if experiment
+            else RunSpec.build(method=args.method[0], **fields))
+    what = "experiment" if experiment else "job"
+    with _client(args) as client:
+        made = client.submit(spec)
+        line = (f"{what} {made['id']} queued on {client.server}: {made['task']} "
+                f"{', '.join(made['methods']) if experiment else made['method']}, budget {made['budget']}")
+        if not args.watch:
+            print(json.dumps(made, indent=2) if args.json else made["id"] if args.quiet else line)
+            return 0
+        if not (args.quiet or args.json):
+            print(line, file=sys.stderr)
+        return _watched(client, made["id"], experiment, args)
+
+
+def _watched(client, ident: int, experiment: bool, args) -> int:
+    """Follow a job or an experiment to its end; 0 when every job finished, 1 otherwise."""
+    try:
+        if experiment:
+            done = client.watch_experiment(ident, progress=not args.quiet, timeout_s=args.timeout)
+            jobs = done["jobs"]
+        else:
+            done = client.watch(ident, progress=not args.quiet, timeout_s=args.timeout)
+            jobs = [done]
+    except TimeoutError as err:
+        raise UsageError(str(err)) from None
+    if args.json:
+        print(json.dumps(done, indent=2))
+    elif args.quiet:
+        print(ident)
+    else:
+        for job in jobs:
+            print(_job_line(job))
+    return 0 if all(j["state"] == "finished" for j in jobs) else 1
+
+
+def cmd_watch(args) -> int:
+    with _client(args) as client:
+        return _watched(client, args.id, args.experiment, args)
+
+
+def cmd_download(args) -> int:
+    out = _writable(args.out) if args.out and args.out != "-" else None
+    with _client(args) as client:
+        if args.gamma is None:
+            doc = client.path(args.id)
+            what = f"the path of job {args.id} ({len(doc['points'])} points, gamma reached {doc['gamma_reached']})"
+        else:
+            doc = client.controller(args.id, args.gamma)
+            what = f"the controller of job {args.id} at gamma {args.gamma:g}"
+    text = json.dumps(doc, indent=1) + "\n"
+    if out is None:
+        sys.stdout.write(text)
+    else:
+        out.write_text(text)
+        print(f"wrote {what} to {out}", file=sys.stderr)
+    return 0
+
+
+_CHARACTER_HELP = "the walker: planar or 3d"
 
 
 def _character(value: str) -> str:
@@ -270,8 +406,23 @@ def _character(value: str) -> str:
     return key
 
 
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Every option's default in its help ("(default: 60)"), except where there is none to
+    show: no default (the help says what happens then) or a flag's off."""
+
+    def _get_help_string(self, action):
+        if action.default is None or action.default is False:
+            return action.help or ""
+        return super()._get_help_string(action)
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse, but a usage error is one line (exit status 2), as all our errors are."""
+    """argparse, but a usage error is one line (exit status 2), as all our errors are, and every
+    help shows the defaults (sub-parsers, the plugins' included, are made by this class too)."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):
         self.exit(2, f"{self.prog}: error: {message}\n")
@@ -287,70 +438,127 @@ def _add_commands_from_plugins(sub) -> None:
         ep.load()(sub)
 
 
+def _server_options(p) -> None:
+    p.add_argument("--server", default=os.environ.get("STEPSTONE_SERVER") or "http://127.0.0.1:8000",
+                   help="the Stepstone server (env STEPSTONE_SERVER)")
+    p.add_argument("--token", help="the server's API token, when it has one (default: env STEPSTONE_API_TOKEN)")
+
+
+def _run_options(p, *, server: bool) -> None:
+    """The options of a run, as `continue` and `submit` take them (unset: the task's own)."""
+    p.add_argument("--delta-gamma", type=_gamma, help="the continuation step (default: the task's)")
+    p.add_argument("--gamma-target", type=_gamma, help="where to stop (default: the task's target)")
+    p.add_argument("--c0", type=_gamma, help="STOC's base reward per unit gamma (default: the task's)")
+    p.add_argument("--window-scale", type=_gamma, default=None if server else 1.0,
+                   help="multiplies every parameter's window" + (" (default: 1)" if server else ""))
+    p.add_argument("--batch-size", type=_positive_int, default=None if server else 16,
+                   help="STOC draws evaluated per batch" + (" (default: 16)" if server else ""))
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="stepstone", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
+    from stepstone.methods import METHODS
+
+    methods = ", ".join(METHODS)
+    parser = _Parser(prog="stepstone", description=__doc__.splitlines()[0],
+                     epilog="`stepstone COMMAND --help` shows a command's options.")
+    parser.add_argument("--version", action="version", version=f"stepstone {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     p = sub.add_parser("tasks", help="the task catalogue")
     p.add_argument("--character", type=_character, default="planar", help=_CHARACTER_HELP)
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(fn=cmd_tasks)
 
     p = sub.add_parser("walk", help="simulate the nominal controller and report what happened")
     p.add_argument("--task", help="a task (any case); flat ground when omitted")
-    p.add_argument("--gamma", type=_gamma, help="the task's continuation parameter (default gamma0)")
+    p.add_argument("--gamma", type=_gamma, help="the task's continuation parameter (default: the task's gamma0)")
     p.add_argument("--steps", type=_positive_int, default=60, help="footfalls on flat ground")
     p.add_argument("--character", type=_character, default="planar", help=_CHARACTER_HELP)
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(fn=cmd_walk)
 
+    character_from_path = _CHARACTER_HELP + " (default: a path file's character, else planar)"
     p = sub.add_parser("evaluate", help="one evaluation of a task's objective")
-    p.add_argument("--task", required=True)
-    p.add_argument("--gamma", type=_gamma, required=True)
-    p.add_argument("--params", help="JSON object of parameter values, or a path file")
-    p.add_argument("--at-gamma", type=_gamma, help="with a path file: the controller interpolated there")
-    p.add_argument("--character", type=_character, default="planar", help=_CHARACTER_HELP)
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--task", required=True, help="a task (any case)")
+    p.add_argument("--gamma", type=_gamma, required=True, help="the task's continuation parameter")
+    p.add_argument("--params", help="JSON object of parameter values, or a path file (default: theta0)")
+    p.add_argument("--at-gamma", type=_gamma, help="with a path file: the controller interpolated there "
+                   "(default: the path's last point)")
+    p.add_argument("--character", type=_character, help=character_from_path)
+    p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(fn=cmd_evaluate)
 
     p = sub.add_parser("inspect", help="one controller examined: completion checks, joint torques, contacts")
-    p.add_argument("--task", required=True)
-    p.add_argument("--params", help="JSON object of parameter values, or a path file (default theta0)")
-    p.add_argument("--at-gamma", type=_gamma, help="the gamma to inspect at (a path: default its last point's; "
+    p.add_argument("--task", required=True, help="a task (any case)")
+    p.add_argument("--params", help="JSON object of parameter values, or a path file (default: theta0)")
+    p.add_argument("--at-gamma", type=_gamma, help="the gamma to inspect at (default: a path's last point, "
                    "else gamma0); with a path file, the controller interpolated there")
     p.add_argument("--walk-on", type=_nonnegative_int, default=WALK_ON_FOOTFALLS,
-                   help="footfalls past the scored window")
-    p.add_argument("--character", type=_character, default="planar", help=_CHARACTER_HELP)
-    p.add_argument("--json", action="store_true")
+                   help="footfalls past the scored window (0 to 40)")
+    p.add_argument("--character", type=_character, help=character_from_path)
+    p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(fn=cmd_inspect)
 
-    p = sub.add_parser("continue", help="run one continuation method and write its path as JSON")
-    p.add_argument("--task", required=True)
-    p.add_argument("--method", required=True, help="GRAD, HYBRID, STOC1, STOC2, STOC3 or CMA (any case)")
+    p = sub.add_parser("continue", help="run one continuation method here and write its path as JSON")
+    p.add_argument("--task", required=True, help="a task (any case)")
+    p.add_argument("--method", required=True, help=f"one of {methods} (any case)")
     p.add_argument("--budget", type=_positive_int, default=1000, help="evaluations")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", required=True, help="where to write the path JSON")
-    p.add_argument("--delta-gamma", type=_gamma)
-    p.add_argument("--gamma-target", type=_gamma)
-    p.add_argument("--c0", type=_gamma)
-    p.add_argument("--window-scale", type=_gamma, default=1.0)
-    p.add_argument("--batch-size", type=_positive_int, default=16)
-    p.add_argument("--no-robustness", action="store_true", help="skip the robustness check of the result")
+    p.add_argument("--seed", type=int, default=0, help="the random seed")
+    p.add_argument("--out", required=True, help="where to write the path JSON (checked before the run)")
+    _run_options(p, server=False)
+    p.add_argument("--no-robustness", action="store_true", help="skip the final report of the result")
     p.add_argument("--character", type=_character, default="planar", help=_CHARACTER_HELP)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(fn=cmd_continue)
+
+    p = sub.add_parser("submit", help="queue a run (or, with several --method, an experiment) on a server")
+    p.add_argument("--task", required=True, help="a task (any case)")
+    p.add_argument("--method", action="append", required=True,
+                   help=f"one of {methods} (any case); repeat it for an experiment")
+    p.add_argument("--experiment", action="store_true", help="an experiment even with one --method")
+    p.add_argument("--budget", type=_positive_int, default=1000, help="evaluations per method")
+    p.add_argument("--seed", type=int, default=0, help="the random seed")
+    p.add_argument("--character", type=_character, default="planar", help=_CHARACTER_HELP)
+    _run_options(p, server=True)
+    p.add_argument("--robustness-runs", type=_nonnegative_int,
+                   help="perturbed runs scoring the final controller (default: 16)")
+    p.add_argument("--compare-gamma", type=_gamma, help="where final quality is compared (default: the task's)")
+    p.add_argument("--watch", action="store_true", help="then follow it to its end, as `stepstone watch`")
+    p.add_argument("--timeout", type=_gamma, help="with --watch: give up after this many seconds (default: never)")
+    p.add_argument("-q", "--quiet", action="store_true", help="print only the id (and no progress bar)")
+    p.add_argument("--json", action="store_true", help="print the server's JSON")
+    _server_options(p)
+    p.set_defaults(fn=cmd_submit)
+
+    p = sub.add_parser("watch", help="follow a job (or an experiment) on a server to its end",
+                       description="Follow a job (or an experiment) on a server to its end, with a progress bar. "
+                       "Exit status 0 when every job finished, 1 when one failed or was cancelled.")
+    p.add_argument("id", metavar="ID", type=_positive_int, help="the job's id (an experiment's with --experiment)")
+    p.add_argument("--experiment", action="store_true", help="ID is an experiment's")
+    p.add_argument("--timeout", type=_gamma, help="give up after this many seconds (default: never)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar; print only the id at the end")
+    p.add_argument("--json", action="store_true", help="print the job (or experiment) as it ended, as JSON")
+    _server_options(p)
+    p.set_defaults(fn=cmd_watch)
+
+    p = sub.add_parser("download", help="a job's solution path (or its controller at a gamma) from a server")
+    p.add_argument("id", metavar="ID", type=_positive_int, help="the job's id")
+    p.add_argument("--gamma", type=_gamma, help="the controller interpolated at this gamma instead of the path")
+    p.add_argument("--out", help="the file to write (checked first; default: stdout)")
+    _server_options(p)
+    p.set_defaults(fn=cmd_download)
 
     _add_commands_from_plugins(sub)  # the service's serve, runner and reproduce
 
     p = sub.add_parser("bench", help="evaluator benchmark")
-    p.add_argument("--task", action="append", help="limit to a task (repeatable)")
-    p.add_argument("--batch", type=_positive_int, default=32)
-    p.add_argument("--repeats", type=_positive_int, default=3)
+    p.add_argument("--task", action="append", help="limit to a task (repeatable; default: every task)")
+    p.add_argument("--batch", type=_positive_int, default=32, help="candidates per batch")
+    p.add_argument("--repeats", type=_positive_int, default=3, help="timed repeats")
     p.add_argument("--character", type=_character, action="append",
                    help="limit to a character (repeatable; default: every character)")
-    p.add_argument("--out", help="write JSON here and a Markdown table beside it")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--out", help="write JSON here and a Markdown table beside it (default: print only)")
+    p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(fn=cmd_bench)
     return parser
 
@@ -358,6 +566,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command is None:  # a bare `stepstone`: what it can do
+        parser.print_help(sys.stderr)
+        return 2
     try:
         return args.fn(args)
     except (InvalidInput, UsageError) as err:

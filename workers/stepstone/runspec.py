@@ -22,20 +22,25 @@ MAX_BUDGET = 1_000_000  # evaluations; a server may set a lower cap (STEPSTONE_M
 MAX_SEED = 2**31 - 1
 
 _FROZEN = ConfigDict(extra="forbid", frozen=True)
+# Numbers are strict (strict=True on each field): a boolean or a string is never a number, so
+# `"budget": true` or `"60"` is a 422, not 1 or 60; a float field takes an integer.
 
 
 class RunOptions(BaseModel):
     """Options of a run; unset ones keep the task's defaults."""
 
     model_config = _FROZEN
-    delta_gamma: float | None = Field(None, allow_inf_nan=False, description="continuation step (signed)")
-    gamma_target: float | None = Field(None, allow_inf_nan=False, description="where to stop")
-    c0: float | None = Field(None, ge=0, le=1e6, allow_inf_nan=False, description="STOC's base reward per unit gamma")
-    window_scale: float = Field(1.0, gt=0, le=10, allow_inf_nan=False,
+    delta_gamma: float | None = Field(None, strict=True, allow_inf_nan=False,
+                                      description="continuation step (signed)")
+    gamma_target: float | None = Field(None, strict=True, allow_inf_nan=False, description="where to stop")
+    c0: float | None = Field(None, ge=0, le=1e6, strict=True, allow_inf_nan=False,
+                             description="STOC's base reward per unit gamma")
+    window_scale: float = Field(1.0, gt=0, le=10, strict=True, allow_inf_nan=False,
                                 description="multiplies every parameter's window delta-theta")
-    batch_size: int = Field(16, ge=1, le=256, description="STOC draws evaluated per batch")
-    robustness_runs: int = Field(16, ge=0, le=64, description="perturbed runs scoring the final controller")
-    compare_gamma: float | None = Field(None, allow_inf_nan=False,
+    batch_size: int = Field(16, ge=1, le=256, strict=True, description="STOC draws evaluated per batch")
+    robustness_runs: int = Field(16, ge=0, le=64, strict=True,
+                                 description="perturbed runs scoring the final controller")
+    compare_gamma: float | None = Field(None, strict=True, allow_inf_nan=False,
                                         description="gamma where final quality is compared (default: the task's)")
 
     @classmethod
@@ -56,8 +61,9 @@ class _Run(BaseModel):
     model_config = _FROZEN
     task: str = Field(..., min_length=1, max_length=32, examples=["STEPUP"])
     character: str = Field("planar", min_length=1, max_length=32)
-    budget: int = Field(1000, ge=1, description=f"evaluations (at most {MAX_BUDGET}, or the server's cap)")
-    seed: int = Field(0, ge=0, le=MAX_SEED)
+    budget: int = Field(1000, ge=1, strict=True, json_schema_extra={"maximum": MAX_BUDGET},  # check() caps it
+                        description=f"evaluations (at most {MAX_BUDGET}, or the server's lower cap)")
+    seed: int = Field(0, ge=0, le=MAX_SEED, strict=True)
     options: RunOptions = Field(default_factory=RunOptions)
 
     @classmethod

@@ -4,20 +4,24 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import threading
 from pathlib import Path
 
-from fastapi import FastAPI, Request
-from fastapi.exceptions import RequestValidationError
-from fastapi.responses import FileResponse, JSONResponse
+from fastapi import FastAPI
+from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 
-from stepstone.errors import InvalidInput
+from stepstone.runspec import MAX_BUDGET
+from stepstone_service import bundled
+from stepstone_service.api import errors
+from stepstone_service.api.cache import ResponseCache
+from stepstone_service.api.limits import AllowedHosts, BodyLimit, JsonOnly, StreamLimit
 from stepstone_service.api.routes import catalogue, experiments, health, jobs
 from stepstone_service.settings import Settings
-from stepstone_service.storage import Conflict, NotFound, Storage
+from stepstone_service.storage import Storage
 
 log = logging.getLogger("stepstone.api")
-FRONTEND = Path(__file__).resolve().parents[3] / "frontend"
+FRONTEND = bundled.folder("frontend", "frontend")  # the wheel's copy, or the repository's frontend/
 
 
 def _plotly_js() -> Path:
@@ -57,34 +61,19 @@ def create_app(settings: Settings | None = None, *, storage: Storage | None = No
             log.exception("loading the example experiments failed")
     app.state.runner = runner
     app.state.owns_runner = False
+    app.state.motion_slots = threading.BoundedSemaphore(max(1, settings.motion_workers))
+    app.state.response_cache = ResponseCache(ttl_s=settings.response_cache_s) if settings.response_cache_s > 0 else None
 
-    @app.middleware("http")
-    async def limit_body(request: Request, call_next):
-        length = request.headers.get("content-length")
-        if length is not None and (not length.isdigit() or int(length) > settings.max_body_bytes):
-            return JSONResponse({"detail": f"request body over {settings.max_body_bytes} bytes"}, status_code=413)
-        return await call_next(request)
-
-    @app.exception_handler(NotFound)
-    async def _not_found(request, err):
-        return JSONResponse({"detail": str(err)}, status_code=404)
-
-    @app.exception_handler(Conflict)
-    async def _conflict(request, err):
-        return JSONResponse({"detail": str(err)}, status_code=409)
-
-    @app.exception_handler(InvalidInput)
-    async def _invalid(request, err):
-        return JSONResponse({"detail": [{"type": "value_error", "loc": ["path"], "msg": str(err)}]},
-                            status_code=422)
-
-    @app.exception_handler(RequestValidationError)
-    async def _validation(request, err):
-        detail = [{k: v for k, v in e.items() if k in ("type", "loc", "msg")} for e in err.errors()]
-        return JSONResponse({"detail": detail}, status_code=422)
+    # The caps and guards, outermost first (each answers before anything inside it runs; limits.py)
+    app.add_middleware(StreamLimit, max_streams=settings.max_streams, retry_after_s=settings.retry_after_s)
+    app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(JsonOnly)
+    app.add_middleware(AllowedHosts, allowed_hosts=settings.allowed_hosts)
+    errors.install(app)  # one error shape for every status
 
     for module in (health, catalogue, jobs, experiments):
         app.include_router(module.router)
+    _openapi_caps(app, settings)
 
     @app.get("/vendor/plotly.min.js", include_in_schema=False)
     def plotly_js():
@@ -93,3 +82,23 @@ def create_app(settings: Settings | None = None, *, storage: Storage | None = No
     if FRONTEND.is_dir():
         app.mount("/", StaticFiles(directory=FRONTEND, html=True), name="dashboard")
     return app
+
+
+def _openapi_caps(app: FastAPI, settings: Settings) -> None:
+    """The OpenAPI schema with this server's budget cap as every budget's maximum (the models
+    carry MAX_BUDGET; `check(max_budget=)` enforces the lower STEPSTONE_MAX_BUDGET)."""
+    plain = app.openapi
+    cap = min(int(settings.max_budget), MAX_BUDGET)
+
+    def openapi() -> dict:
+        if app.openapi_schema is None:
+            schema = plain()
+            for name, component in schema.get("components", {}).get("schemas", {}).items():
+                if name in ("RunSpec", "ExperimentSpec", "ResumeRequest"):
+                    budget = component.get("properties", {}).get("budget", {})
+                    for form in (budget, *budget.get("anyOf", [])):
+                        if form.get("type") == "integer" or "maximum" in form:
+                            form["maximum"] = cap
+        return app.openapi_schema
+
+    app.openapi = openapi

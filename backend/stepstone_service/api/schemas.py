@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import datetime as dt
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
-from stepstone.methods.path import point_fields
-from stepstone.runspec import ExperimentSpec, RunOptions, RunSpec
+from stepstone.methods.path import SCHEMA, STOP_REASONS, point_fields
+from stepstone.runspec import MAX_BUDGET, ExperimentSpec, RunOptions, RunSpec
 
 _STRICT = ConfigDict(extra="forbid")
 
@@ -21,7 +21,22 @@ ExperimentCreate = ExperimentSpec
 
 class ResumeRequest(BaseModel):
     model_config = _STRICT
-    budget: int | None = Field(None, ge=1, description="a new, larger budget (capped as a new job's)")
+    budget: int | None = Field(None, ge=1, strict=True, json_schema_extra={"maximum": MAX_BUDGET},  # check() caps it
+                               description="a new budget: more than the evaluations spent (for a finished job, "
+                                           "more than its budget), at most the server's cap")
+
+
+class ErrorItem(BaseModel):
+    type: str = Field(..., description="a stable word for the kind of problem (value_error, not_found, busy, ...)")
+    loc: list[str | int] = Field(..., description='where: ["body", "budget"], ["query", "gamma"], ["header", '
+                                                  '"authorization"], ["path"]; empty for the request as a whole')
+    msg: str
+
+
+class ErrorPublic(BaseModel):
+    """Every refusal, whatever its status (401, 404, 409, 413, 415, 422, 429, 503, ...)."""
+
+    detail: list[ErrorItem]
 
 
 class JobPublic(BaseModel):
@@ -100,3 +115,126 @@ class ControllerPublic(BaseModel):
     gamma_unit: str
     theta: dict[str, float]
     units: dict[str, str]
+
+
+# --- the path document (stepstone.path/2, `continuation.path_document`), for the OpenAPI schema of
+# GET /api/jobs/{id}/path and the published JSON Schema docs/path-schema.json (`path_json_schema()`)
+
+_DOC = ConfigDict(extra="forbid")
+_OPEN = ConfigDict(extra="allow")
+
+
+class PathParameter(BaseModel):
+    model_config = _DOC
+    name: str
+    field: str
+    states: list[int]
+    unit: str
+    nominal: float
+    lower: float
+    upper: float
+    window: float
+
+
+PathDocumentPoint = create_model("PathDocumentPoint", __config__=_DOC,
+                                 **{name: (tp, ...) for name, tp in point_fields().items()})
+
+
+class PathEvent(BaseModel):
+    model_config = _OPEN
+    kind: str
+    gamma: float
+    evaluations: int
+
+
+class Robustness(BaseModel):
+    model_config = _OPEN
+    share: float
+    survived: int
+    runs: int
+    reasons: list[str]
+
+
+class WalksOn(BaseModel):
+    model_config = _OPEN
+    gamma: float
+    done: bool
+    reason: str | None
+    walked_on: int
+    of: int
+    measures: dict[str, Any]
+
+
+class Interpolation(BaseModel):
+    model_config = _OPEN
+    share: float | None
+    done: int | None = None
+    samples: int
+    failed_at: list[dict[str, Any]]
+
+
+class FinalReport(BaseModel):
+    """`continuation.final_report`: quality at the comparison gamma, robustness, walks on,
+    the interpolation check."""
+
+    model_config = _OPEN
+    gamma: float
+    f: float
+    compare_gamma: float
+    f_compare: float | None
+    fails_at_compare: bool
+    robustness: Robustness | None = None
+    walks_on: WalksOn
+    walks_on_compare: WalksOn | None = None
+    interpolation: Interpolation
+
+
+class PathJob(BaseModel):
+    model_config = _DOC
+    id: int
+    experiment_id: int | None
+    state: str
+
+
+class PathExperiment(BaseModel):
+    model_config = _DOC
+    task: str
+    seed: int
+    methods: list[str]
+
+
+class PathDocument(BaseModel):
+    """A solution path: the points, the spec they were run with, every parameter with its unit,
+    the resolved gammas, the final report and the software versions."""
+
+    model_config = _DOC
+    schema_: Literal[SCHEMA] = Field(..., alias="schema")  # type: ignore[valid-type]
+    task: str
+    method: str
+    character: str
+    parameters: list[PathParameter]
+    theta0: dict[str, float]
+    points: list[PathDocumentPoint]
+    events: list[PathEvent]
+    evaluations: int
+    simulations: int
+    stop_reason: Literal[tuple(STOP_REASONS)] | None  # type: ignore[valid-type]
+    gamma_reached: float | None
+    seed: int
+    budget: int
+    gamma_unit: str
+    gamma0: float
+    delta_gamma: float
+    gamma_target: float
+    options: RunOptions
+    spec: RunSpec | None = Field(None, description="absent in documents written before it was added")
+    final: FinalReport | None
+    versions: dict[str, str]
+    job: PathJob | None = Field(None, description="the job, in a document the service wrote")
+    experiment: PathExperiment | None = Field(None, description="the experiment, in a reproduction's document")
+
+
+def path_json_schema() -> dict:
+    """The JSON Schema (2020-12) of a path document, as published in docs/path-schema.json."""
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema",
+            **PathDocument.model_json_schema(by_alias=True), "title": SCHEMA}

@@ -1,8 +1,10 @@
-// The runs page: experiments and jobs with their progress, filtered by state, task and method.
+// The runs page: experiments and jobs with their progress, filtered by state, task, method and
+// character (by the server, so the counts are right), the jobs a page at a time.
 
 import { jobHref, experimentHref, runsHref } from "../router.js";
 import { ageOf, evalFraction, formatAge, gammaFraction, isActive, progressTexts } from "../format.js";
 import { bar, clear, empty, errorBox, h, loading, stateBadge } from "../dom.js";
+import { PAGE_SIZE, filtersOf, offsetOf, pageOf } from "../paging.js";
 
 const STATES = ["queued", "running", "finished", "failed", "cancelled"];
 const POLL_MS = 2500;
@@ -51,36 +53,53 @@ function table(head, rows) {
     h("thead", {}, h("tr", {}, head.map((c) => h("th", {}, c)))), h("tbody", {}, rows)));
 }
 
-/** Experiments have no server-side filters: the same filters, applied here. */
-export function filterExperiments(exps, { state, task, method } = {}) {
-  return exps.filter((e) => (!state || e.state === state) && (!task || e.task === task)
-    && (!method || e.methods.includes(method)));
+/** Prev / next with where this page is ("51–100 of 230"). */
+function pager(page, go) {
+  return h("nav", { class: "pager", "aria-label": "job pages" },
+    h("button", { type: "button", class: "pager-prev", disabled: page.prev === null, onclick: () => go(page.prev) },
+      "‹ Previous"),
+    h("span", { class: "pager-text" }, page.text),
+    h("button", { type: "button", class: "pager-next", disabled: page.next === null, onclick: () => go(page.next) },
+      "Next ›"));
 }
 
 export function mountJobList(el, { api, params, catalogue }) {
-  const filters = { state: params.state || "", task: params.task || "", method: params.method || "" };
+  const filters = filtersOf(params);
+  let offset = offsetOf(params, PAGE_SIZE);
   let timer = null;
   let stopped = false;
   const body = h("div", { class: "runs-body" }, loading("Loading runs…"));
-  const setFilter = (key) => (e) => {
-    filters[key] = e.target.value;
-    history.replaceState(null, "", runsHref(filters));
+  const show = () => {
+    history.replaceState(null, "", runsHref({ ...filters, offset: offset || "" }));
     refresh();
   };
+  const setFilter = (key) => (e) => {
+    filters[key] = e.target.value;
+    offset = 0;  // a new filter starts at its first page
+    show();
+  };
+  const go = (o) => {
+    offset = o;
+    show();
+  };
+  const characters = (catalogue.characters || []).map((c) => c.name);
   clear(el).append(
     h("div", { class: "page-head" }, h("h1", {}, "Runs"), h("a", { class: "button primary", href: "#/new" }, "New run")),
     h("form", { class: "filters", onsubmit: (e) => e.preventDefault() },
       select("state", "State", STATES, filters.state, setFilter("state")),
       select("task", "Task", catalogue.tasks.map((t) => t.name), filters.task, setFilter("task")),
-      select("method", "Method", catalogue.methods.map((m) => m.name), filters.method, setFilter("method"))),
+      select("method", "Method", catalogue.methods.map((m) => m.name), filters.method, setFilter("method")),
+      characters.length > 1 ? select("character", "Character", characters, filters.character, setFilter("character"))
+        : null),
     body);
 
   async function refresh() {
     clearTimeout(timer);
     try {
-      const [jobs, exps] = await Promise.all([api.jobs({ ...filters, limit: 50 }), api.experiments({ limit: 50 })]);
+      const [jobs, exps] = await Promise.all([api.jobs({ ...filters, limit: PAGE_SIZE, offset: offset || null }),
+        api.experiments({ ...filters, limit: PAGE_SIZE })]);
       if (stopped) return;
-      render(jobs, filterExperiments(exps.data, filters));
+      render(jobs, exps);
       const live = jobs.data.some((j) => isActive(j.state)) || exps.data.some((e) => isActive(e.state));
       timer = setTimeout(refresh, live ? POLL_MS : POLL_MS * 4);
     } catch (err) {
@@ -93,19 +112,23 @@ export function mountJobList(el, { api, params, catalogue }) {
   function render(jobs, exps) {
     const filtered = Object.values(filters).some(Boolean);
     const parts = [];
-    if (exps.length) {
-      parts.push(h("h2", {}, "Experiments"),
-        table(["", "state", "task", "methods", "γ", "evaluations", "age"], exps.map(experimentRow)));
+    if (exps.data.length) {
+      parts.push(h("h2", {}, `Experiments (${exps.count})`),
+        table(["", "state", "task", "methods", "γ", "evaluations", "age"], exps.data.map(experimentRow)));
+      if (exps.count > exps.data.length) parts.push(h("p", { class: "muted" }, `Showing the newest ${exps.data.length}.`));
     }
+    const page = pageOf(jobs);
     parts.push(h("h2", {}, `Jobs (${jobs.count})`));
     if (jobs.data.length) {
       parts.push(table(["", "state", "task", "method", "γ reached / target", "evaluations / budget", "age", ""],
         jobs.data.map(jobRow)));
-      if (jobs.count > jobs.data.length) parts.push(h("p", { class: "muted" }, `Showing the newest ${jobs.data.length}.`));
+    } else if (jobs.count > 0) {
+      parts.push(empty("No jobs on this page."));
     } else {
       parts.push(filtered ? empty("No jobs match these filters.")
         : empty("No jobs yet.", h("a", { class: "button primary", href: "#/new" }, "Start a run")));
     }
+    if (page.prev !== null || page.next !== null) parts.push(pager(page, go));
     clear(body).append(...parts);
   }
 

@@ -119,13 +119,27 @@ export function mountReplay(el, { api, job, points }) {
     canvas.dataset.drawn = String(Number(canvas.dataset.drawn) + 1);
   }
 
+  // The server simulates a bounded number of motions at once and answers 503 when all are busy
+  // (STEPSTONE_MOTION_WORKERS): wait a second and ask again, while this is still the γ wanted.
+  async function motionWhenFree(gamma, mine) {
+    for (let tries = 1; ; tries++) {
+      try {
+        return await api.motion(job.id, gamma);
+      } catch (err) {
+        if (err.status !== 503 || tries >= 30 || stopped || mine !== request) throw err;
+        status.textContent = `The server is busy; simulating γ = ${fmt(gamma)} shortly…`;
+        await new Promise((resolve) => setTimeout(resolve, 1000));
+      }
+    }
+  }
+
   async function load(gamma) {
     const mine = ++request;
     gammaLabel.textContent = `γ = ${fmt(gamma)} ${unit}`;
     status.textContent = `Simulating the controller at γ = ${fmt(gamma)}…`;
     status.className = "replay-status loading";
     try {
-      const m = await api.motion(job.id, gamma);
+      const m = await motionWhenFree(gamma, mine);
       if (stopped || mine !== request) return;
       motion = m;
       frame = 0;

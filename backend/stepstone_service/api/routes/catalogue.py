@@ -5,6 +5,7 @@ from fastapi import APIRouter, Query
 from stepstone.errors import InvalidInput
 from stepstone_service import catalogue
 from stepstone_service.api.convert import invalid
+from stepstone_service.api.errors import responses
 from stepstone_service.storage import NotFound
 
 router = APIRouter(prefix="/api", tags=["catalogue"])
@@ -14,7 +15,7 @@ CharacterQuery = Annotated[str, Query(min_length=1, max_length=32,
                                        description="the walker whose parameter sets to list: planar or 3d")]
 
 
-@router.get("/tasks")
+@router.get("/tasks", responses=responses(422))
 def list_tasks(character: CharacterQuery = "planar") -> list[dict]:
     """The five tasks: gamma0, delta_gamma, gamma_target, units, parameter spaces and defaults."""
     try:
@@ -23,7 +24,7 @@ def list_tasks(character: CharacterQuery = "planar") -> list[dict]:
         raise invalid((("query", "character"), str(err))) from None
 
 
-@router.get("/tasks/{name}")
+@router.get("/tasks/{name}", responses=responses(404, 422))
 def get_task(name: str, character: CharacterQuery = "planar") -> dict:
     try:
         catalogue.check_character(character)
@@ -35,12 +36,12 @@ def get_task(name: str, character: CharacterQuery = "planar") -> dict:
         raise NotFound(str(err)) from None
 
 
-@router.get("/characters")
+@router.get("/characters", responses=responses())
 def list_characters() -> list[dict]:
     """The walkers a job can run: name and a one-line description."""
     return catalogue.characters_public()
 
 
-@router.get("/methods")
+@router.get("/methods", responses=responses())
 def list_methods() -> list[dict]:
     return catalogue.methods_public()

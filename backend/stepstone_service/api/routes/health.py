@@ -1,16 +1,28 @@
 from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse
+from pydantic import BaseModel, ConfigDict
+
+from stepstone_service.api.errors import responses
 
 router = APIRouter(tags=["health"])
 
 
-@router.get("/health")
-def health() -> dict:
-    """The process is up."""
+class ReadyPublic(BaseModel):
+    model_config = ConfigDict(extra="allow")
+    ready: bool
+    database: bool
+    database_error: str | None = None
+    runner: bool | None = None
+
+
+@router.get("/health", responses=responses())
+async def health() -> dict:
+    """The process is up (answered on the event loop itself, needing no worker thread)."""
     return {"status": "ok"}
 
 
-@router.get("/ready")
+@router.get("/ready", responses={**responses(), 200: {"model": ReadyPublic},
+                                 503: {"model": ReadyPublic, "description": "not ready: which check failed"}})
 def ready(request: Request):
     """The database answers (and, with an embedded runner, the runner is running)."""
     checks = {}

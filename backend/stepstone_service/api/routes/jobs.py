@@ -1,31 +1,39 @@
+import contextlib
+import json
+import threading
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Request
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import JSONResponse
+from fastapi.responses import Response
+from sse_starlette.sse import EventSourceResponse
 
 from stepstone.runspec import InvalidRun
 from stepstone_service import motion, paths
+from stepstone_service.api.cache import cached
 from stepstone_service.api.convert import invalid, invalid_run, job_public, point_public
 from stepstone_service.api.deps import (
     EventsAfter,
     ExperimentFilter,
     Guard,
     JobId,
-    Offset,
+    ListingDep,
     PointsAfter,
     SettingsDep,
     StorageDep,
 )
+from stepstone_service.api.errors import EVENTS, ApiError, busy, responses
 from stepstone_service.api.events import stream
 from stepstone_service.api.schemas import (
     ControllerPublic,
     JobCreate,
     JobPublic,
     JobsPublic,
+    PathDocument,
     PointsPublic,
     ResumeRequest,
 )
+from stepstone_service.storage import resume_refusal
 
 router = APIRouter(prefix="/api/jobs", tags=["jobs"])
 Gamma = Annotated[float, Query(allow_inf_nan=False, description="a gamma on the job's path")]
@@ -40,46 +48,95 @@ def checked(spec, settings):
         raise invalid_run(err) from None
 
 
-@router.post("", status_code=201, dependencies=[Guard])
+_queue_lock = threading.Lock()  # a room check and the write it admits, one at a time in this process
+
+
+@contextlib.contextmanager
+def queue_room(storage, settings, evaluations: int):
+    """Hold the queue while a write adds `evaluations` to it: a 422 if they alone are over
+    STEPSTONE_MAX_QUEUED_EVALUATIONS, a 429 with Retry-After if the queued and running jobs'
+    remaining evaluations leave no room for them now."""
+    cap = settings.max_queued_evaluations
+    if evaluations > cap:
+        raise ApiError(422, "value_error", f"{evaluations} evaluations are more than the server queues at once "
+                       f"({cap})", ("body", "budget"))
+    with _queue_lock:
+        queued = storage.queued_evaluations()
+        if queued + evaluations > cap:
+            raise ApiError(429, "queue_full", f"the queue holds {queued} evaluations; {evaluations} more would "
+                           f"pass the server's cap of {cap}; try again in {settings.retry_after_s} s",
+                           ("body", "budget"), headers={"Retry-After": str(settings.retry_after_s)})
+        yield
+
+
+QUEUED = responses(401, 415, 422, 429)
+
+
+@router.post("", status_code=201, dependencies=[Guard], responses=QUEUED)
 def create_job(body: JobCreate, storage: StorageDep, settings: SettingsDep) -> JobPublic:
     """Queue one continuation run."""
-    return job_public(storage.create_job(checked(body, settings)))
+    spec = checked(body, settings)
+    with queue_room(storage, settings, spec.budget):
+        return job_public(storage.create_job(spec))
 
 
-@router.get("")
-def list_jobs(storage: StorageDep, settings: SettingsDep, state: str | None = None, task: str | None = None,
-              method: str | None = None, experiment_id: ExperimentFilter = None,
-              limit: Annotated[int, Query(ge=1, le=200)] = 50, offset: Offset = 0) -> JobsPublic:
-    """Newest first; filter by state, task, method or experiment."""
-    jobs, total = storage.list_jobs(state=state, task=task.upper() if task else None,
-                                    method=method.upper() if method else None, experiment_id=experiment_id,
-                                    limit=min(limit, settings.max_page), offset=offset)
-    return JobsPublic(data=[job_public(j) for j in jobs], count=total, limit=limit, offset=offset)
+@router.get("", responses=responses(422), response_model=JobsPublic)
+async def list_jobs(request: Request, storage: StorageDep, page: ListingDep,
+                    experiment_id: ExperimentFilter = None) -> Response:
+    """A page of jobs (newest first unless `sort` says otherwise) and how many match (`count`); filter by
+    state, task, method, character (names in any case; an unknown one is a 422 naming the parameter and
+    the values it takes) or experiment."""
+    def build() -> bytes:
+        jobs, total = storage.list_jobs(state=page.state, task=page.task, method=page.method,
+                                        character=page.character, experiment_id=experiment_id, sort=page.sort,
+                                        limit=page.limit, offset=page.offset)
+        return JobsPublic(data=[job_public(j) for j in jobs], count=total, limit=page.limit,
+                          offset=page.offset).model_dump_json().encode()
+
+    return await cached(request, ("jobs", page, experiment_id), build)
 
 
-@router.get("/{job_id}")
-def get_job(job_id: JobId, storage: StorageDep) -> JobPublic:
-    return job_public(storage.get_job(job_id))
+FOUND = responses(404, 422)
 
 
-@router.post("/{job_id}/cancel", dependencies=[Guard])
+@router.get("/{job_id}", responses=FOUND, response_model=JobPublic)
+async def get_job(job_id: JobId, request: Request, storage: StorageDep) -> Response:
+    return await cached(request, ("job", job_id),
+                        lambda: job_public(storage.get_job(job_id)).model_dump_json().encode())
+
+
+# A POST without a body still says Content-Type: application/json (limits.JsonOnly); its body,
+# if any, is ignored.
+NO_BODY = {"requestBody": {"required": False, "description": "none, or an empty object; sent as application/json",
+                           "content": {"application/json": {"schema": {"type": "object", "maxProperties": 0}}}}}
+
+
+@router.post("/{job_id}/cancel", dependencies=[Guard], responses=responses(401, 404, 409, 415, 422),
+             openapi_extra=NO_BODY)
 def cancel_job(job_id: JobId, storage: StorageDep) -> JobPublic:
     """A queued job is cancelled at once; a running one at its next continuation step."""
     return job_public(storage.request_cancel(job_id))
 
 
-@router.post("/{job_id}/resume", dependencies=[Guard])
+@router.post("/{job_id}/resume", dependencies=[Guard], responses=responses(401, 404, 409, 415, 422, 429))
 def resume_job(job_id: JobId, storage: StorageDep, settings: SettingsDep,
                body: ResumeRequest | None = None) -> JobPublic:
-    """Queue a cancelled or failed job again (or a finished one with a larger budget);
-    it carries on from its last checkpoint."""
+    """Queue a cancelled or failed job again (or a finished one that spent its budget, with a larger
+    one); it carries on from its last checkpoint. A new budget is capped as a new job's is (422) and
+    must be larger than the evaluations spent; a resume that could change nothing is a 409; the
+    evaluations it adds count against the server's queue (429)."""
     budget = body.budget if body else None
+    job = storage.get_job(job_id)
     if budget is not None:  # capped as a new job's budget is
-        checked(storage.get_job(job_id).spec.replace(budget=budget), settings)
-    return job_public(storage.resume_job(job_id, budget=budget))
+        checked(job.spec.model_copy(update={"budget": budget}), settings)
+    refusal = resume_refusal(job, budget)  # storage checks again, under its lock
+    if refusal is not None:
+        raise refusal
+    with queue_room(storage, settings, max((budget or job.budget) - job.evaluations, 0)):
+        return job_public(storage.resume_job(job_id, budget=budget))
 
 
-@router.get("/{job_id}/points")
+@router.get("/{job_id}/points", responses=FOUND)
 def job_points(job_id: JobId, storage: StorageDep, after: PointsAfter = -1,
                limit: Annotated[int, Query(ge=1, le=10_000)] = 10_000) -> PointsPublic:
     """Path points with seq > after, for incremental reads."""
@@ -88,13 +145,21 @@ def job_points(job_id: JobId, storage: StorageDep, after: PointsAfter = -1,
                         last_seq=pts[-1].seq if pts else after)
 
 
-@router.get("/{job_id}/path")
-def job_path(job_id: JobId, storage: StorageDep):
+PATH_DOCUMENT = {200: {"model": PathDocument, "description": "the path document (schema stepstone.path/2; "
+                                                           "docs/path-schema.json), as an attachment"}}
+
+
+@router.get("/{job_id}/path", responses={**FOUND, **PATH_DOCUMENT})
+async def job_path(job_id: JobId, request: Request, storage: StorageDep) -> Response:
     """The solution path as a versioned JSON document (schema stepstone.path/2)."""
-    job = storage.get_job(job_id)
-    doc = paths.job_path_json(job, storage.points(job_id))
-    name = f"stepstone-job{job_id}-{job.task.lower()}-{job.method.lower()}.json"
-    return JSONResponse(doc, headers={"Content-Disposition": f'attachment; filename="{name}"'})
+    def build() -> tuple[bytes, dict]:
+        job = storage.get_job(job_id)
+        doc = paths.job_path_json(job, storage.points(job_id))
+        name = f"stepstone-job{job_id}-{job.task.lower()}-{job.method.lower()}.json"
+        return (json.dumps(doc, ensure_ascii=False, allow_nan=False, separators=(",", ":")).encode(),
+                {"Content-Disposition": f'attachment; filename="{name}"'})
+
+    return await cached(request, ("path", job_id), build)
 
 
 def _path_points(storage, job_id):
@@ -105,7 +170,7 @@ def _path_points(storage, job_id):
     return job, pts
 
 
-@router.get("/{job_id}/controller")
+@router.get("/{job_id}/controller", responses=FOUND)
 def job_controller(job_id: JobId, gamma: Gamma, storage: StorageDep) -> ControllerPublic:
     """The controller at gamma, linearly interpolated between the neighbouring path points."""
     job, pts = _path_points(storage, job_id)
@@ -115,19 +180,26 @@ def job_controller(job_id: JobId, gamma: Gamma, storage: StorageDep) -> Controll
         raise invalid((("query", "gamma"), str(err))) from None
 
 
-@router.get("/{job_id}/motion")
-async def job_motion(job_id: JobId, gamma: Gamma, storage: StorageDep) -> dict:
-    """A recorded simulation of the controller at gamma, for replay (30 fps)."""
-    job, pts = _path_points(storage, job_id)
+@router.get("/{job_id}/motion", dependencies=[Guard], responses=responses(401, 404, 422, 503))
+async def job_motion(job_id: JobId, gamma: Gamma, request: Request, storage: StorageDep,
+                     settings: SettingsDep) -> dict:
+    """A recorded simulation of the controller at gamma, for replay (30 fps). Cached; a new one is
+    simulated on demand, at most STEPSTONE_MOTION_WORKERS at once (a 503 with Retry-After past
+    that). Needs the token when the server has one."""
+    job, pts = await run_in_threadpool(_path_points, storage, job_id)
     try:
-        return await run_in_threadpool(motion.motion_at, job, pts, gamma)
+        return await run_in_threadpool(motion.motion_at, job, pts, gamma, slots=request.app.state.motion_slots)
     except ValueError as err:
         raise invalid((("query", "gamma"), str(err))) from None
+    except motion.Busy:
+        raise busy(f"{settings.motion_workers} motion simulation(s) are running, the server's cap "
+                   "(STEPSTONE_MOTION_WORKERS)", settings.retry_after_s) from None
 
 
-@router.get("/{job_id}/events")
+@router.get("/{job_id}/events", response_class=EventSourceResponse, responses={**EVENTS, **responses(404, 422, 503)})
 async def job_events(job_id: JobId, request: Request, storage: StorageDep, settings: SettingsDep,
                      after: EventsAfter = 0):
-    """Server-sent events (state, point, progress), resumable with Last-Event-ID."""
-    storage.get_job(job_id)
+    """Server-sent events (state, point, progress), resumable with Last-Event-ID. At most
+    STEPSTONE_MAX_STREAMS streams are open at once (a 503 with Retry-After past that)."""
+    await run_in_threadpool(storage.get_job, job_id)
     return stream(request, storage, settings, job_id=job_id, after=after)

@@ -1,0 +1,69 @@
+"""The hot reads (job list, job, path) come from a cache keyed on the event log, and a reader
+still sees every change at once: each change writes an event."""
+
+from fastapi.testclient import TestClient
+
+from stepstone.runspec import RunSpec
+from stepstone_service.api.app import create_app
+from stepstone_service.settings import Settings
+
+
+def _client(storage, **kw):
+    settings = Settings(database_url=storage.url, embedded_runner=False, examples=False, **kw)
+    return TestClient(create_app(settings, storage=storage))
+
+
+def test_reads_are_served_from_the_cache_until_something_changes(storage):
+    job = storage.create_job(RunSpec(task="HILL", method="STOC2", budget=50).check())
+    with _client(storage) as c:
+        cache = c.app.state.response_cache
+        first = c.get(f"/api/jobs/{job.id}").json()
+        hits = cache.hits
+        assert c.get(f"/api/jobs/{job.id}").json()["state"] == first["state"] == "queued"
+        assert cache.hits == hits + 1  # the second read was not built again
+        storage.claim_job("runner-1", lease_s=60)  # a runner in another process: only the database changed
+        assert c.get(f"/api/jobs/{job.id}").json()["state"] == "running"
+        assert c.post(f"/api/jobs/{job.id}/cancel", json={}).status_code == 200
+        assert c.get(f"/api/jobs/{job.id}").json()["cancel_requested"] is True  # a flag alone is a change too
+        listed = c.get("/api/jobs").json()["data"]
+        assert [j["cancel_requested"] for j in listed] == [True]
+        storage.record_step(job.id, "runner-1", lease_s=60, checkpoint={}, progress={"evaluations": 7}, points=[
+            {"seq": 0, "gamma": 0.0, "theta": {"a": 1.0}, "f": 0.1, "terms": {}, "evaluations": 7,
+             "simulations": 7, "wall_s": 0.1, "kind": "start"}])
+        assert c.get(f"/api/jobs/{job.id}").json()["evaluations"] == 7
+        assert len(c.get(f"/api/jobs/{job.id}/path").json()["points"]) == 1
+        assert c.get("/api/jobs").json()["data"][0]["points_count"] == 1
+
+
+def test_the_cache_can_be_turned_off(storage):
+    storage.create_job(RunSpec(task="HILL", method="GRAD", budget=5).check())
+    with _client(storage, response_cache_s=0) as c:
+        assert c.app.state.response_cache is None
+        assert c.get("/api/jobs").json()["count"] == 1
+
+
+def test_requests_that_arrive_together_share_one_build():
+    import asyncio
+
+    from stepstone_service.api.cache import ResponseCache
+
+    class Store:  # the two things the cache asks of storage
+        writes = 0
+
+        def latest_event_id(self):
+            return 1
+
+    cache, built = ResponseCache(ttl_s=10), []
+
+    def build():
+        import time
+
+        time.sleep(0.05)
+        built.append(1)
+        return b"{}"
+
+    async def many():
+        return await asyncio.gather(*(cache.respond(Store(), "k", build) for _ in range(20)))
+
+    responses = asyncio.run(many())
+    assert len(built) == 1 and {r.body for r in responses} == {b"{}"}
