@@ -67,3 +67,35 @@ def test_requests_that_arrive_together_share_one_build():
 
     responses = asyncio.run(many())
     assert len(built) == 1 and {r.body for r in responses} == {b"{}"}
+
+
+def test_an_event_that_commits_late_with_a_lower_id_still_drops_its_jobs_body():
+    """On PostgreSQL ids are in commit order only within a stream: job 2's event 7 may become
+    visible after job 1's event 10 was seen."""
+    import asyncio
+
+    from stepstone_service.api import cache as cache_mod
+
+    class Store:
+        writes = 0
+        log = {1: 10}  # job -> its newest visible event id
+
+        def latest_event_id(self):
+            return max(self.log.values())
+
+        def changes_since(self, after):
+            return {j: last for j, last in self.log.items() if last > after}
+
+    store, bodies = Store(), iter([b"old", b"new"])
+    cache = cache_mod.ResponseCache(ttl_s=60)
+    cache_mod.VERSION_S, saved = 0.0, cache_mod.VERSION_S
+    try:
+        async def read():
+            return (await cache.respond(store, ("job", 2), lambda: next(bodies))).body
+
+        assert asyncio.run(read()) == b"old"
+        assert asyncio.run(read()) == b"old"  # nothing changed: served from the cache
+        store.log[2] = 7  # committed late, below the newest id seen
+        assert asyncio.run(read()) == b"new"
+    finally:
+        cache_mod.VERSION_S = saved

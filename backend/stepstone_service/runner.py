@@ -36,7 +36,7 @@ def make_evaluator(settings) -> Evaluator:
 
     # STEPSTONE_RAY_WORKERS: a fixed pool; unset, the pool follows the cluster as nodes join and leave
     return RayEvaluator(address=settings.ray_address, num_workers=settings.ray_workers,
-                        max_workers=settings.ray_max_workers)
+                        max_workers=settings.ray_max_workers, no_workers_timeout_s=settings.ray_no_workers_timeout_s)
 
 
 def point_rows(method: Method, start: int) -> list[dict]:

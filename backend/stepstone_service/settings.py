@@ -20,6 +20,7 @@ class Settings(BaseSettings):
     # unset ray_workers: the actor pool follows the cluster (a worker per free CPU as nodes join, none
     # for a node that left), at most ray_max_workers (give each runner its share of a shared cluster)
     ray_max_workers: int | None = None
+    ray_no_workers_timeout_s: float = 600.0  # a call waiting this long on a pool with no worker fails its job
     api_token: str | None = None  # when set, every state-changing request needs "Bearer <token>"
     host: str = "127.0.0.1"
     port: int = 8000

@@ -238,13 +238,16 @@ class RayEvaluator:
     `chunk_retries`: our resubmissions of a chunk that failed anyway. `ready_timeout_s`: how long
     the constructor waits for the first workers (a fixed pool fails past it; a following pool
     keeps waiting in the background, and gives up an actor that has not started in that time).
+    `no_workers_timeout_s`: how long calls wait on a following pool that has no worker at all
+    before they fail (so a job on a cluster without CPUs fails, and can be resumed, instead of
+    hanging where a cancel cannot reach it).
     """
 
     def __init__(self, *, address: str | None = None, num_workers: int | None = None,
                  character: str = "planar", max_batch: int = 64, nthread_per_worker: int = 1,
                  max_task_retries: int = 3, chunk_retries: int = 3, ready_timeout_s: float = 120.0,
                  probe_timeout_s: float = 120.0, max_workers: int | None = None,
-                 resize_interval_s: float = 1.0):
+                 resize_interval_s: float = 1.0, no_workers_timeout_s: float = 600.0):
         if num_workers is not None and (int(num_workers) != num_workers or num_workers < 1):
             raise InvalidInput(f"num_workers must be a positive integer, got {num_workers!r}")
         if max_workers is not None and (int(max_workers) != max_workers or max_workers < 1):
@@ -263,6 +266,7 @@ class RayEvaluator:
         self.elastic = num_workers is None
         self.max_workers = None if max_workers is None else int(max_workers)
         self.resize_interval_s = float(resize_interval_s)
+        self.no_workers_timeout_s = float(no_workers_timeout_s)
         wanted = (num_workers or 0) * self.nthread_per_worker
         self._owns_ray = _connect(address, max(os.cpu_count() or 1, wanted))
         self._lock = threading.Condition()
@@ -490,6 +494,12 @@ class RayEvaluator:
                     self._empty_since = now
                     log.warning("Ray evaluator: no workers (%g CPUs free in the cluster); calls wait for a "
                                 "node with CPUs to join", free)
+                elif now - self._empty_since > self.no_workers_timeout_s:
+                    error = RuntimeError(f"no Ray worker joined in {self.no_workers_timeout_s:g} s (the cluster "
+                                         f"has {free:g} free CPUs); start a worker node and resume the job")
+                    for job in list(self._jobs):  # nothing is in flight: there are no workers
+                        self._finish(job, error)
+                    self._empty_since = None
             else:
                 self._empty_since = None
 

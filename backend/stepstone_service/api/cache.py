@@ -26,6 +26,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 
 VERSION_S = 0.05  # how stale the version may be for writes made by other processes
+LOOKBACK = 2000  # event ids looked back past the newest seen (commits in flight at once write fewer)
 
 
 class ResponseCache:
@@ -39,26 +40,37 @@ class ResponseCache:
         self._lock = threading.Lock()
         self._seen = -1  # the newest event id looked at
         self._read_at, self._writes = -1e9, -1  # when it was, and this process's writes then
-        self._job_changed: dict[int, int] = {}  # job id -> its newest event id
+        self._known: dict[int, int] = {}  # job id -> its newest event id seen
+        self._epoch = 0  # counts the looks that found a change; entries carry the epoch they were built in
+        self._job_changed: dict[int, int] = {}  # job id -> the epoch its last change was found in
         self._any_changed = 0
         self._building: dict[tuple[Hashable, int], asyncio.Future] = {}  # in the event loop only
         self.hits = self.misses = self.builds = 0
 
     def version(self, storage) -> int:
-        """The newest event id, looked at again after VERSION_S or after a write of this process;
-        the jobs with new events are noted. Called in the event loop: one grouped, indexed query,
-        cheaper than a thread hop."""
+        """The epoch: the log is looked at again after VERSION_S or after a write of this process,
+        and a job whose newest event is newer than the one seen before changed. The look goes
+        LOOKBACK ids back, not just past the newest id seen: on PostgreSQL ids are visible in
+        order within one experiment's (or lone job's) stream only, so another stream's event can
+        commit later with a lower id; a job's own events are in order, so its newest id decides.
+        Called in the event loop: one grouped, indexed range query, cheaper than a thread hop."""
         now, writes = time.monotonic(), storage.writes
         if now - self._read_at > VERSION_S or writes != self._writes:
-            changed = storage.changes_since(self._seen) if self._seen >= 0 else {}
             if self._seen < 0:
                 self._seen = storage.latest_event_id()
-            if changed:
-                with self._lock:
-                    self._job_changed.update(changed)
-                    self._seen = self._any_changed = max(changed.values())
+            else:
+                rows = storage.changes_since(max(0, self._seen - LOOKBACK))
+                changed = {j: last for j, last in rows.items() if last > self._known.get(j, -1)}
+                if changed:
+                    with self._lock:
+                        self._epoch += 1
+                        self._known.update(changed)
+                        for j in changed:
+                            self._job_changed[j] = self._epoch
+                        self._any_changed = self._epoch
+                        self._seen = max(self._seen, *changed.values())
             self._read_at, self._writes = now, writes
-        return self._seen
+        return self._epoch
 
     def _changed_at(self, key: Hashable) -> int:
         if isinstance(key, tuple) and len(key) == 2 and key[0] in ("job", "path"):
@@ -94,24 +106,25 @@ class ResponseCache:
 
     async def _build_once(self, key: Hashable, version: int, build) -> tuple:
         """One build per (key, version) however many requests want it at once: when a change
-        lands, 50 clients waiting on the same body would otherwise build it 50 times. The entry
-        carries the version seen before the build, so a change that lands during it drops it."""
-        pending = self._building.get((key, version))
-        if pending is not None:
-            return await asyncio.shield(pending)
-        pending = self._building[(key, version)] = asyncio.get_running_loop().create_future()
-        try:
-            self.builds += 1
-            got = _body_and_headers(await run_in_threadpool(build))
-            self._put(key, version, got)
-            pending.set_result(got)
-            return got
-        except BaseException as err:  # the waiters get the same answer (a 404, say)
-            pending.set_exception(err)
-            pending.exception()  # retrieved: no "never retrieved" warning when nobody waited
-            raise
-        finally:
-            del self._building[(key, version)]
+        lands, 50 clients waiting on the same body would otherwise build it 50 times. The build is
+        a task of its own, so a request that goes away does not take it from the others. The entry
+        carries the epoch seen before the build, so a change found during it drops it."""
+        task = self._building.get((key, version))
+        if task is None:
+            task = self._building[(key, version)] = asyncio.ensure_future(self._build(key, version, build))
+            task.add_done_callback(lambda t: self._done(key, version, t))
+        return await asyncio.shield(task)
+
+    async def _build(self, key: Hashable, version: int, build) -> tuple:
+        self.builds += 1
+        got = _body_and_headers(await run_in_threadpool(build))
+        self._put(key, version, got)
+        return got
+
+    def _done(self, key: Hashable, version: int, task: asyncio.Future) -> None:
+        self._building.pop((key, version), None)
+        if not task.cancelled():
+            task.exception()  # retrieved: no "never retrieved" warning when every waiter went away
 
 
 def _body_and_headers(built) -> tuple[bytes, dict | None]:

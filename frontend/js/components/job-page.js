@@ -3,6 +3,7 @@
 // and the motion replay. Live from the job's event stream while it runs.
 
 import { pointsAfter } from "../api.js";
+import { parseNumber } from "../forms.js";
 import { gammaFigure, parameterFigure, plottedPoints } from "../figures.js";
 import { fmt, isActive } from "../format.js";
 import { addPoints, applyEvent, initialRuns, lastSeq } from "../series.js";
@@ -69,7 +70,7 @@ export function mountJobPage(el, { api, id, catalogue }) {
       canResume ? h("span", { class: "resume" },
         j.state === "finished" ? budget : null,
         h("button", { type: "button", id: "resume-job",
-          onclick: () => act("Resume", () => api.resume(id, budget.value ? Number(budget.value) : null)) }, "Resume"))
+          onclick: () => act("Resume", () => api.resume(id, parseNumber(budget.value))) }, "Resume"))
         : null,
       h("a", { class: "button", id: "download-path", href: api.pathUrl(id), download: "" }, "Download path JSON"));
   }
