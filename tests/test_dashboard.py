@@ -10,15 +10,13 @@ from __future__ import annotations
 import json
 import os
 import re
-import shutil
-import socket
 import subprocess
-import sys
 import time
 import urllib.request
 from pathlib import Path
 
 import pytest
+from live_server import stepstone_server
 
 ROOT = Path(__file__).resolve().parents[1]
 ARTIFACTS = ROOT / "tests" / "artifacts"
@@ -50,12 +48,6 @@ def _chromium() -> str:
     pytest.skip(f"browser tests skipped: {why}")
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _get(url: str, timeout: float = 5.0):
     with urllib.request.urlopen(url, timeout=timeout) as r:
         return json.loads(r.read())
@@ -70,38 +62,10 @@ def _post(url: str, body: dict):
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
-    """`stepstone serve` on a free port with the in-process evaluator and a fresh SQLite database."""
-    work = tmp_path_factory.mktemp("dashboard")
-    port = _free_port()
-    env = {**os.environ, "STEPSTONE_EVALUATOR": "local", "DATABASE_URL": f"sqlite:///{work / 'stepstone.db'}",
-           "STEPSTONE_POLL_S": "0.25",
-           # an empty database: the empty state is part of what the test checks
-           "STEPSTONE_EXAMPLES": "false"}
-    env.pop("STEPSTONE_API_TOKEN", None)
-    stepstone = shutil.which("stepstone", path=str(Path(sys.executable).parent)) or "stepstone"
-    log = open(work / "server.log", "w")
-    proc = subprocess.Popen([stepstone, "serve", "--port", str(port)], cwd=work, env=env, stdout=log,
-                            stderr=subprocess.STDOUT)
-    base = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                if _get(f"{base}/health", timeout=1)["status"] == "ok":
-                    break
-            except OSError:
-                pass
-            if proc.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError(f"the server did not start: {(work / 'server.log').read_text()[-2000:]}")
-            time.sleep(0.2)
+    """`stepstone serve` on a free port with the in-process evaluator and a fresh SQLite database
+    (no examples: the empty state is part of what the test checks)."""
+    with stepstone_server(tmp_path_factory.mktemp("dashboard"), STEPSTONE_POLL_S="0.25") as base:
         yield base
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-        log.close()
 
 
 @pytest.fixture(scope="module")

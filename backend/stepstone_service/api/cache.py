@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import asyncio
 import collections
-import threading
 import time
 from collections.abc import Callable, Hashable
 
@@ -31,13 +30,13 @@ LOOKBACK = 2000  # event ids looked back past the newest seen (commits in flight
 
 class ResponseCache:
     """Keys are ("job", id), ("path", id) — dropped when that job has a new event — or anything
-    else (the lists), dropped when any job has one."""
+    else (the lists), dropped when any job has one. Used from the event loop only (builds run in
+    worker threads, their results are stored back in the loop), so it needs no lock."""
 
     def __init__(self, *, max_entries: int = 1024, ttl_s: float = 1.0):
         self.max_entries = max_entries
         self.ttl_s = ttl_s
         self._entries: collections.OrderedDict[Hashable, tuple[int, float, tuple]] = collections.OrderedDict()
-        self._lock = threading.Lock()
         self._seen = -1  # the newest event id looked at
         self._read_at, self._writes = -1e9, -1  # when it was, and this process's writes then
         self._known: dict[int, int] = {}  # job id -> its newest event id seen
@@ -62,13 +61,12 @@ class ResponseCache:
                 rows = storage.changes_since(max(0, self._seen - LOOKBACK))
                 changed = {j: last for j, last in rows.items() if last > self._known.get(j, -1)}
                 if changed:
-                    with self._lock:
-                        self._epoch += 1
-                        self._known.update(changed)
-                        for j in changed:
-                            self._job_changed[j] = self._epoch
-                        self._any_changed = self._epoch
-                        self._seen = max(self._seen, *changed.values())
+                    self._epoch += 1
+                    self._known.update(changed)
+                    for j in changed:
+                        self._job_changed[j] = self._epoch
+                    self._any_changed = self._epoch
+                    self._seen = max(self._seen, *changed.values())
             self._read_at, self._writes = now, writes
         return self._epoch
 
@@ -78,22 +76,20 @@ class ResponseCache:
         return self._any_changed
 
     def _get(self, key: Hashable) -> tuple | None:
-        with self._lock:
-            entry = self._entries.get(key)
-            if (entry is None or entry[0] < self._changed_at(key)
-                    or time.monotonic() - entry[1] > self.ttl_s):
-                self.misses += 1
-                return None
-            self._entries.move_to_end(key)
-            self.hits += 1
-            return entry[2]
+        entry = self._entries.get(key)
+        if (entry is None or entry[0] < self._changed_at(key)
+                or time.monotonic() - entry[1] > self.ttl_s):
+            self.misses += 1
+            return None
+        self._entries.move_to_end(key)
+        self.hits += 1
+        return entry[2]
 
     def _put(self, key: Hashable, version: int, body: tuple) -> None:
-        with self._lock:
-            self._entries[key] = (version, time.monotonic(), body)
-            self._entries.move_to_end(key)
-            while len(self._entries) > self.max_entries:
-                self._entries.popitem(last=False)
+        self._entries[key] = (version, time.monotonic(), body)
+        self._entries.move_to_end(key)
+        while len(self._entries) > self.max_entries:
+            self._entries.popitem(last=False)
 
     async def respond(self, storage, key: Hashable, build: Callable[[], bytes | tuple[bytes, dict]]) -> Response:
         """The response for `key`, built in a worker thread when it is not cached or its job (any
