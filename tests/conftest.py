@@ -1,7 +1,10 @@
+import os
 import subprocess
 import sys
 
 import pytest
+
+import stepstone  # noqa: F401 - first: it picks MuJoCo's headless GL backend (EGL) before mujoco is imported
 
 
 @pytest.fixture
@@ -17,7 +20,6 @@ def run_cli():
 
 # --- databases: the storage suite runs unchanged on SQLite and on PostgreSQL
 
-import os  # noqa: E402
 import uuid  # noqa: E402
 
 PG_ADMIN_URL = os.environ.get("STEPSTONE_TEST_PG", "postgresql://root@127.0.0.1:5432/test")
@@ -75,3 +77,18 @@ def storage(database_url):
     s = Storage(database_url)
     yield s
     s.close()
+
+
+# --- rendering: MuJoCo's offscreen renderer (EGL here; scripts/ensure-egl.sh installs Mesa's)
+
+@pytest.fixture(scope="session")
+def rendering():
+    """Skips a test that renders where MuJoCo cannot (with the reason); under CI that fails."""
+    from stepstone import render
+
+    try:
+        render.check_available()
+    except render.RenderUnavailable as err:
+        if os.environ.get("CI"):
+            pytest.fail(f"MuJoCo cannot render here: {err}")
+        pytest.skip(f"rendering tests skipped: {err}")

@@ -246,6 +246,91 @@ def cmd_inspect(args) -> int:
     return 0
 
 
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not WIDTHxHEIGHT: {text!r}") from None
+    return w, h
+
+
+def _label(data) -> str:
+    """What a video's caption says of where a controller came from: a path's method (and seed)."""
+    if not _is_path(data):
+        return ""
+    spec = data.get("spec") or {}
+    method = data.get("method") or spec.get("method") or ""
+    seed = spec.get("seed")
+    return f"{method} seed {seed}" if method and seed is not None else str(method)
+
+
+def _clips(args):
+    """One render.Clip per --params (a path file or a JSON object of parameters); several
+    must be of one task and character, and are rendered at one gamma."""
+    from stepstone import render
+
+    clips = []
+    for params in args.params or [None]:
+        one = argparse.Namespace(**{**vars(args), "params": params})
+        task, data = _task_and_params(one)
+        gamma, theta = _controller(one, task, data, args.gamma)
+        clips.append(render.Clip(task.name, float(gamma), tuple(float(t) for t in theta), task.character,
+                                 _label(data)))
+    if len({(c.task, c.character) for c in clips}) > 1:
+        raise UsageError("--params files side by side must be of one task and one character")
+    if len({c.gamma for c in clips}) > 1:
+        raise UsageError("--params files side by side need one gamma: pass --at-gamma")
+    return clips
+
+
+def cmd_render(args) -> int:
+    from tqdm import tqdm
+
+    from stepstone import render
+
+    out = render.check_out(args.out)
+    _writable(str(out))
+    render.check_camera(args.camera)
+    render.check_available()
+    clips = _clips(args)
+    bar = None if args.quiet else tqdm(total=0, unit="frame", desc="rendering", leave=False)
+
+    def on_frame(k: int, n: int) -> None:
+        if bar is not None:
+            bar.total = n
+            bar.update(1)
+
+    try:
+        info = render.render_video(clips, out, camera=args.camera, size=args.size, max_seconds=args.seconds,
+                                   on_frame=on_frame)
+    finally:
+        if bar is not None:
+            bar.close()
+    import dataclasses
+
+    text = (f"wrote {info.path}: {info.frames} frames, {info.seconds:.1f} s at {render.FPS} fps, "
+            f"{info.width}x{info.height}, {info.bytes / 1024:.0f} KiB; "
+            + "; ".join(f"{c['task']} at gamma {c['gamma']:g}{' ' + c['label'] if c['label'] else ''}: "
+                        + ("task done" if c["done"] else f"not done ({c['reason']})") for c in info.clips))
+    _emit(dataclasses.asdict(info), args.json, text)
+    return 0
+
+
+def cmd_export(args) -> int:
+    from stepstone import export
+
+    task, data = _task_and_params(args)
+    gamma, theta = _controller(args, task, data, None)
+    source = {"params": str(Path(args.params).resolve())} if args.params else None
+    if source is not None and _is_path(data):
+        source.update({k: data[k] for k in ("method", "job") if data.get(k) is not None})
+    info = export.export_controller(task, gamma, theta, args.out, source=source)
+    _emit(info, args.json, f"wrote {args.out}: scene, controller and a standalone runner for {task.name} "
+                           f"({task.character}) at gamma {gamma:g}; try: cd {args.out} && python run_controller.py "
+                           "--check")
+    return 0
+
+
 def cmd_continue(args) -> int:
     from tqdm import tqdm
 
@@ -548,6 +633,35 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="the file to write (checked first; default: stdout)")
     _server_options(p)
     p.set_defaults(fn=cmd_download)
+
+    p = sub.add_parser("render", help="a video of one controller (or several side by side), rendered by MuJoCo")
+    p.add_argument("--task", required=True, help="a task (any case)")
+    p.add_argument("--params", action="append",
+                   help="JSON object of parameter values, or a path file (default: theta0); repeat it for "
+                        "controllers side by side (one task, one gamma)")
+    p.add_argument("--at-gamma", type=_gamma, help="with a path file: the controller interpolated there "
+                   "(default: the path's last point)")
+    p.add_argument("--gamma", type=_gamma, help="the task's gamma to render at (default: --at-gamma's, or the "
+                   "path's last point, or gamma0)")
+    p.add_argument("--character", type=_character, help=character_from_path)
+    p.add_argument("--camera", default="side", choices=("side", "front", "track"), help="the view; it follows "
+                   "the walker")
+    p.add_argument("--size", type=_size, default=(640, 360), metavar="WxH", help="each controller's picture")
+    p.add_argument("--seconds", type=_gamma, help="cut the video after this many seconds (default: the whole run)")
+    p.add_argument("--out", default="skill.mp4", help="the video: .mp4, .gif, or .png (the first frame)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(fn=cmd_render)
+
+    p = sub.add_parser("export", help="a controller as a MuJoCo scene, its parameters, and a standalone runner")
+    p.add_argument("--task", required=True, help="a task (any case)")
+    p.add_argument("--params", help="JSON object of parameter values, or a path file (default: theta0)")
+    p.add_argument("--at-gamma", type=_gamma, help="the gamma to export at (default: a path's last point, "
+                   "else gamma0)")
+    p.add_argument("--character", type=_character, help=character_from_path)
+    p.add_argument("--out", required=True, help="a new or empty directory to write into")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(fn=cmd_export)
 
     _add_commands_from_plugins(sub)  # the service's serve, runner and reproduce
 

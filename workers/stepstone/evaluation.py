@@ -68,13 +68,18 @@ class Evaluator(Protocol):
         """One result per candidate, in order."""
 
 
-@functools.lru_cache(maxsize=1024)
-def scene_model(task_name: str, character_name: str, gamma: float, shift_m: float = 0.0) -> mujoco.MjModel:
-    """The compiled scene of a task at gamma (one model per gamma keeps contacts exact)."""
+def scene_spec(task_name: str, character_name: str, gamma: float, shift_m: float = 0.0) -> mujoco.MjSpec:
+    """The scene of a task at gamma, as a fresh MjSpec: the character and the task's world."""
     task = get_task(task_name, character_name)
     spec = get_character(character_name).make_spec()
     task.build_scene(spec, gamma, layout(character_name, shift_m))
-    return spec.compile()
+    return spec
+
+
+@functools.lru_cache(maxsize=1024)
+def scene_model(task_name: str, character_name: str, gamma: float, shift_m: float = 0.0) -> mujoco.MjModel:
+    """The compiled scene of a task at gamma (one model per gamma keeps contacts exact)."""
+    return scene_spec(task_name, character_name, gamma, shift_m).compile()
 
 
 @functools.cache

@@ -4,6 +4,7 @@ pitch; "view": "side"); any other's are 3D (x, y, z, qw, qx, qy, qz; "view": "3d
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 
@@ -11,7 +12,7 @@ import mujoco
 import numpy as np
 
 from stepstone import completion, evaluation, simulation
-from stepstone.tasks import get_task
+from stepstone.tasks import Task, get_task
 
 _TYPES = {int(mujoco.mjtGeom.mjGEOM_PLANE): "plane", int(mujoco.mjtGeom.mjGEOM_BOX): "box",
           int(mujoco.mjtGeom.mjGEOM_CAPSULE): "capsule", int(mujoco.mjtGeom.mjGEOM_SPHERE): "sphere"}
@@ -35,27 +36,53 @@ def _pose3(data: mujoco.MjData, g: int) -> list[float]:
 WALK_ON_FOOTFALLS = completion.WALK_ON_FOOTFALLS  # the replay goes on past the scored window
 
 
+@dataclasses.dataclass
+class Recording:
+    """One controller simulated at 30 fps: its model, the qpos of every frame, and what
+    the evaluator and the completion checks made of the run."""
+
+    task: Task
+    gamma: float
+    model: mujoco.MjModel
+    qpos: np.ndarray  # (nframe, nq)
+    frame_times_s: np.ndarray
+    result: evaluation.Result
+    report: dict  # evaluation.inspect_episode's
+    planar: bool
+
+    @property
+    def seconds(self) -> float:
+        return len(self.qpos) / simulation.RECORD_FPS
+
+
+def record(task_name: str, gamma: float, theta: Sequence[float], *, character: str = "planar",
+           extra_footfalls: int = WALK_ON_FOOTFALLS) -> Recording:
+    """Simulate theta at gamma, recording qpos at RECORD_FPS. The run goes on
+    `extra_footfalls` footfalls past the scored window (the walk-on check), so a replay
+    shows the walker carrying on in the new condition."""
+    task = get_task(task_name, character)
+    cand = evaluation.Candidate(float(gamma), tuple(float(t) for t in theta), extra_footfalls=int(extra_footfalls))
+    inputs = evaluation.episode_inputs(task, [cand], character)
+    episodes = simulation.run_episodes(inputs, record=True)
+    return Recording(task=task, gamma=float(gamma), model=inputs.models[0], qpos=episodes.frames[0],
+                     frame_times_s=np.asarray(episodes.frame_times_s),
+                     result=evaluation.score(task, [cand], episodes)[0],
+                     report=evaluation.inspect_episode(task, cand, episodes), planar=inputs.character.planar)
+
+
 def record_motion(task_name: str, gamma: float, theta: Sequence[float], *, character: str = "planar") -> dict:
     """Simulate theta at gamma and return what a viewer needs to draw it, and what the
     completion checks found in that run (`inspect`: evaluation.inspect's report).
-
-    The run goes on WALK_ON_FOOTFALLS footfalls past the scored window (the walk-on check),
-    so the replay shows the walker carrying on in the new condition.
 
     geoms[i] = {name, type, size, rgba, static}; frames[k][j] = (x, z, pitch) of the
     j-th moving geom. A capsule spans +-size[1] along its local z axis, which
     points along (sin pitch, cos pitch) in the x-z plane.
     """
-    task = get_task(task_name, character)
-    cand = evaluation.Candidate(float(gamma), tuple(float(t) for t in theta), extra_footfalls=WALK_ON_FOOTFALLS)
-    inputs = evaluation.episode_inputs(task, [cand], character)
-    episodes = simulation.run_episodes(inputs, record=True)
-    result = evaluation.score(task, [cand], episodes)[0]
-    report = evaluation.inspect_episode(task, cand, episodes)
-    model = inputs.models[0]
-    pose = _pose if inputs.character.planar else _pose3
+    rec = record(task_name, gamma, theta, character=character)
+    model = rec.model
+    pose = _pose if rec.planar else _pose3
     data = mujoco.MjData(model)
-    data.qpos[:] = episodes.frames[0, 0]
+    data.qpos[:] = rec.qpos[0]
     mujoco.mj_kinematics(model, data)
     geoms, moving = [], []
     for g in range(model.ngeom):
@@ -72,12 +99,12 @@ def record_motion(task_name: str, gamma: float, theta: Sequence[float], *, chara
             moving.append(g)
         geoms.append(geom)
     frames = []
-    for qpos in episodes.frames[0]:
+    for qpos in rec.qpos:
         data.qpos[:] = qpos
         mujoco.mj_kinematics(model, data)
         frames.append([pose(data, g) for g in moving])
-    return {"task": task.name, "gamma": float(gamma), "character": character, "fps": simulation.RECORD_FPS,
-            "view": "side" if inputs.character.planar else "3d", "geoms": geoms,
+    return {"task": rec.task.name, "gamma": float(gamma), "character": character, "fps": simulation.RECORD_FPS,
+            "view": "side" if rec.planar else "3d", "geoms": geoms,
             "moving": [i for i, g in enumerate(geoms) if not g["static"]],
-            "frames": frames, "result": result.public(), "inspect": report,
-            "frame_times_s": [round(float(t), 4) for t in np.asarray(episodes.frame_times_s)]}
+            "frames": frames, "result": rec.result.public(), "inspect": rec.report,
+            "frame_times_s": [round(float(t), 4) for t in rec.frame_times_s]}

@@ -1,0 +1,39 @@
+#!/bin/sh
+# Makes sure MuJoCo can render offscreen here (stepstone render, the video endpoint, their
+# tests): runs stepstone.render's own probe (an EGL context, MUJOCO_GL=egl on a headless
+# Linux). If it fails and apt-get exists and this user is root or may sudo without a
+# password, it installs Mesa's EGL and software GL drivers (libegl1 libegl-mesa0
+# libgl1-mesa-dri) and probes again; anywhere else it says what is missing and exits 1.
+# Usage: sh scripts/ensure-egl.sh [PYTHON]     (default .venv/bin/python)
+set -eu
+PY="${1:-.venv/bin/python}"
+
+probe() {
+    "$PY" -c "from stepstone import render; render.check_available()"
+}
+
+if probe 2>/dev/null; then
+    exit 0
+fi
+
+if command -v apt-get >/dev/null 2>&1; then
+    SUDO=""
+    if [ "$(id -u)" -ne 0 ]; then
+        if command -v sudo >/dev/null 2>&1 && sudo -n true 2>/dev/null; then
+            SUDO="sudo -n"
+        else
+            SUDO="none"
+        fi
+    fi
+    if [ "$SUDO" != "none" ]; then
+        echo "ensure-egl: MuJoCo cannot render; installing Mesa's EGL with apt-get" >&2
+        $SUDO apt-get update >&2
+        DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y libegl1 libegl-mesa0 libgl1-mesa-dri >&2
+        if probe; then
+            exit 0
+        fi
+    fi
+fi
+probe || true
+echo "ensure-egl: MuJoCo cannot render offscreen here, so the rendering tests cannot run (see the message above)" >&2
+exit 1
