@@ -42,10 +42,18 @@ class Layer:
 # bottom to top
 LAYERS = (
     Layer("shared", ("stepstone/__init__.py", "stepstone/errors.py")),
+    # the exported controller's runner, a script `export` copies out verbatim to run where no
+    # Stepstone is installed: the standard library, numpy and mujoco only (its package above it,
+    # `stepstone`, is the shared layer's, which is why it "may import" shared; it imports nothing
+    # of ours, and tests/test_export.py runs it with stepstone unimportable)
+    Layer("standalone", ("stepstone/standalone/*",),
+          may_import=("shared",),
+          must_not_reach=("numba", "ray", "sqlalchemy", "alembic", *HTTP, "httpx", "cma", "stepstone_service"),
+          must_not_import=("stepstone",)),
     Layer("simulation",
           ("stepstone/characters/*", "stepstone/tasks/*",
            *(f"stepstone/{m}.py" for m in ("gait", "simulation", "completion", "evaluation", "replay", "bench",
-                                            "render"))),
+                                            "export", "render"))),
           may_import=("shared",),
           must_not_reach=("ray", "sqlalchemy", "alembic", *HTTP, "httpx", "stepstone_service", "stepstone.methods")),
     Layer("algorithms", ("stepstone/methods/*",),
@@ -342,6 +350,10 @@ def test_a_layer_reaches_nothing_it_must_not(layer):
 def test_web_imports_neither_the_simulator_nor_orm_rows():
     web = BY_NAME["web"]
     assert direct_bans(TREE, web) == []
+
+
+def test_the_standalone_runner_imports_nothing_of_ours():
+    assert direct_bans(TREE, BY_NAME["standalone"]) == []
 
 
 def _write(root: Path, files: dict[str, str]) -> None:

@@ -155,6 +155,24 @@ _KP_STANCE_ROLL, _KD_STANCE_ROLL = 30.0, 3.0  # the 3D stance ankle's roll
 # 3D: states 1 and 3 blend the swing targets in over this time (s); see simbicon3d
 BLEND_3D_S = 0.1
 
+# The constants above that the controller's torques, state machine and stop rules use, by name,
+# for readers outside the kernel (`stepstone.export` writes them into an exported controller).
+# Built from the constants themselves: edit those, never these.
+CONTROLLER_CONSTANTS = {
+    "kp": _KP, "kd": _KD,  # every PD servo but the ones below (N·m/rad, N·m·s/rad)
+    "kp_torso": _KP_TORSO, "kd_torso": _KD_TORSO,  # the torso (pelvis) in the world frame
+    "kp_arm": _KP_ARM, "kd_arm": _KD_ARM,  # shoulders and elbows
+    "kp_stance_roll": _KP_STANCE_ROLL, "kd_stance_roll": _KD_STANCE_ROLL,  # the 3D stance ankle's roll
+    "blend_3d_s": BLEND_3D_S,  # 3D: states 1 and 3 blend the swing leg's targets in over this time
+    "touch_n": _TOUCH_N,  # a touch sensor reading above this is contact
+    "fsm_dt_s": _DT_S,  # the state machine's clock advances by this per step
+    # stop rules: fell, left the course, stalled, stepped backwards, diverged
+    "fell_pelvis_above_foot_m": _FELL_PELVIS_ABOVE_FOOT_M, "fell_tilt_rad": _FELL_TILT_RAD,
+    "fell_tilt_cos": _FELL_TILT_COS,
+    "fell_heading_rad": _FELL_HEADING_RAD, "left_course_y_m": _LEFT_COURSE_Y_M,
+    "stall_state_s": _STALL_STATE_S, "backward_step_m": _BACKWARD_STEP_M, "max_qvel": _MAX_QVEL,
+}
+
 # --- the character layouts: model addresses the kernel reads, as one int array.
 # Entries 0-17 mean the same for every character: 1 is the root's x (qpos and qvel), 12
 # and 13 the sensor addresses of the right and left foot's x (y at +1), 16 and 17 their z.
