@@ -3,6 +3,12 @@ FROM python:3.11-slim
 ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
 WORKDIR /app
 
+# Mesa's EGL and software GL: MuJoCo's offscreen renderer (the API's /video, stepstone render)
+RUN apt-get update \
+    && apt-get install -y --no-install-recommends libegl1 libegl-mesa0 libgl1-mesa-dri \
+    && rm -rf /var/lib/apt/lists/*
+ENV MUJOCO_GL=egl
+
 # The dependencies first, from the pins in pyproject.toml alone: this layer (~900 MB) is built
 # again only when pyproject.toml changes, not when the sources do.
 COPY pyproject.toml ./

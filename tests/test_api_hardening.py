@@ -308,13 +308,13 @@ def test_floats_take_integers_and_the_cli_builds_specs(sqlite_storage):
 # --- the token, hosts, content types
 
 
-def test_the_token_guards_every_write_and_motion_only(sqlite_storage):
+def test_the_token_guards_every_write_and_the_simulations_only(sqlite_storage):
     job = _job_in(sqlite_storage, "cancelled", evaluations=3, stop_reason="cancelled", points=2)
     with _client(sqlite_storage, api_token="s3cret") as c:
         schema = c.get("/openapi.json").json()
         for path, ops in schema["paths"].items():
             for method, op in ops.items():
-                guarded = method == "post" or path.endswith("/motion")
+                guarded = method == "post" or path.endswith(("/motion", "/video"))  # they simulate, render
                 assert (op.get("security") == [{"HTTPBearer": []}]) == guarded, (method, path)
                 assert ("401" in op["responses"]) == guarded, (method, path)
         writes = [("/api/jobs", JOB), ("/api/experiments", {"task": "HILL", "methods": ["GRAD"], "budget": 5}),
@@ -418,6 +418,7 @@ def test_the_openapi_schema_is_true(sqlite_storage):
     assert {"429"} <= set(schema["paths"]["/api/jobs"]["post"]["responses"])
     assert {"409", "429"} <= set(schema["paths"]["/api/jobs/{job_id}/resume"]["post"]["responses"])
     assert "503" in schema["paths"]["/api/jobs/{job_id}/motion"]["get"]["responses"]
+    assert {"501", "503"} <= set(schema["paths"]["/api/jobs/{job_id}/video"]["get"]["responses"])
     assert "409" in schema["paths"]["/api/jobs/{job_id}/cancel"]["post"]["responses"]
     path_doc = schema["paths"]["/api/jobs/{job_id}/path"]["get"]["responses"]["200"]["content"]["application/json"]
     assert path_doc["schema"] == {"$ref": "#/components/schemas/PathDocument"}

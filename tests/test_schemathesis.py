@@ -38,9 +38,10 @@ def app(storage, database_url):
 
 def test_no_request_gives_a_server_error_or_an_undocumented_status(app):
     schema = schemathesis.openapi.from_asgi("/openapi.json", app)
-    # SSE streams never end for running jobs, and motion runs a simulation: both are tested elsewhere
-    # (tests/test_api_hardening.py checks their statuses are documented)
-    schema = schema.exclude(path_regex=r".*/(events|motion)$")
+    # SSE streams never end for running jobs, motion runs a simulation and video a render: all are
+    # tested elsewhere (tests/test_api_hardening.py checks their statuses are documented, test_video.py
+    # the video's)
+    schema = schema.exclude(path_regex=r".*/(events|motion|video)$")
     seen = []
     for result in schema.get_all_operations():
         operation = result.ok()

@@ -76,10 +76,23 @@ def cmd_reproduce(args) -> int:
     _writable(args.report, "--report")  # before any run: a bad --report must not cost the runs
     if root.exists() and not root.is_dir():
         raise UsageError(f"--out-dir {args.out_dir} is not a directory")
+    if args.report_only and args.videos_only:
+        raise UsageError("--report-only and --videos-only: pick one (--videos-only rebuilds the report too)")
     if args.report_only:  # the report again from the stored summaries and paths, no runs
         report.report(common.load_summaries(root), root=root, out=Path(args.report))
         _emit({"report": args.report}, args.json, f"wrote {args.report} from the runs stored in {root}")
         return 0
+    if args.videos_only:  # each task's best stored controller and the montage, then the report; no runs
+        doc = _videos(root, None, tasks if args.task else None, quiet=args.quiet)
+        report.report(common.load_summaries(root), root=root, out=Path(args.report))
+        _emit({"report": args.report, "videos": doc}, args.json,
+              f"wrote {len([c for c in doc['clips'].values() if c.get('video')])} clips in {root}/videos, the "
+              f"montage and {args.report} from the runs stored in {root}")
+        return 0
+    if args.videos:
+        from stepstone import render
+
+        render.check_available()  # before any run: a machine that cannot render must not cost the runs
     runs = run.plan(tasks, methods, args.budget, args.seed, args.seeds, args.character)
     total = sum(r["budget"] * len(r["methods"]) for r in runs)
     command = " ".join(["stepstone", *sys.argv[1:]]) if sys.argv[1:2] == ["reproduce"] else "stepstone reproduce"
@@ -91,11 +104,21 @@ def cmd_reproduce(args) -> int:
 
         files, wall = run.run(root, runs, character=args.character, jobs=args.jobs, evaluator=args.evaluator,
                                     command=command, progress=progress)
+    if args.videos:
+        _videos(root, [args.character], tasks, quiet=args.quiet)
     report.report(common.load_summaries(root), root=root, out=Path(args.report))
     out_dir = common.character_folder(root, args.character)
     _emit({"report": args.report, "paths": [str(f) for f in files], "wall_s": wall}, args.json,
           f"wrote {args.report} and {len(files)} paths in {out_dir}/paths ({wall / 60:.1f} min)")
     return 0
+
+
+def _videos(root: Path, characters, tasks, *, quiet: bool) -> dict:
+    from stepstone_service.reproduce import videos
+
+    montage, still = videos.default_montage(root)
+    return videos.render_videos(root, characters=characters, tasks=tasks, montage=montage, still=still,
+                                log=(lambda _: None) if quiet else (lambda line: print(line, file=sys.stderr)))
 
 
 def add_commands(sub) -> None:
@@ -126,6 +149,11 @@ def add_commands(sub) -> None:
     p.add_argument("--report", default="REPRODUCTION.md", help="the report to write (checked before the runs)")
     p.add_argument("--report-only", action="store_true",
                    help="rebuild the report and figures from the stored runs without running anything")
+    p.add_argument("--videos", action="store_true",
+                   help="after the runs, render each task's best stored controller and the montage (minutes)")
+    p.add_argument("--videos-only", action="store_true",
+                   help="render each task's best stored controller (<out-dir>/videos/), the montage and its still "
+                        "(montage.mp4, img/montage.png beside <out-dir>), then rebuild the report; runs nothing")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(fn=cmd_reproduce)

@@ -2,9 +2,10 @@
 recorded for replay. Results are cached per (task, character, gamma, theta).
 
 A new motion costs a simulation (~0.3 s of CPU); `slots` bounds how many run at once
-(STEPSTONE_MOTION_WORKERS): with every slot taken, a request for an uncached motion is
-refused with `Busy` at once (the API's 503 with Retry-After) instead of queueing on the
-API's threads, so /health and the other reads stay fast. Cached motions are always served.
+(STEPSTONE_MOTION_WORKERS, shared with the video renders of videos.py): with every slot
+taken, a request for an uncached motion is refused with `Busy` at once (the API's 503 with
+Retry-After) instead of queueing on the API's threads, so /health and the other reads stay
+fast. Cached motions are always served.
 """
 
 from __future__ import annotations

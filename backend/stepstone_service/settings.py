@@ -40,9 +40,32 @@ class Settings(BaseSettings):
     max_queued_evaluations: int = 1_000_000  # evaluations queued and running jobs may still spend, server-wide;
     #                                         a job, experiment or resume past it is a 429 (a 422 if it alone is)
     max_streams: int = 200  # SSE streams open at once; the next is a 503 with Retry-After
-    motion_workers: int = 1  # /motion simulations at once (answers are cached); past it a 503 with Retry-After
+    motion_workers: int = 1  # /motion simulations and /video renders at once (both cached); past it a 503
+    # --- /video: renders in worker processes (videos.py), cached on disk
+    video_dir: str | None = None  # the cache's folder; unset: beside a SQLite file, else a temporary one
+    video_cache_mb: float = 500.0  # the cache's size; past it the least recently used videos go
+    # a video's width and height in pixels; from the environment "WxH": STEPSTONE_VIDEO_SIZE=1280x720
+    video_size: Annotated[tuple[int, int], NoDecode] = (640, 360)
     response_cache_s: float = 5.0  # list, job and path bodies reused while nothing changed, this long at most; 0: off
     retry_after_s: int = 5  # the Retry-After of a 429 or 503
+
+    @field_validator("video_size", mode="before")
+    @classmethod
+    def _size(cls, value):
+        if isinstance(value, str):
+            width, sep, height = value.lower().partition("x")
+            if not sep or not width.strip().isdigit() or not height.strip().isdigit():
+                raise ValueError(f"{value!r} is not a size like 640x360")
+            value = (int(width), int(height))
+        return value
+
+    @field_validator("video_size")
+    @classmethod
+    def _size_bounds(cls, value):
+        width, height = value
+        if not (64 <= width <= 1920 and 64 <= height <= 1080):  # stepstone.render's bounds
+            raise ValueError(f"{width}x{height} is outside 64x64 to 1920x1080")
+        return value
 
     @field_validator("allowed_hosts", mode="before")
     @classmethod

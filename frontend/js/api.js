@@ -26,10 +26,23 @@ function query(params) {
   return s ? `?${s}` : "";
 }
 
+/** The file name a Content-Disposition header suggests (filename*=UTF-8'' or filename=), else `fallback`. */
+export function filenameFrom(disposition, fallback = "") {
+  if (!disposition) return fallback;
+  const star = /filename\*\s*=\s*(?:UTF-8|utf-8)''([^;]+)/.exec(disposition);
+  if (star) {
+    try { return decodeURIComponent(star[1].trim()); } catch { /* a malformed escape: try the plain one */ }
+  }
+  const plain = /filename\s*=\s*(?:"([^"]*)"|([^;\s]+))/.exec(disposition);
+  const name = plain ? (plain[1] ?? plain[2]) : "";
+  return name.replace(/[\\/]/g, "_") || fallback;
+}
+
 export function createApi({ base = "", fetchImpl = (...a) => fetch(...a), storage = globalThis.localStorage,
   onReachable = () => {} } = {}) {
-  async function request(method, path, body) {
-    const headers = { Accept: "application/json" };
+  // One request: the token when one is set; the Response when it is ok, else an ApiError
+  async function send(method, path, body, accept = "application/json") {
+    const headers = { Accept: accept };
     const token = storage?.getItem?.(TOKEN_KEY);
     if (token) headers.Authorization = `Bearer ${token}`;
     // every POST says JSON, even without a body: the API refuses anything else (415), which is
@@ -43,16 +56,30 @@ export function createApi({ base = "", fetchImpl = (...a) => fetch(...a), storag
       throw new ApiError(0, `No answer from ${base || location.origin} (${err.message}).`);
     }
     onReachable(true);
-    const text = await res.text();
-    let json = null;
-    try { json = text ? JSON.parse(text) : null; } catch { json = null; }
     if (!res.ok) {
+      const text = await res.text();
+      let json = null;
+      try { json = text ? JSON.parse(text) : null; } catch { json = null; }
       const detail = json?.detail ?? (text || null);
       const msg = res.status === 401 ? "This server needs an API token (set one with the key button)."
         : messageOf(res.status, detail);
       throw new ApiError(res.status, msg, detail);
     }
-    return json;
+    return res;
+  }
+  async function request(method, path, body) {
+    const res = await send(method, path, body);
+    const text = await res.text();
+    try { return text ? JSON.parse(text) : null; } catch { return null; }
+  }
+  /** A job's video at gamma (rendered by the server, which can take tens of seconds), fetched with
+   * the token like every guarded request: {blob, filename, cached}. */
+  async function video(id, gamma, camera = "side") {
+    const res = await send("GET", `/api/jobs/${id}/video${query({ gamma, camera, download: 1 })}`, undefined,
+      "video/mp4");
+    const blob = await res.blob();
+    return { blob, filename: filenameFrom(res.headers?.get?.("content-disposition"), `stepstone-job${id}-${camera}.mp4`),
+      cached: res.headers?.get?.("x-stepstone-video") === "cached" };
   }
   const get = (path) => request("GET", path);
   const post = (path, body) => request("POST", path, body);
@@ -72,6 +99,7 @@ export function createApi({ base = "", fetchImpl = (...a) => fetch(...a), storag
     points: (id, after = -1) => get(`/api/jobs/${id}/points${query({ after })}`),
     controller: (id, gamma) => get(`/api/jobs/${id}/controller${query({ gamma })}`),
     motion: (id, gamma) => get(`/api/jobs/${id}/motion${query({ gamma })}`),
+    video,
     experiments: (filters = {}) => get(`/api/experiments${query(filters)}`),
     experiment: (id) => get(`/api/experiments/${id}`),
     createExperiment: (body) => post("/api/experiments", body),

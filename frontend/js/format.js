@@ -20,6 +20,13 @@ export function fmt(x, digits = 3) {
   return String(Number(x.toPrecision(digits)));
 }
 
+/** A rendered video's status line: its γ, camera and size, and whether it was rendered or cached. */
+export function videoSummary({ gamma, unit = "", camera, bytes = 0, cached = false, seconds = 0 }) {
+  const size = bytes >= 1e6 ? `${fmt(bytes / 1e6)} MB` : `${Math.max(1, Math.round(bytes / 1e3))} kB`;
+  const how = cached ? "from the server's cache" : `rendered in ${Math.max(1, Math.round(seconds))} s`;
+  return `γ = ${fmt(gamma)}${unit ? ` ${unit}` : ""} · ${camera} camera · ${size} · ${how}`;
+}
+
 export function fmtGamma(g, unit) {
   if (g === null || g === undefined) return "–";
   return unit ? `${fmt(g)} ${unit}` : fmt(g);

@@ -1,6 +1,6 @@
 import { test } from "node:test";
 import assert from "node:assert/strict";
-import { ApiError, createApi, pointsAfter } from "../js/api.js";
+import { ApiError, createApi, filenameFrom, pointsAfter } from "../js/api.js";
 
 const respond = (status, body) => async () => ({ ok: status < 400, status, text: async () => JSON.stringify(body) });
 
@@ -68,4 +68,39 @@ test("an error's detail list gives the message, whatever the status", async () =
   const err = await api.job(1).catch((e) => e);
   assert.equal(err.status, 503);
   assert.equal(err.message, "200 event streams are open");
+});
+
+test("a video is fetched with the token, as a blob, with the server's file name", async () => {
+  const calls = [];
+  const store = new Map([["stepstone.token", "s3cret"]]);
+  const headers = new Map([["content-disposition", 'attachment; filename="stepstone-job4-hill-g1.5-side.mp4"'],
+    ["x-stepstone-video", "cached"]]);
+  const blob = { size: 1234, type: "video/mp4" };
+  const api = createApi({ storage: { getItem: (k) => store.get(k) ?? null }, fetchImpl: async (url, init) => {
+    calls.push([url, init]);
+    return { ok: true, status: 200, headers: { get: (k) => headers.get(k) ?? null }, blob: async () => blob };
+  } });
+  const got = await api.video(4, 1.5, "side");
+  assert.equal(calls[0][0], "/api/jobs/4/video?gamma=1.5&camera=side&download=1");
+  assert.equal(calls[0][1].headers.Authorization, "Bearer s3cret");
+  assert.equal(calls[0][1].headers.Accept, "video/mp4");
+  assert.deepEqual(got, { blob, filename: "stepstone-job4-hill-g1.5-side.mp4", cached: true });
+});
+
+test("a refused video is an ApiError with the API's message", async () => {
+  const detail = [{ type: "render_unavailable", loc: [], msg: "MuJoCo cannot render here" }];
+  const api = createApi({ fetchImpl: respond(501, { detail }), storage: null });
+  const err = await api.video(1, 0.5).catch((e) => e);
+  assert.ok(err instanceof ApiError);
+  assert.equal(err.status, 501);
+  assert.equal(err.message, "MuJoCo cannot render here");
+});
+
+test("file names from Content-Disposition", () => {
+  assert.equal(filenameFrom('attachment; filename="a b.mp4"'), "a b.mp4");
+  assert.equal(filenameFrom("attachment; filename=plain.mp4; size=3"), "plain.mp4");
+  assert.equal(filenameFrom("attachment; filename*=utf-8''%CE%B3.mp4"), "γ.mp4");
+  assert.equal(filenameFrom('attachment; filename="../../etc.mp4"'), ".._.._etc.mp4");
+  assert.equal(filenameFrom(null, "fallback.mp4"), "fallback.mp4");
+  assert.equal(filenameFrom("inline", "fallback.mp4"), "fallback.mp4");
 });

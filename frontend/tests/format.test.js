@@ -1,6 +1,6 @@
 import { test } from "node:test";
 import assert from "node:assert/strict";
-import { ageOf, evalFraction, fmt, formatAge, gammaFraction, progressTexts } from "../js/format.js";
+import { ageOf, evalFraction, fmt, formatAge, gammaFraction, progressTexts, videoSummary } from "../js/format.js";
 
 test("gamma progress runs from gamma0 to the target, in either direction", () => {
   assert.equal(gammaFraction({ gamma0: 0, gamma_target: 30, gamma_reached: 15 }), 0.5);
@@ -40,4 +40,13 @@ test("a final report's completion facts: task done, walks on, interpolation", as
     "interpolated: 95% of 40 γ do the task"]);
   assert.deepEqual(completionFacts({ walks_on: { done: false, reason: "did not climb" } }),
     ["final controller fails: did not climb"]);
+});
+
+test("a video's status line: gamma, camera, size, rendered or cached", () => {
+  assert.equal(videoSummary({ gamma: 4.5, unit: "deg", camera: "side", bytes: 1_530_000, seconds: 23.4 }),
+    "γ = 4.5 deg · side camera · 1.53 MB · rendered in 23 s");
+  assert.equal(videoSummary({ gamma: 0.1234, camera: "track", bytes: 52_000, cached: true }),
+    "γ = 0.123 · track camera · 52 kB · from the server's cache");
+  assert.equal(videoSummary({ gamma: 1, camera: "front", bytes: 10, seconds: 0.2 }),
+    "γ = 1 · front camera · 1 kB · rendered in 1 s");
 });

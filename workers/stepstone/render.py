@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 import os
 import pathlib
 from collections.abc import Callable, Iterator, Sequence
@@ -39,10 +38,14 @@ DEFAULT_SIZE = (640, 360)
 MAX_PIXELS = 1920 * 1080  # a whole video's frame, tiles included
 _MAX_COLUMNS = 3
 # the camera: distance (m), azimuth and elevation (deg) per view; it follows the pelvis in x (and y for
-# the 3D walker), smoothed, at a height between the pelvis's and the feet's
+# the 3D walker) and in height, smoothed
 _VIEWS = {"side": (3.6, 90.0, -8.0), "front": (4.0, 180.0, -12.0), "track": (4.2, 135.0, -18.0)}
-_FOLLOW_S = 0.5  # the camera's lag (s): a first-order filter on the point it looks at
-_LOOK_BELOW_PELVIS_M = 0.25
+# the camera's lag (s): a first-order filter on the point it looks at; quicker in height, so a
+# walker stepping up 0.65 m or climbing a hill keeps its head in the picture (below the caption)
+_FOLLOW_S = 0.5
+_FOLLOW_Z_S = 0.15
+_LOOK_BELOW_PELVIS_M = 0.0  # the pelvis mid-picture: head and feet clear of the edges
+_GAIN = 1.0 - np.exp(-1.0 / (FPS * np.array([_FOLLOW_S, _FOLLOW_S, _FOLLOW_Z_S])))  # per frame, in x, y, z
 
 
 class RenderUnavailable(InvalidInput):
@@ -189,7 +192,7 @@ class _Tile:
         if self.look is None:
             self.look = target
         else:
-            self.look += (target - self.look) * (1.0 - math.exp(-1.0 / (FPS * _FOLLOW_S)))
+            self.look += (target - self.look) * _GAIN
         self.cam.lookat[:] = self.look
         self.renderer.update_scene(self.data, self.cam, self.opt)
         return self.renderer.render()

@@ -12,7 +12,7 @@ from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 
 from stepstone.runspec import MAX_BUDGET
-from stepstone_service import bundled
+from stepstone_service import bundled, videos
 from stepstone_service.api import errors
 from stepstone_service.api.cache import ResponseCache
 from stepstone_service.api.limits import AllowedHosts, BodyLimit, JsonOnly, StreamLimit
@@ -44,6 +44,7 @@ def create_app(settings: Settings | None = None, *, storage: Storage | None = No
                                       lease_s=settings.lease_s, poll_s=settings.poll_s).start()
             app.state.owns_runner = True
         yield
+        app.state.videos.close()  # the render workers, if any started
         if app.state.owns_runner:
             app.state.runner.stop()
 
@@ -62,6 +63,10 @@ def create_app(settings: Settings | None = None, *, storage: Storage | None = No
     app.state.runner = runner
     app.state.owns_runner = False
     app.state.motion_slots = threading.BoundedSemaphore(max(1, settings.motion_workers))
+    # /video: renders in worker processes (started at the first one), sharing the motion slots
+    app.state.videos = videos.VideoStore(settings.video_dir or videos.default_folder(settings.database_url),
+                                         max_bytes=settings.video_cache_mb * 1e6, size=settings.video_size,
+                                         slots=app.state.motion_slots, workers=settings.motion_workers)
     app.state.response_cache = ResponseCache(ttl_s=settings.response_cache_s) if settings.response_cache_s > 0 else None
 
     # The caps and guards, outermost first (each answers before anything inside it runs; limits.py)

@@ -97,7 +97,10 @@ _DESCRIPTIONS = {
     415: ("A POST must be sent as application/json, even with an empty body", None),
     422: ("A field is invalid: every problem, each with its location", None),
     429: ("The server's queue is full (STEPSTONE_MAX_QUEUED_EVALUATIONS); try again later", _RETRY),
-    503: ("The server is busy (streams or simulations at their cap); try again later", _RETRY),
+    500: ("A video's render failed (nothing was cached); the server's log says why", None),
+    501: ("This server cannot render videos (no OpenGL for MuJoCo's renderer); the message says what to install",
+          None),
+    503: ("The server is busy (streams, simulations or renders at their cap); try again later", _RETRY),
 }
 
 

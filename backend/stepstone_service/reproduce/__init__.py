@@ -7,6 +7,9 @@ and runner, then REPRODUCTION.md beside the paper's results.
 * `report`: REPRODUCTION.md from the stored summaries and path files only (it runs
   nothing), so every number in it can be checked against them;
 * `figures`: the matplotlib and plotly figures the report links;
+* `videos` (`--videos-only`, or `--videos` after the runs): each task's best stored
+  controller rendered by MuJoCo, the montage and its still, and videos.json, which the
+  report reads to link them;
 * `paper`: what the paper reports; `common`: the folder layout and the summaries' I/O.
 
 The package imports none of them itself, so the API process (which reads the folder layout

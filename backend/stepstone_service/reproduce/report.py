@@ -6,6 +6,7 @@ paper's numbers from `paper.PAPER`: a newly registered task needs no edit here."
 from __future__ import annotations
 
 import json
+import os
 import statistics
 from pathlib import Path
 
@@ -15,6 +16,7 @@ from stepstone.tasks import TASK_NAMES, get_task
 from stepstone_service.reproduce.common import character_folder, fmt, ordered_methods, ordered_tasks
 from stepstone_service.reproduce.figures import figures, plotly_js
 from stepstone_service.reproduce.paper import TARGET_METHODS, landmarks, paper_result
+from stepstone_service.reproduce.videos import current, load_manifest
 
 _WORDS = ("no", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten")
 
@@ -27,10 +29,99 @@ def _rel(path: Path, out: Path) -> Path:
     return path.relative_to(out.parent) if path.is_relative_to(out.parent) else path
 
 
+def _link(path: Path, out: Path) -> str:
+    """`path` as a link from the report `out`."""
+    return Path(os.path.relpath(path, out.parent)).as_posix()
+
+
+def _clip_line(clip: dict | None, *, root: Path, out: Path) -> list[str]:
+    """What the task's video shows, next to its link: the controller (method, seed, path
+    point, γ), that it does the task, and whether the target was reached."""
+    if clip is None:
+        return []
+    if not clip.get("video"):
+        return [f"Video: none — {clip.get('reason', 'nothing rendered')}.", ""]
+    if not current(clip, root):
+        return ["Video: stale — the stored paths changed since it was rendered; "
+                "`stepstone reproduce --videos-only` renders it again.", ""]
+    t = get_task(clip["task"], clip["character"])
+    name = Path(clip["video"]).name
+    cut = (f"the first {clip['seconds']:.0f} s of its {clip['run_seconds']:.1f} s run"
+           if clip["run_seconds"] > clip["seconds"] + 0.05 else f"its whole {clip['seconds']:.1f} s run")
+    where = (f"γ {fmt(clip['gamma'])} {t.gamma_unit}, the target" if clip["reached_target"] else
+             f"γ {fmt(clip['gamma'])} {t.gamma_unit} — **short of the target, {t.gamma_target:g} {t.gamma_unit}**: "
+             "no stored run got closer with the task done")
+    line = (f"Video: [{name}]({_link(root / clip['video'], out)}) ({cut}, {clip['bytes'] / 1024:.0f} KB): the "
+            f"best stored controller, {clip['method']} seed {clip['seed']} (`{clip['path']}`, point {clip['point']}), "
+            f"at {where}. Re-simulated, it does the task.")
+    if clip["rejected"]:
+        r = clip["rejected"][0]
+        line += (f" {_count(len(clip['rejected'])).capitalize()} higher-ranked stored "
+                 f"point{'s' if len(clip['rejected']) > 1 else ''} did not when re-simulated "
+                 f"(`{r['path']}` at γ {fmt(r['gamma'])}: {r['reason']}).")
+    return [line, ""]
+
+
+def videos_section(manifest: dict | None, *, root: Path, out: Path) -> list[str]:
+    """The montage (its still, linking the clip) and a table of every task's clip."""
+    if not manifest:
+        return []
+    lines = []
+    m = manifest.get("montage")
+    clips = manifest.get("clips", {})
+    parts = [clips.get(k) for k in (m or {}).get("clips", [])]
+    if m and (root / m["video"]).exists() and all(c and current(c, root) for c in parts):
+        def said(c):
+            t = get_task(c["task"], c["character"])
+            return f"{t.name} at γ {fmt(c['gamma'])} of {t.gamma_target:g} {t.gamma_unit}"
+        short = [said(c) for c in parts if not c["reached_target"]]
+        full = [c["task"] for c in parts if c["reached_target"]]
+        still = m.get("still")
+        lines += ["## Videos", ""]
+        if still and (root / still["image"]).exists():
+            lines += [f"[![The montage]({_link(root / still['image'], out)})]({_link(root / m['video'], out)})", ""]
+        lines += [f"[The montage]({_link(root / m['video'], out)}) ({m['character']}; "
+                  f"{', '.join(m['tasks'])}, the first {m['seconds_each']:g} s of each, {m['bytes'] / 1024:.0f} KB): "
+                  "each task's best stored controller, the clips below."
+                  + (f" Short of the target: {'; '.join(short)}." if short else "")
+                  + (f" At the target: {', '.join(full)}." if full else ""), ""]
+    elif m:
+        lines += ["## Videos", "", "The montage is stale (the stored paths changed since it was rendered); "
+                  "`stepstone reproduce --videos-only` renders it again.", ""]
+    if not clips:
+        return lines
+    if not lines:
+        lines += ["## Videos", ""]
+    lines += ["Each task's best stored controller: of every point of every stored path, the highest γ whose "
+              "controller, re-simulated, does the task (ties: the lower f); captions say the γ shown of the target "
+              "and the verdict of the re-simulation.", "",
+              "| character | task | video | controller | γ shown | target | target reached |",
+              "|---|---|---|---|---|---|---|"]
+    characters = sorted({c["character"] for c in clips.values()}, key=lambda ch: (ch != "planar", ch))
+    order = [f"{ch}/{name}" for ch in characters
+             for name in ordered_tasks(c["task"] for c in clips.values() if c["character"] == ch)]
+    for key in order:
+        c = clips[key]
+        t = get_task(c["task"], c["character"])
+        if not c.get("video"):
+            cells = ["–", c.get("reason", "–"), "–"]
+        elif not current(c, root):
+            cells = ["stale", "–", "–"]
+        else:
+            cells = [f"[{Path(c['video']).name}]({_link(root / c['video'], out)})",
+                     f"{c['method']} seed {c['seed']}", f"{fmt(c['gamma'])} {t.gamma_unit}"]
+        reached = "yes" if c.get("reached_target") else "**no**"
+        lines.append(f"| {c['character']} | {c['task']} | " + " | ".join(cells)
+                     + f" | {t.gamma_target:g} {t.gamma_unit} | {reached if c.get('video') else '–'} |")
+    lines.append("")
+    return lines
+
+
 def _task_section(task: str, runs: dict, *, folder: Path, out: Path, js: Path, level: str = "##",
-                  planar: dict | None = None) -> list[str]:
+                  planar: dict | None = None, clip: dict | None = None, root: Path | None = None) -> list[str]:
     """One task's table (first seed), its figure and, with several seeds, the spread.
-    `planar`: the planar character's rows for the same task, shown beside a 3D table."""
+    `planar`: the planar character's rows for the same task, shown beside a 3D table;
+    `clip`: the task's video (the manifest's entry), linked under the figure."""
     first_seed = sorted(runs)[0]
     rows = runs[first_seed]
     character = next(iter(rows.values())).get("character", "planar")
@@ -42,6 +133,7 @@ def _task_section(task: str, runs: dict, *, folder: Path, out: Path, js: Path, l
     lines = [f"{level} {task}: {t.title} (γ in {t.gamma_unit}, γ0 {t.gamma0:g}, target {t.gamma_target:g}, "
              f"{len(t.parameters)} parameters)", "",
              f"![{task}]({rel}/{png}) — [interactive]({rel}/{html})", "",
+             *_clip_line(clip, root=root or folder, out=out),
              "| method | paper | " + ("γ reached (planar) | " if beside else "") + "γ reached (ours) | stop | "
              "evaluations | " + " | ".join(f"evals to {g:g}" for g in marks)
              + " | task done | walks on (final; at compare γ) | f at compare γ / HYBRID | robustness | "
@@ -184,11 +276,15 @@ def report(summaries: dict[str, dict], *, root: Path, out: Path) -> str:
         lines += ["", f"* {character}: `{doc.get('command', 'stepstone reproduce')}`, "
                   f"{doc['wall_s'] / 60:.1f} minutes on this machine, paths in `{_rel(folder, out)}/paths/`."]
     lines.append("")
+    manifest = load_manifest(root)
+    clips = (manifest or {}).get("clips", {})
     lines += targets_section(summaries)
+    lines += videos_section(manifest, root=root, out=out)
     planar = summaries.get("planar")
     if planar:
         for task in ordered_tasks(planar["tasks"]):
-            lines += _task_section(task, planar["tasks"][task], folder=root, out=out, js=js)
+            lines += _task_section(task, planar["tasks"][task], folder=root, out=out, js=js,
+                                   clip=clips.get(f"planar/{task}"), root=root)
     for character, doc in summaries.items():
         if character == "planar":
             continue
@@ -200,7 +296,7 @@ def report(summaries: dict[str, dict], *, root: Path, out: Path) -> str:
             planar_rows = (planar or {}).get("tasks", {}).get(task, {})
             first = planar_rows[sorted(planar_rows)[0]] if planar_rows else {}
             lines += _task_section(task, doc["tasks"][task], folder=character_folder(root, character), out=out,
-                                   js=js, level="###", planar=first)
+                                   js=js, level="###", planar=first, clip=clips.get(f"{character}/{task}"), root=root)
     lines += ["## Reading the tables", "",
               "* *γ reached*: the last path point; *stop*: why the run ended (reached target, budget spent, "
               "stalled, failed — GRAD's red ×).",

@@ -1,11 +1,13 @@
 // Motion replay: the character at a chosen gamma (the interpolated controller),
 // simulated by the server and drawn on a canvas: side-on, from the front, or
-// from a camera the user turns by dragging (3D characters start turned).
+// from a camera the user turns by dragging (3D characters start turned). Beside
+// it, the same gamma as a video the server renders (components/video.js).
 
 import { camera, focusAt, focusAt3, frameShapes, frameShapes3 } from "../scene.js";
 import { fmt } from "../format.js";
 import { clear, h } from "../dom.js";
 import { inspectionRows } from "../inspect.js";
+import { mountVideo } from "./video.js";
 
 const SKY = "#f4f7fb";
 
@@ -120,13 +122,14 @@ export function mountReplay(el, { api, job, points }) {
   }
 
   // The server simulates a bounded number of motions at once and answers 503 when all are busy
-  // (STEPSTONE_MOTION_WORKERS): wait a second and ask again, while this is still the γ wanted.
+  // (STEPSTONE_MOTION_WORKERS, shared with video renders, which take tens of seconds): wait a
+  // second and ask again, while this is still the γ wanted.
   async function motionWhenFree(gamma, mine) {
     for (let tries = 1; ; tries++) {
       try {
         return await api.motion(job.id, gamma);
       } catch (err) {
-        if (err.status !== 503 || tries >= 30 || stopped || mine !== request) throw err;
+        if (err.status !== 503 || tries >= 90 || stopped || mine !== request) throw err;
         status.textContent = `The server is busy; simulating γ = ${fmt(gamma)} shortly…`;
         await new Promise((resolve) => setTimeout(resolve, 1000));
       }
@@ -135,6 +138,7 @@ export function mountReplay(el, { api, job, points }) {
 
   async function load(gamma) {
     const mine = ++request;
+    videoPanel.setGamma(gamma);
     gammaLabel.textContent = `γ = ${fmt(gamma)} ${unit}`;
     status.textContent = `Simulating the controller at γ = ${fmt(gamma)}…`;
     status.className = "replay-status loading";
@@ -160,14 +164,20 @@ export function mountReplay(el, { api, job, points }) {
 
   slider.addEventListener("input", () => { gammaLabel.textContent = `γ = ${fmt(Number(slider.value))} ${unit}`; });
   slider.addEventListener("change", () => load(Number(slider.value)));
-  clear(el).append(h("div", { class: "replay" }, canvas,
-    h("div", { class: "replay-controls" }, play, h("label", { class: "slider" }, "γ", slider), gammaLabel,
-      h("span", { class: "replay-views", role: "group", "aria-label": "camera" }, ...viewButtons)), status, checks));
+  const videoEl = h("section", { class: "replay-video-panel", id: "replay-video-panel", "aria-label": "video" },
+    h("h3", {}, "Video"));
+  clear(el).append(h("div", { class: "replay-layout" },
+    h("div", { class: "replay" }, canvas,
+      h("div", { class: "replay-controls" }, play, h("label", { class: "slider" }, "γ", slider), gammaLabel,
+        h("span", { class: "replay-views", role: "group", "aria-label": "camera" }, ...viewButtons)), status, checks),
+    videoEl));
+  const videoPanel = mountVideo(videoEl, { api, job, gamma: end });
   raf = requestAnimationFrame(tick);
   load(end);
   const destroy = () => {
     stopped = true;
     cancelAnimationFrame(raf);
+    videoPanel.destroy();
   };
   /** A running job's path grew: widen the slider (the replayed gamma stays). */
   const setPoints = (pts) => {

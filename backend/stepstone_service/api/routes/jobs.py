@@ -1,15 +1,15 @@
 import contextlib
 import json
 import threading
-from typing import Annotated
+from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Request
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import Response
+from fastapi.responses import FileResponse, Response
 from sse_starlette.sse import EventSourceResponse
 
 from stepstone.runspec import InvalidRun
-from stepstone_service import motion, paths
+from stepstone_service import motion, paths, videos
 from stepstone_service.api.cache import cached
 from stepstone_service.api.convert import invalid, invalid_run, job_public, point_public
 from stepstone_service.api.deps import (
@@ -192,8 +192,56 @@ async def job_motion(job_id: JobId, gamma: Gamma, request: Request, storage: Sto
     except ValueError as err:
         raise invalid((("query", "gamma"), str(err))) from None
     except motion.Busy:
-        raise busy(f"{settings.motion_workers} motion simulation(s) are running, the server's cap "
-                   "(STEPSTONE_MOTION_WORKERS)", settings.retry_after_s) from None
+        raise busy(f"{settings.motion_workers} motion simulation(s) or video render(s) are running, the server's "
+                   "cap (STEPSTONE_MOTION_WORKERS)", settings.retry_after_s) from None
+
+
+Camera = Annotated[Literal[videos.CAMERAS], Query(description="the camera: side-on, from the front, or "
+                                                                "tracking from behind and above")]
+VIDEO = {200: {"description": "an H.264 MP4 at 30 fps (the run and its walk-on footfalls, in real time); "
+                              "`X-Stepstone-Video` says whether it was `rendered` for this request or `cached`",
+               "content": {videos.MEDIA_TYPE: {"schema": {"type": "string", "format": "binary"}}}},
+         304: {"description": "the video has not changed since the ETag sent in If-None-Match"}}
+
+
+@router.get("/{job_id}/video", dependencies=[Guard], response_class=FileResponse,
+            responses={**VIDEO, **responses(401, 404, 422, 500, 501, 503)})
+async def job_video(job_id: JobId, gamma: Gamma, request: Request, storage: StorageDep, settings: SettingsDep,
+                    camera: Camera = "side",
+                    download: Annotated[bool, Query(description="as an attachment, with a file name")] = False
+                    ) -> Response:
+    """A video of the controller at gamma, rendered by MuJoCo (the size is STEPSTONE_VIDEO_SIZE). Cached
+    by job, gamma, camera and controller; a new one is rendered in a worker process (tens of seconds),
+    sharing the STEPSTONE_MOTION_WORKERS slots with /motion (a 503 with Retry-After when all are busy);
+    a request for a video being rendered waits for that render. A 501 when the server cannot render.
+    Needs the token when the server has one."""
+    store: videos.VideoStore = request.app.state.videos
+
+    def look_up():
+        job, pts = _path_points(storage, job_id)
+        try:
+            req = videos.request_for(job, pts, gamma, camera, store.size)
+        except ValueError as err:
+            raise invalid((("query", "gamma"), str(err))) from None
+        return req, store.cached(req)
+
+    req, video = await run_in_threadpool(look_up)
+    headers = {"ETag": f'"{req.key}"', "Cache-Control": "private, no-cache"}
+    if request.headers.get("if-none-match") in (headers["ETag"], f"W/{headers['ETag']}"):
+        return Response(status_code=304, headers=headers)  # the key is the content: no render needed
+    if video is None:
+        try:
+            video = await store.render(req)
+        except videos.Busy:
+            raise busy(f"{settings.motion_workers} motion simulation(s) or video render(s) are running, the "
+                       "server's cap (STEPSTONE_MOTION_WORKERS)", settings.retry_after_s) from None
+        except videos.RenderUnavailable as err:
+            raise ApiError(501, "render_unavailable", str(err)) from None
+        except videos.RenderFailed as err:
+            raise ApiError(500, "render_failed", f"the video could not be rendered: {err}") from None
+    headers["X-Stepstone-Video"] = "cached" if video.cached else "rendered"
+    return FileResponse(video.path, media_type=videos.MEDIA_TYPE, stat_result=video.stat, headers=headers,
+                        filename=req.filename if download else None)
 
 
 @router.get("/{job_id}/events", response_class=EventSourceResponse, responses={**EVENTS, **responses(404, 422, 503)})
