@@ -9,6 +9,8 @@ export const OPTION_FIELDS = [
   { key: "window_scale", label: "window scale", fallback: 1.0 },
   { key: "batch_size", label: "STOC batch size", fallback: 16, integer: true },
   { key: "robustness_runs", label: "robustness runs", fallback: 16, integer: true },
+  { key: "robustness_report_runs", label: "per-kind robustness runs (0: none; at least 32)", fallback: 0,
+    integer: true },
 ];
 
 /** The run options' defaults from the OpenAPI document (fallbacks when it is absent). */

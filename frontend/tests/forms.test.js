@@ -9,7 +9,7 @@ test("advanced options are prefilled from the task and the schema's defaults", (
     window_scale: { default: 1 }, batch_size: { default: 16 }, robustness_runs: { default: 8 } } } } } };
   const d = optionDefaults(HILL, schemaDefaults(openapi));
   assert.deepEqual(d, { delta_gamma: "3", gamma_target: "30", compare_gamma: "18", c0: "0.01", window_scale: "1",
-    batch_size: "16", robustness_runs: "8" });
+    batch_size: "16", robustness_runs: "8", robustness_report_runs: "0" });
   assert.equal(optionDefaults(HILL).robustness_runs, "16");  // fallbacks without the schema
 });
 

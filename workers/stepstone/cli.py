@@ -186,8 +186,10 @@ def _controller(args, task, data, gamma_default):
             gamma = args.at_gamma if gamma is None and args.at_gamma is not None else gamma
         else:
             raise UsageError(f"{args.params} must hold a JSON object of parameter values or a path")
-    elif args.at_gamma is not None and gamma_default is not None:
-        raise UsageError("--at-gamma needs --params PATH.json")
+    elif args.at_gamma is not None:
+        if gamma_default is not None:
+            raise UsageError("--at-gamma needs --params PATH.json")
+        gamma = args.at_gamma  # theta0 there (inspect, export, robustness: "else gamma0")
     gamma = task.gamma0 if gamma is None else gamma
     return task.check_gamma(gamma), theta
 
@@ -243,6 +245,90 @@ def cmd_inspect(args) -> int:
     for f in report["footfalls"]:
         print(f"    {f['index']:3d}{'*' if f['scored'] else ' '} {f['foot']:5s} x {f['x_m']:6.3f}  z {f['z_m']:6.3f}"
               f"  step {f['step_m']:6.3f}  t {f['t_s']:6.2f}  slip {f['slip_m']:.3f}")
+    return 0
+
+
+class _Progress:
+    """An evaluator that runs a list in chunks to move a progress bar (results do not depend on
+    how a list is batched)."""
+
+    def __init__(self, evaluator, bar, chunk: int = 8):
+        self.evaluator, self.bar, self.chunk = evaluator, bar, chunk
+
+    def evaluate(self, task, candidates):
+        out = []
+        for start in range(0, len(candidates), self.chunk):
+            out += self.evaluator.evaluate(task, candidates[start: start + self.chunk])
+            self.bar.update(len(out) - self.bar.n)
+        return out
+
+
+def _survival_table(report: dict) -> list[str]:
+    from stepstone.perturb import KINDS, describe
+
+    def cell(c):
+        return f"{c['survived']:3d}/{c['runs']:<3d} {100 * c['share']:4.0f} %" if c["runs"] else f"{'-':>12s}"
+
+    lines = [f"  {'kind':10s} {'small':>14s}   {'large':>14s}   {'both':>14s}"]
+    for k in KINDS:
+        c = report["by_kind"][k]
+        lines.append(f"  {k:10s} {cell(c['small'])}   {cell(c['large'])}   {cell(c['both'])}")
+    m = report["by_magnitude"]
+    lines.append(f"  {'every kind':10s} {cell(m['small'])}   {cell(m['large'])}   {cell(report)}")
+    if report["reasons"]:
+        lines.append("  failures: " + ", ".join(f"{why} {n}" for why, n in report["reasons"].items()))
+    lines.append(f"  small / large: {describe()}")
+    return lines
+
+
+def cmd_robustness(args) -> int:
+    from tqdm import tqdm
+
+    from stepstone import continuation
+    from stepstone.evaluation import BatchedEvaluator
+    from stepstone.methods.path import Path as SolutionPath
+
+    task, data = _task_and_params(args)
+    if args.family:
+        if not _is_path(data):
+            raise UsageError("--family needs --params PATH.json, a path file")
+        if args.at_gamma is not None:
+            raise UsageError("--family checks the controllers between the path's points: leave out --at-gamma")
+        _controller(args, task, data, None)  # the path's checks: its task, its points
+        path = SolutionPath.from_json(data)
+        runs = 10 if args.runs is None else args.runs
+        total = runs * sum(a.gamma != b.gamma for a, b in zip(path.points, path.points[1:], strict=False))
+    else:
+        gamma, theta = _controller(args, task, data, None)
+        runs = 40 if args.runs is None else args.runs
+        if runs < continuation.REPORT_MIN_RUNS:
+            raise UsageError(f"--runs must be at least {continuation.REPORT_MIN_RUNS} (every kind and magnitude "
+                             f"several times), got {runs}")
+        total = runs
+    with tqdm(total=total, unit="run", disable=args.quiet or args.json, dynamic_ncols=True, leave=False,
+              desc=f"{task.name} robustness") as bar:
+        evaluator = _Progress(BatchedEvaluator(character=task.character), bar)
+        if args.family:
+            report = continuation.family_robustness(path, task, evaluator, runs_per_point=runs, seed=args.seed)
+        else:
+            report = continuation.robustness_report(task, evaluator, gamma, theta, runs=runs, seed=args.seed)
+    report = {"task": task.name, "character": task.character, **report}
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    if args.family:
+        if not report["midpoints"]:
+            print(f"{task.name} ({task.character}): the path has no midpoints (fewer than two gammas)")
+            return 0
+        print(f"{task.name} ({task.character}) family robustness: {report['midpoints']} midpoints x {runs} "
+              f"perturbed runs, survived {report['survived']} of {report['runs']} ({100 * report['share']:.0f} %)")
+    else:
+        print(f"{task.name} ({task.character}) at gamma {report['gamma']:g}: survived {report['survived']} of "
+              f"{report['runs']} perturbed runs ({100 * report['share']:.0f} %)")
+    for line in _survival_table(report):
+        print(line)
+    if args.family:
+        print("  per midpoint: " + "  ".join(f"{p['gamma']:g}: {p['survived']}/{p['runs']}" for p in report["points"]))
     return 0
 
 
@@ -342,7 +428,8 @@ def cmd_continue(args) -> int:
     spec = RunSpec.build(task=args.task, method=args.method, character=args.character, budget=args.budget,
                          seed=args.seed, options={
                              "delta_gamma": args.delta_gamma, "gamma_target": args.gamma_target, "c0": args.c0,
-                             "window_scale": args.window_scale, "batch_size": args.batch_size}).check()
+                             "window_scale": args.window_scale, "batch_size": args.batch_size,
+                             "robustness_report_runs": args.robustness_report_runs}).check()
     task = spec.task_for()
     evaluator = BatchedEvaluator(character=spec.character)
     method = spec.method_for(evaluator)
@@ -416,7 +503,8 @@ def cmd_submit(args) -> int:
     options = {k: v for k, v in {
         "delta_gamma": args.delta_gamma, "gamma_target": args.gamma_target, "c0": args.c0,
         "window_scale": args.window_scale, "batch_size": args.batch_size,
-        "robustness_runs": args.robustness_runs, "compare_gamma": args.compare_gamma}.items() if v is not None}
+        "robustness_runs": args.robustness_runs, "compare_gamma": args.compare_gamma,
+        "robustness_report_runs": args.robustness_report_runs}.items() if v is not None}
     fields = {"task": args.task, "character": args.character, "budget": args.budget, "seed": args.seed,
               "options": options}
     experiment = len(args.method) > 1 or args.experiment
@@ -584,6 +672,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(fn=cmd_inspect)
 
+    p = sub.add_parser("robustness", help="a controller's survival of the declared perturbation family, per kind",
+                       description="Run a controller under scenarios of the declared perturbation family "
+                       "(placement, speed, push, friction, mass; each small and large, stepstone.perturb) and "
+                       "print the share survived per kind and magnitude. With --family, the controllers "
+                       "interpolated at every midpoint between a path's points.")
+    p.add_argument("--task", required=True, help="a task (any case)")
+    p.add_argument("--params", help="JSON object of parameter values, or a path file (default: theta0)")
+    p.add_argument("--at-gamma", type=_gamma, help="the gamma to test at (default: a path's last point, else "
+                   "gamma0); with a path file, the controller interpolated there")
+    p.add_argument("--family", action="store_true", help="the path's interpolated controllers at its midpoints")
+    p.add_argument("--runs", type=_positive_int, help="perturbed runs, spread evenly over kinds and magnitudes "
+                   "(default: 40, at least 32; with --family, per midpoint, default 10)")
+    p.add_argument("--seed", type=int, default=0, help="the scenarios' seed")
+    p.add_argument("--character", type=_character, help=character_from_path)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(fn=cmd_robustness)
+
     p = sub.add_parser("continue", help="run one continuation method here and write its path as JSON")
     p.add_argument("--task", required=True, help="a task (any case)")
     p.add_argument("--method", required=True, help=f"one of {methods} (any case)")
@@ -592,6 +698,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="where to write the path JSON (checked before the run)")
     _run_options(p, server=False)
     p.add_argument("--no-robustness", action="store_true", help="skip the final report of the result")
+    p.add_argument("--robustness-report-runs", type=int, default=0,
+                   help="runs of the final controller's per-kind robustness report, as `stepstone robustness` "
+                        "(0: none; else at least 32)")
     p.add_argument("--character", type=_character, default="planar", help=_CHARACTER_HELP)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
@@ -608,6 +717,9 @@ def build_parser() -> argparse.ArgumentParser:
     _run_options(p, server=True)
     p.add_argument("--robustness-runs", type=_nonnegative_int,
                    help="perturbed runs scoring the final controller (default: 16)")
+    p.add_argument("--robustness-report-runs", type=int,
+                   help="runs of the final controller's per-kind robustness report, as `stepstone robustness` "
+                        "(default: 0, none; else at least 32)")
     p.add_argument("--compare-gamma", type=_gamma, help="where final quality is compared (default: the task's)")
     p.add_argument("--watch", action="store_true", help="then follow it to its end, as `stepstone watch`")
     p.add_argument("--timeout", type=_gamma, help="with --watch: give up after this many seconds (default: never)")

@@ -12,10 +12,12 @@ import platform
 
 import numpy as np
 
-from stepstone import __version__, completion
+from stepstone import __version__, completion, perturb
+from stepstone.characters import kernel as kn
+from stepstone.errors import InvalidInput
 from stepstone.evaluation import Candidate, Evaluator
 from stepstone.methods import Path
-from stepstone.runspec import RunSpec
+from stepstone.runspec import REPORT_MIN_RUNS, RunSpec
 from stepstone.tasks import Task
 
 
@@ -61,6 +63,76 @@ def robustness(task: Task, evaluator: Evaluator, gamma: float, theta: np.ndarray
             "reasons": sorted({r.reason for r in results if r.failed})}
 
 
+
+
+def _reason_head(result) -> str:
+    """A failure's reason without its particulars: a run the simulation stopped by what stopped
+    it ("a joint was overloaded", whichever joint), one that broke a task's rule by the rule
+    ("slipped (a stance foot slid 0.069 m, step 2)" is "slipped")."""
+    if result.status not in (kn.Status.DONE, kn.Status.RUNNING):
+        return kn.STATUS_REASON[int(result.status)]
+    return result.reason.split(" (", 1)[0]
+
+
+def _share(results: list) -> dict:
+    survived = sum(not r.failed for r in results)
+    reasons: dict[str, int] = {}
+    for r in results:
+        if r.failed:
+            reasons[_reason_head(r)] = reasons.get(_reason_head(r), 0) + 1
+    return {"runs": len(results), "survived": survived, "share": survived / len(results) if results else None,
+            "reasons": dict(sorted(reasons.items(), key=lambda kv: (-kv[1], kv[0])))}
+
+
+def _tally(scenarios: list[perturb.Perturbation], results: list) -> dict:
+    """Survival overall, per kind and magnitude, per kind and per magnitude, and every failed run."""
+    by_cell = {k: {m: [] for m in perturb.MAGNITUDES} for k in perturb.KINDS}
+    for p, r in zip(scenarios, results, strict=True):
+        by_cell[p.kind][p.magnitude].append(r)
+    return {**_share(results),
+            "by_kind": {k: {"small": _share(ms["small"]), "large": _share(ms["large"]),
+                            "both": _share(ms["small"] + ms["large"])} for k, ms in by_cell.items()},
+            "by_magnitude": {m: _share([r for ms in by_cell.values() for r in ms[m]]) for m in perturb.MAGNITUDES},
+            "failed": [{**p.public(), "reason": r.reason} for p, r in zip(scenarios, results, strict=True)
+                       if r.failed]}
+
+
+def robustness_report(task: Task, evaluator: Evaluator, gamma: float, theta, *, runs: int = 40,
+                      seed: int = 0) -> dict:
+    """The controller at gamma under `runs` scenarios of the declared perturbation family
+    (`stepstone.perturb`), spread evenly over every kind and both magnitudes, in one batch:
+    the share survived overall, per kind and magnitude, per magnitude, the reasons (counted by
+    their first words) and each failed scenario. At least REPORT_MIN_RUNS runs."""
+    if int(runs) < REPORT_MIN_RUNS:
+        raise InvalidInput(f"a robustness report needs at least {REPORT_MIN_RUNS} runs, got {runs}")
+    scenarios = perturb.scenarios(task, int(runs), seed=seed)
+    theta = tuple(float(t) for t in theta)
+    results = evaluator.evaluate(task, [Candidate(float(gamma), theta, perturbation=p) for p in scenarios])
+    return {"gamma": float(gamma), "seed": int(seed), **_tally(scenarios, results), "family": perturb.public()}
+
+
+def family_robustness(path: Path, task: Task, evaluator: Evaluator, *, runs_per_point: int = 10,
+                      seed: int = 0) -> dict:
+    """The interpolated controllers at every midpoint between consecutive path points (as the
+    interpolation check picks them), each under `runs_per_point` scenarios of the family, all
+    in one batch. The scenarios are one list drawn over the midpoints in turn (stream 1 of the
+    seed, so none is a `robustness_report`'s), so every kind and magnitude gets its share
+    across the path even when a midpoint gets fewer runs than there are kinds × magnitudes:
+    the survival per midpoint, and overall, per kind and magnitude, over all of them."""
+    if int(runs_per_point) < 1:
+        raise InvalidInput(f"runs per midpoint must be at least 1, got {runs_per_point}")
+    gammas = [p.gamma for p in path.points]
+    mids = [0.5 * (a + b) for a, b in zip(gammas, gammas[1:], strict=False) if a != b]
+    k = int(runs_per_point)
+    scenarios = perturb.scenarios(task, k * len(mids), seed=seed, stream=1)
+    cands = [Candidate(float(g), tuple(float(t) for t in path.theta_at(g)), perturbation=p)
+             for i, g in enumerate(mids) for p in scenarios[i * k:(i + 1) * k]]
+    results = evaluator.evaluate(task, cands) if cands else []
+    points = [{"gamma": g, **_share(results[i * k:(i + 1) * k])} for i, g in enumerate(mids)]
+    return {"midpoints": len(mids), "runs_per_point": k, "seed": int(seed), **_tally(scenarios, results),
+            "points": points, "family": perturb.public()}
+
+
 WALK_ON_FOOTFALLS = completion.WALK_ON_FOOTFALLS
 
 
@@ -92,8 +164,9 @@ def interpolation_check(path: Path, task: Task, evaluator: Evaluator) -> dict:
 def final_report(path: Path, spec: RunSpec, evaluator: Evaluator) -> dict:
     """The post-run checks, not counted in the method's evaluations, the same from the CLI and
     the service: f at the comparison gamma (the interpolated controller, no c_gamma term), the
-    robustness of the final controller, the final controller and the one at the comparison
-    gamma walking on, and the dense interpolation check."""
+    robustness of the final controller (and, when `robustness_report_runs` asks for it, its
+    per-kind robustness report), the final controller and the one at the comparison gamma
+    walking on, and the dense interpolation check."""
     task = spec.task_for()
     final_theta = np.asarray(path.points[-1].vector(path.parameter_names))
     compare = spec.compare_gamma
@@ -105,6 +178,9 @@ def final_report(path: Path, spec: RunSpec, evaluator: Evaluator) -> dict:
     if spec.options.robustness_runs > 0:
         out["robustness"] = robustness(task, evaluator, path.gamma_reached, final_theta,
                                        n=spec.options.robustness_runs, seed=spec.seed)
+    if spec.options.robustness_report_runs > 0:
+        out["robustness_report"] = robustness_report(task, evaluator, path.gamma_reached, final_theta,
+                                                     runs=spec.options.robustness_report_runs, seed=spec.seed)
     out["walks_on"] = walks_on(task, evaluator, path.gamma_reached, final_theta)
     out["interpolation"] = interpolation_check(path, task, evaluator)
     if reached:

@@ -23,7 +23,7 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
-from stepstone import completion, gait, simulation
+from stepstone import completion, gait, perturb, simulation
 from stepstone.characters import get_character
 from stepstone.characters import kernel as kn
 from stepstone.tasks import Layout, Task, get_task
@@ -36,6 +36,20 @@ class Candidate:
     speed_scale: float = 1.0  # start velocity multiplier (robustness checks)
     obstacle_shift_m: float = 0.0  # moves the task's obstacle along x (robustness checks)
     extra_footfalls: int = 0  # footfalls walked past the scored window ("walks on")
+    # a drawn scenario of the perturbation family (stepstone.perturb), on top of the fields above;
+    # None runs exactly as a candidate without it
+    perturbation: perturb.Perturbation | None = None
+
+    @property
+    def shift_m(self) -> float:
+        """Where the task's obstacle is moved along x, the perturbation's placement included."""
+        p = self.perturbation
+        return float(self.obstacle_shift_m) if p is None else float(self.obstacle_shift_m) + p.obstacle_shift_m
+
+    @property
+    def start_speed_scale(self) -> float:
+        p = self.perturbation
+        return float(self.speed_scale) if p is None else float(self.speed_scale) * p.speed_scale
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,18 +82,31 @@ class Evaluator(Protocol):
         """One result per candidate, in order."""
 
 
-def scene_spec(task_name: str, character_name: str, gamma: float, shift_m: float = 0.0) -> mujoco.MjSpec:
-    """The scene of a task at gamma, as a fresh MjSpec: the character and the task's world."""
+def scene_spec(task_name: str, character_name: str, gamma: float, shift_m: float = 0.0,
+               friction_scale: float = 1.0, mass_scales: tuple[tuple[str, float], ...] = ()) -> mujoco.MjSpec:
+    """The scene of a task at gamma, as a fresh MjSpec: the character and the task's world, its
+    surfaces' friction and the character's segment masses scaled as a perturbation says."""
     task = get_task(task_name, character_name)
     spec = get_character(character_name).make_spec()
     task.build_scene(spec, gamma, layout(character_name, shift_m))
+    if friction_scale != 1.0 or mass_scales:
+        perturb.apply_to_spec(spec, character_name, friction_scale, mass_scales)
     return spec
 
 
 @functools.lru_cache(maxsize=1024)
-def scene_model(task_name: str, character_name: str, gamma: float, shift_m: float = 0.0) -> mujoco.MjModel:
-    """The compiled scene of a task at gamma (one model per gamma keeps contacts exact)."""
-    return scene_spec(task_name, character_name, gamma, shift_m).compile()
+def scene_model(task_name: str, character_name: str, gamma: float, shift_m: float = 0.0,
+                friction_scale: float = 1.0, mass_scales: tuple[tuple[str, float], ...] = ()) -> mujoco.MjModel:
+    """The compiled scene of a task at gamma (one model per gamma keeps contacts exact), and
+    per perturbed friction and masses."""
+    return scene_spec(task_name, character_name, gamma, shift_m, friction_scale, mass_scales).compile()
+
+
+def candidate_model(task_name: str, character_name: str, c: Candidate) -> mujoco.MjModel:
+    """The compiled scene a candidate runs in: one cached model per distinct scenario (a
+    candidate whose perturbation leaves the model alone shares the unperturbed one)."""
+    key = c.perturbation.model_key if c.perturbation is not None else ()
+    return scene_model(task_name, character_name, float(c.gamma), c.shift_m, *key)
 
 
 @functools.cache
@@ -94,9 +121,9 @@ def episode_inputs(task: Task, candidates: Sequence[Candidate], character_name: 
     nominal = task.nominal_table(character)
     models, rows, tables = [], [], []
     for c in candidates:
-        model = scene_model(task.name, character_name, float(c.gamma), float(c.obstacle_shift_m))
+        model = candidate_model(task.name, character_name, c)
         models.append(model)
-        lay = layout(character_name, float(c.obstacle_shift_m))
+        lay = layout(character_name, c.shift_m)
         extra = int(c.extra_footfalls)
         row = kn.open_ended_params(1, t_max_s=task.horizon_s + _EXTRA_FOOTFALL_S * extra)[0]
         row[kn.P_N_WARM] = task.n_warm
@@ -113,13 +140,18 @@ def episode_inputs(task: Task, candidates: Sequence[Candidate], character_name: 
         row[kn.P_MAX_BODY_IMPULSE] = task.max_body_impulse_ns
         for key, value in task.scene_row(float(c.gamma), lay).items():
             row[key] = value
+        p = c.perturbation
+        if p is not None and p.pushes:
+            row[kn.P_PUSH_FOOTFALL] = p.push_footfall
+            row[kn.P_PUSH_FORCE] = p.push_force_n
+            row[kn.P_PUSH_S] = p.push_s
         rows.append(row)
         tables.append(task.table(nominal, np.asarray(c.theta, dtype=float)))
     return simulation.EpisodeInputs(
         character=character, models=models, nominal=nominal,
         modified=np.asarray(tables).reshape(len(candidates), *nominal.shape),
         params=np.asarray(rows).reshape(len(candidates), kn.N_PARAMS),
-        speed_scale=np.array([c.speed_scale for c in candidates], dtype=float))
+        speed_scale=np.array([c.start_speed_scale for c in candidates], dtype=float))
 
 
 _EXTRA_FOOTFALL_S = 1.0  # time allowed per footfall past the window
@@ -174,7 +206,7 @@ def score(task: Task, candidates: Sequence[Candidate], episodes: simulation.Epis
         k0 = int(episodes.invoked[i])
         steps = int(episodes.steps[i])
         lengths = tuple(float(x) for x in rec[: min(steps, kn.MAX_STEPS), kn.R_LEN])
-        lay = layout(task.character, float(c.obstacle_shift_m))
+        lay = layout(task.character, c.shift_m)
         scene = completion_scene(task, task.character, float(c.gamma), lay)
         travel = float(episodes.final_qpos[i, prop] - episodes.start_qpos[i, prop]) if prop >= 0 else 0.0
         verdict = completion.check(
@@ -217,7 +249,7 @@ def inspect_episode(task: Task, cand: Candidate, episodes: simulation.Episodes) 
     """`inspect`'s report from a finished run of one candidate (episodes row 0)."""
     result = score(task, [cand], episodes)[0]
     rec, k0 = episodes.records[0], int(episodes.invoked[0])
-    scene = completion_scene(task, task.character, float(cand.gamma), layout(task.character, cand.obstacle_shift_m))
+    scene = completion_scene(task, task.character, float(cand.gamma), layout(task.character, cand.shift_m))
     limits = get_character(task.character).torque_limits_nm
     m = result.measures
     joints = [{"joint": j, "peak_nm": m["joint_nm"][j], "stop_nm": m["stop_nm"][j],

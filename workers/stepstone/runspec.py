@@ -20,6 +20,8 @@ from stepstone.methods import METHODS, Method, Outcome, Problem, get_method
 
 MAX_BUDGET = 1_000_000  # evaluations; a server may set a lower cap (STEPSTONE_MAX_BUDGET)
 MAX_SEED = 2**31 - 1
+REPORT_MIN_RUNS = 32  # a robustness report's least runs (continuation.robustness_report)
+MAX_REPORT_RUNS = 400
 
 _FROZEN = ConfigDict(extra="forbid", frozen=True)
 # Numbers are strict (strict=True on each field): a boolean or a string is never a number, so
@@ -42,6 +44,10 @@ class RunOptions(BaseModel):
                                  description="perturbed runs scoring the final controller")
     compare_gamma: float | None = Field(None, strict=True, allow_inf_nan=False,
                                         description="gamma where final quality is compared (default: the task's)")
+    robustness_report_runs: int = Field(
+        0, ge=0, le=MAX_REPORT_RUNS, strict=True,
+        description="runs of the per-kind robustness report of the final controller under the declared "
+                    f"perturbation family (0: none; else at least {REPORT_MIN_RUNS})")
 
     @classmethod
     def from_stored(cls, options: dict[str, Any] | None) -> RunOptions:
@@ -107,6 +113,8 @@ class _Run(BaseModel):
 
 def _option_problems(task, o: RunOptions) -> list[tuple[str, str]]:
     out: list[tuple[str, str]] = []
+    if 0 < o.robustness_report_runs < REPORT_MIN_RUNS:
+        out.append(("robustness_report_runs", f"must be 0 (no report) or at least {REPORT_MIN_RUNS}"))
     lo, hi = sorted((task.gamma0, task.gamma_limit))
     dg = o.delta_gamma
     if dg is not None:

@@ -31,6 +31,9 @@ One millisecond of one simulation (`_step_one`):
    more (the "walks on" check) and one to settle (the window's last landing is
    held through to the next footfall), then it is DONE.
 
+A perturbed run (`stepstone.perturb`) may also be pushed: `mjcb_control` writes a horizontal force
+on the root's x into `qfrc_applied` for a while from a scored footfall (`_push_force`).
+
 A simulation is found through its userdata row (`userdata_rows`): the
 character's MAGIC, then the addresses of its rows of the controller's arrays,
 which live outside MjData, so that MuJoCo's automatic reset on instability
@@ -91,9 +94,13 @@ N_XSTATE = 13  # X_STANCE_FOOT: the foot (0 right, 1 left) whose touch-down X_ST
 # --- per-simulation scene inputs, set by the task
 # P_ALONG_SLOPE: 1 when step lengths count along the ground (an incline), 0 horizontally.
 # P_HANDS_FREE: 1 when the hands may touch the scene (pushing the box).
+# The push of a perturbed run (stepstone.perturb): P_PUSH_FORCE newtons (signed, +x forward) on the
+# root's x degree of freedom for P_PUSH_S seconds from the landing of scored footfall
+# P_PUSH_FOOTFALL (0 the first scored one); a force of 0 is no push, and nothing is written then.
 (P_EDGE_X, P_ALONG_SLOPE, P_N_WARM, P_N_TASK, P_N_ACTIVE, P_INVOKE_ON_HAND, P_T_MAX, P_LOSE_CONTACT_S,
- P_REGION_X, P_N_REGION, P_REGION_DX, P_N_EXTRA, P_HANDS_FREE, P_MAX_BODY_IMPULSE) = range(14)
-N_PARAMS = 14
+ P_REGION_X, P_N_REGION, P_REGION_DX, P_N_EXTRA, P_HANDS_FREE, P_MAX_BODY_IMPULSE,
+ P_PUSH_FOOTFALL, P_PUSH_FORCE, P_PUSH_S) = range(17)
+N_PARAMS = 17
 
 # --- records per footfall, indexed by the footfall's number since the start
 # R_FOOT: 0 right, 1 left; R_IMPULSE: non-foot contact impulse with the scene during the step (N s);
@@ -607,6 +614,22 @@ def _step_one(kind, qpos, qvel, sens, ctrl, time, adr, nominal, modified, par, i
 
 
 @numba.njit(cache=True, nogil=True)
+def _push_force(par, ist, rec, time):
+    """The push's force on the root's x at this step: P_PUSH_FORCE from the landing of scored
+    footfall P_PUSH_FOOTFALL for P_PUSH_S seconds, while the run runs; 0 before, after and
+    once it stopped."""
+    if par[P_PUSH_FORCE] == 0.0 or par[P_PUSH_FOOTFALL] < 0.0 or ist[I_INVOKED] < 0 or ist[I_STATUS] != RUNNING:
+        return 0.0
+    k = ist[I_INVOKED] + np.int64(par[P_PUSH_FOOTFALL])  # that footfall's record
+    if k >= ist[I_STEPS] or k >= MAX_STEPS:
+        return 0.0  # not landed yet
+    t0 = rec[k, R_TIME]
+    if t0 <= time < t0 + par[P_PUSH_S]:
+        return par[P_PUSH_FORCE]
+    return 0.0
+
+
+@numba.njit(cache=True, nogil=True)
 def control_step(kind, ids, qpos, qvel, sens, ctrl, time, adr, nominal, modified,
                  params, istate, xstate, records, summary):
     """Advance controller and bookkeeping by one step for simulations `ids`, from Python
@@ -679,6 +702,12 @@ def mjcb_control(m, d):
     summ = numba.carray(f64_ptr(np.int64(ud[U_SUMMARY])), N_SUMMARY)
     qlast = numba.carray(f64_ptr(np.int64(ud[U_QLAST])), nq)
     stopped = _step_one(kind, qpos, qvel, sens, ctrl, time, adr, nominal, modified, par, ist, xs, rec, summ)
+    if par[P_PUSH_FORCE] != 0.0:
+        # the push, applied in this step (mjcb_control runs before MuJoCo sums the applied forces),
+        # zeroed when it ends or the run stops; the root's x is the same qpos and dof address for
+        # every character (the planar root_x slide, the 3D free joint's first entry)
+        qfrc = numba.carray(f64_ptr(numba.carray(i64_ptr(da + mjcb.D_QFRC_APPLIED), 1)[0]), nv)
+        qfrc[adr[A_ROOT_X]] = _push_force(par, ist, rec, time)
     xs[X_LAST_T] = time
     for j in range(nq):
         qlast[j] = qpos[j]
@@ -697,8 +726,9 @@ def mjcb_control(m, d):
 @numba.njit(cache=True)
 def _compiled_offsets():
     """The struct offsets `mjcb_control` was compiled with (numba's cache does not see mjcb.py)."""
-    return (mjcb.D_WARNING, mjcb.D_TIME, mjcb.D_QPOS, mjcb.D_QVEL, mjcb.D_CTRL, mjcb.D_USERDATA,
-            mjcb.D_SENSORDATA, mjcb.M_NUSERDATA, _N_WARNING, _WARN_BADQPOS, _WARN_BADQVEL, _WARN_BADQACC)
+    return (mjcb.D_WARNING, mjcb.D_TIME, mjcb.D_QPOS, mjcb.D_QVEL, mjcb.D_CTRL, mjcb.D_QFRC_APPLIED,
+            mjcb.D_USERDATA, mjcb.D_SENSORDATA, mjcb.M_NUSERDATA, _N_WARNING, _WARN_BADQPOS, _WARN_BADQVEL,
+            _WARN_BADQACC)
 
 
 def callback_address() -> int:
@@ -745,6 +775,7 @@ def open_ended_params(n: int, *, t_max_s: float = 1e9) -> np.ndarray:
     params[:, P_T_MAX] = t_max_s
     params[:, P_REGION_X] = -1e9
     params[:, P_MAX_BODY_IMPULSE] = 1e9
+    params[:, P_PUSH_FOOTFALL] = -1.0  # no push
     return params
 
 

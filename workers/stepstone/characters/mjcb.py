@@ -33,13 +33,14 @@ D_TIME = 160648  # mjtNum time
 D_QPOS = 160688  # mjtNum* qpos
 D_QVEL = 160696  # mjtNum* qvel
 D_CTRL = 160744  # mjtNum* ctrl
+D_QFRC_APPLIED = 160752  # mjtNum* qfrc_applied (the push of stepstone.perturb)
 D_USERDATA = 160808  # mjtNum* userdata
 D_SENSORDATA = 160816  # mjtNum* sensordata
 # byte offsets in mjModel
 M_NUSERDATA = 736  # mjtSize nuserdata
 
-_DATA_POINTERS = {"qpos": D_QPOS, "qvel": D_QVEL, "ctrl": D_CTRL, "userdata": D_USERDATA,
-                  "sensordata": D_SENSORDATA}
+_DATA_POINTERS = {"qpos": D_QPOS, "qvel": D_QVEL, "ctrl": D_CTRL, "qfrc_applied": D_QFRC_APPLIED,
+                  "userdata": D_USERDATA, "sensordata": D_SENSORDATA}
 
 
 # --- typed memory access inside numba (addresses are int64)
@@ -83,7 +84,7 @@ i64_ptr = _typed_pointer(types.int64, "An int64 pointer at an int64 address, for
 def current_offsets() -> tuple:
     """What a callback's `_compiled_offsets()` must return: the struct offsets above and
     MuJoCo's warning indices, for the check that its numba cache is not stale."""
-    return (D_WARNING, D_TIME, D_QPOS, D_QVEL, D_CTRL, D_USERDATA, D_SENSORDATA, M_NUSERDATA,
+    return (D_WARNING, D_TIME, D_QPOS, D_QVEL, D_CTRL, D_QFRC_APPLIED, D_USERDATA, D_SENSORDATA, M_NUSERDATA,
             int(mujoco.mjtWarning.mjNWARNING), int(mujoco.mjtWarning.mjWARN_BADQPOS),
             int(mujoco.mjtWarning.mjWARN_BADQVEL), int(mujoco.mjtWarning.mjWARN_BADQACC))
 
