@@ -315,6 +315,29 @@ def test_job_page_replay_and_path_download(page, server):
     shot(page, "job-phone")
 
 
+def test_job_page_shows_robustness_per_kind(page, server):
+    """A job run with the per-kind robustness report shows it as a table, the API's numbers."""
+    made = _post(f"{server}/api/jobs", {"task": "HILL", "method": "STOC2", "budget": 12, "seed": 3,
+                                        "options": {"batch_size": 4, "robustness_runs": 0,
+                                                    "robustness_report_runs": 32}})
+    job = wait_job(server, made["id"])
+    report = _get(f"{server}/api/jobs/{job['id']}")["final"]["robustness_report"]
+    assert report["runs"] == 32
+    page.goto(f"{server}/#/jobs/{job['id']}")
+    table = page.locator("#robustness-table")
+    table.wait_for()
+    kinds = list(report["by_kind"])
+    assert kinds == ["placement", "speed", "push", "friction", "mass"]
+    for kind in kinds:
+        cells = table.locator(f"tbody tr[data-kind='{kind}'] td").all_inner_texts()
+        want = [f"{report['by_kind'][kind][m]['survived']}/{report['by_kind'][kind][m]['runs']}"
+                for m in ("small", "large", "both")]
+        assert cells == want, kind
+    total = table.locator("tbody tr[data-kind='every kind'] td").all_inner_texts()[2]
+    assert total == f"{report['survived']}/32"
+    shot(page, "job-robustness")
+
+
 def test_cancel_a_running_job_from_the_ui(page, server):
     page.goto(f"{server}/#/new")
     page.locator("#f-methods input").first.wait_for()

@@ -78,3 +78,16 @@ export function completionFacts(final) {
   if (i && i.samples) out.push(`interpolated: ${Math.round(100 * i.share)}% of ${i.samples} γ do the task`);
   return out;
 }
+
+/** The final report's per-kind robustness (`robustness_report`) as table rows: one per kind
+ * of perturbation, "survived/runs" at the small and the large magnitude and both; null without one. */
+export function robustnessRows(report) {
+  if (!report || !report.by_kind) return null;
+  const cell = (c) => (c && c.runs ? { text: `${c.survived}/${c.runs}`, share: c.survived / c.runs } : { text: "–", share: null });
+  const rows = Object.entries(report.by_kind).map(([kind, m]) => ({
+    kind, small: cell(m.small), large: cell(m.large), both: cell(m.both) }));
+  const mag = report.by_magnitude || {};
+  rows.push({ kind: "every kind", small: cell(mag.small), large: cell(mag.large),
+    both: cell({ runs: report.runs, survived: report.survived }) });
+  return rows;
+}

@@ -50,3 +50,17 @@ test("a video's status line: gamma, camera, size, rendered or cached", () => {
   assert.equal(videoSummary({ gamma: 1, camera: "front", bytes: 10, seconds: 0.2 }),
     "γ = 1 · front camera · 1 kB · rendered in 1 s");
 });
+
+test("the final report's robustness per kind becomes one row per kind and a total", async () => {
+  const { robustnessRows } = await import("../js/format.js");
+  assert.equal(robustnessRows(undefined), null);
+  assert.equal(robustnessRows({ share: 1 }), null);  // the old 16-run robustness has no kinds
+  const report = { runs: 16, survived: 11, by_magnitude: { small: { runs: 8, survived: 7 }, large: { runs: 8, survived: 4 } },
+    by_kind: { push: { small: { runs: 4, survived: 4 }, large: { runs: 4, survived: 1 }, both: { runs: 8, survived: 5 } },
+      mass: { small: { runs: 4, survived: 3 }, large: { runs: 4, survived: 3 }, both: { runs: 8, survived: 6 } } } };
+  const rows = robustnessRows(report);
+  assert.deepEqual(rows.map((r) => r.kind), ["push", "mass", "every kind"]);
+  assert.deepEqual(rows[0].large, { text: "1/4", share: 0.25 });
+  assert.deepEqual(rows[2].both, { text: "11/16", share: 11 / 16 });
+  assert.deepEqual(rows[2].small, { text: "7/8", share: 7 / 8 });
+});

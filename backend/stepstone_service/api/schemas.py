@@ -184,6 +184,9 @@ class FinalReport(BaseModel):
     f_compare: float | None
     fails_at_compare: bool
     robustness: Robustness | None = None
+    # with the robustness_report_runs option: continuation.robustness_report, the final controller under the
+    # perturbation family (stepstone.perturb), survival per kind and magnitude
+    robustness_report: dict[str, Any] | None = None
     walks_on: WalksOn
     walks_on_compare: WalksOn | None = None
     interpolation: Interpolation

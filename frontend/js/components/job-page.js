@@ -5,7 +5,7 @@
 import { pointsAfter } from "../api.js";
 import { parseNumber } from "../forms.js";
 import { gammaFigure, parameterFigure, plottedPoints } from "../figures.js";
-import { fmt, isActive } from "../format.js";
+import { fmt, isActive, robustnessRows } from "../format.js";
 import { addPoints, applyEvent, initialRuns, lastSeq } from "../series.js";
 import { coalesce, LIVE_TEXT, subscribe } from "../live.js";
 import { experimentHref } from "../router.js";
@@ -42,6 +42,7 @@ export function mountJobPage(el, { api, id, catalogue }) {
   const gammaPlot = mountPlot(gammaEl);
   const paramPlot = mountPlot(paramEl);
   const liveNote = h("span", { class: "live-note" });
+  const robustEl = h("section", { class: "figure", id: "robustness-kinds", hidden: true });
 
   const job = () => runs.jobs[id];
   const points = () => runs.points[id];
@@ -75,6 +76,22 @@ export function mountJobPage(el, { api, id, catalogue }) {
       h("a", { class: "button", id: "download-path", href: api.pathUrl(id), download: "" }, "Download path JSON"));
   }
 
+  function renderRobustness(j) {
+    const rows = robustnessRows(j.final?.robustness_report);
+    robustEl.hidden = !rows;
+    if (!rows) return;
+    const td = (c) => h("td", { class: c.share === null ? "" : c.share >= 0.8 ? "ok" : "failed",
+      title: c.share === null ? "" : `${Math.round(100 * c.share)}%` }, c.text);
+    const r = j.final.robustness_report;
+    clear(robustEl).append(h("h2", {}, "Robustness per kind"),
+      h("p", { class: "muted" }, `The final controller at γ = ${fmt(r.gamma)} under ${r.runs} perturbed runs `
+        + `(seed ${r.seed}): survived / runs, per kind of perturbation and magnitude.`),
+      h("div", { class: "table-wrap" }, h("table", { id: "robustness-table" },
+        h("thead", {}, h("tr", {}, ["perturbation", "small", "large", "both"].map((c) => h("th", {}, c)))),
+        h("tbody", {}, ...rows.map((row) => h("tr", { dataset: { kind: row.kind } },
+          h("th", {}, row.kind), td(row.small), td(row.large), td(row.both)))))));
+  }
+
   function renderTable() {
     const pts = points();
     for (const p of pts) if (p.seq > shownRows) tbody.append(pointRow(p));
@@ -89,6 +106,7 @@ export function mountJobPage(el, { api, id, catalogue }) {
     if (j.experiment_id) head.append(h("a", { class: "muted", href: experimentHref(j.experiment_id) }, `experiment #${j.experiment_id}`));
     clear(card).append(jobCard(j, { link: false }));
     renderActions(j);
+    renderRobustness(j);
     if (!pts.length) {
       clear(pathSection).append(isActive(j.state) ? loading("Waiting for the first path point…")
         : empty("This job has no path points."));
@@ -154,7 +172,7 @@ export function mountJobPage(el, { api, id, catalogue }) {
       return;
     }
     if (stopped) return;
-    clear(el).append(head, card, actions, message, pathSection);
+    clear(el).append(head, card, actions, message, robustEl, pathSection);
     render();
     if (isActive(job().state)) follow();
   }
