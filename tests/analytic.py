@@ -9,7 +9,7 @@ def problem(fn, *, n=2, gamma_target=1.0, delta_gamma=0.1, window=0.1, c0=1.0, t
             upper=5.0):
     """fn(gamma, theta) -> f, or None where the point fails."""
 
-    def batch_fn(points):
+    def batch_fn(points, step):
         out = []
         for gamma, theta in points:
             f = fn(gamma, theta)

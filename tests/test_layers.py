@@ -61,7 +61,7 @@ LAYERS = (
           must_not_reach=("mujoco", "numba", "ray", "sqlalchemy", "fastapi", "starlette", "httpx",
                           "stepstone_service")),
     Layer("runs",
-          tuple(f"stepstone/{m}.py" for m in ("continuation", "runspec", "distributed", "cli", "__main__",
+          tuple(f"stepstone/{m}.py" for m in ("continuation", "runspec", "robust", "distributed", "cli", "__main__",
                                                "bench_ray", "client")),
           may_import=("algorithms", "simulation", "shared"),
           must_not_reach=("sqlalchemy", "alembic", *HTTP, "stepstone_service")),

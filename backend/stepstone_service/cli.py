@@ -76,8 +76,12 @@ def cmd_reproduce(args) -> int:
     _writable(args.report, "--report")  # before any run: a bad --report must not cost the runs
     if root.exists() and not root.is_dir():
         raise UsageError(f"--out-dir {args.out_dir} is not a directory")
-    if args.report_only and args.videos_only:
-        raise UsageError("--report-only and --videos-only: pick one (--videos-only rebuilds the report too)")
+    only = [f for f, on in (("--report-only", args.report_only), ("--videos-only", args.videos_only),
+                            ("--robustness-only", args.robustness_only)) if on]
+    if len(only) > 1:
+        raise UsageError(f"{' and '.join(only)}: pick one (--videos-only and --robustness-only rebuild the report "
+                         "too)")
+    command = " ".join(["stepstone", *sys.argv[1:]]) if sys.argv[1:2] == ["reproduce"] else "stepstone reproduce"
     if args.report_only:  # the report again from the stored summaries and paths, no runs
         report.report(common.load_summaries(root), root=root, out=Path(args.report))
         _emit({"report": args.report}, args.json, f"wrote {args.report} from the runs stored in {root}")
@@ -89,13 +93,19 @@ def cmd_reproduce(args) -> int:
               f"wrote {len([c for c in doc['clips'].values() if c.get('video')])} clips in {root}/videos, the "
               f"montage and {args.report} from the runs stored in {root}")
         return 0
+    if args.robustness_only:  # every stored path under the perturbation family, then the report; no runs
+        doc = _robustness(root, None, tasks if args.task else None, command=command, quiet=args.quiet)
+        report.report(common.load_summaries(root), root=root, out=Path(args.report))
+        _emit({"report": args.report, "robustness": str(root / "robustness.json"), "wall_s": doc["wall_s"]},
+              args.json, f"measured {len(doc['entries'])} stored paths under the perturbation family into "
+              f"{root}/robustness.json ({doc['wall_s'] / 60:.1f} min) and wrote {args.report}")
+        return 0
     if args.videos:
         from stepstone import render
 
         render.check_available()  # before any run: a machine that cannot render must not cost the runs
     runs = run.plan(tasks, methods, args.budget, args.seed, args.seeds, args.character)
     total = sum(r["budget"] * len(r["methods"]) for r in runs)
-    command = " ".join(["stepstone", *sys.argv[1:]]) if sys.argv[1:2] == ["reproduce"] else "stepstone reproduce"
     with tqdm(total=total, unit="eval", disable=args.quiet, dynamic_ncols=True, desc="reproduce") as bar:
         def progress(jobs):
             bar.update(sum(j.evaluations if j.state in ("queued", "running") else j.budget for j in jobs) - bar.n)
@@ -106,6 +116,8 @@ def cmd_reproduce(args) -> int:
                                     command=command, progress=progress)
     if args.videos:
         _videos(root, [args.character], tasks, quiet=args.quiet)
+    if args.robustness:
+        _robustness(root, [args.character], tasks, command=command, quiet=args.quiet)
     report.report(common.load_summaries(root), root=root, out=Path(args.report))
     out_dir = common.character_folder(root, args.character)
     _emit({"report": args.report, "paths": [str(f) for f in files], "wall_s": wall}, args.json,
@@ -119,6 +131,13 @@ def _videos(root: Path, characters, tasks, *, quiet: bool) -> dict:
     montage, still = videos.default_montage(root)
     return videos.render_videos(root, characters=characters, tasks=tasks, montage=montage, still=still,
                                 log=(lambda _: None) if quiet else (lambda line: print(line, file=sys.stderr)))
+
+
+def _robustness(root: Path, characters, tasks, *, command: str, quiet: bool) -> dict:
+    from stepstone_service.reproduce import robustness
+
+    return robustness.measure(root, characters=characters, tasks=tasks, command=command,
+                              log=(lambda _: None) if quiet else (lambda line: print(line, file=sys.stderr)))
 
 
 def add_commands(sub) -> None:
@@ -154,6 +173,11 @@ def add_commands(sub) -> None:
     p.add_argument("--videos-only", action="store_true",
                    help="render each task's best stored controller (<out-dir>/videos/), the montage and its still "
                         "(montage.mp4, img/montage.png beside <out-dir>), then rebuild the report; runs nothing")
+    p.add_argument("--robustness", action="store_true",
+                   help="after the runs, measure their paths under the perturbation family (minutes)")
+    p.add_argument("--robustness-only", action="store_true",
+                   help="measure every stored path's final controller and its interpolated controllers under the "
+                        "perturbation family (<out-dir>/robustness.json), then rebuild the report; runs nothing")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(fn=cmd_reproduce)

@@ -429,7 +429,8 @@ def cmd_continue(args) -> int:
                          seed=args.seed, options={
                              "delta_gamma": args.delta_gamma, "gamma_target": args.gamma_target, "c0": args.c0,
                              "window_scale": args.window_scale, "batch_size": args.batch_size,
-                             "robustness_report_runs": args.robustness_report_runs}).check()
+                             "robustness_report_runs": args.robustness_report_runs,
+                             "robust": _robust(args)}).check()
     task = spec.task_for()
     evaluator = BatchedEvaluator(character=spec.character)
     method = spec.method_for(evaluator)
@@ -504,7 +505,7 @@ def cmd_submit(args) -> int:
         "delta_gamma": args.delta_gamma, "gamma_target": args.gamma_target, "c0": args.c0,
         "window_scale": args.window_scale, "batch_size": args.batch_size,
         "robustness_runs": args.robustness_runs, "compare_gamma": args.compare_gamma,
-        "robustness_report_runs": args.robustness_report_runs}.items() if v is not None}
+        "robustness_report_runs": args.robustness_report_runs, "robust": _robust(args)}.items() if v is not None}
     fields = {"task": args.task, "character": args.character, "budget": args.budget, "seed": args.seed,
               "options": options}
     experiment = len(args.method) > 1 or args.experiment
@@ -617,6 +618,17 @@ def _server_options(p) -> None:
     p.add_argument("--token", help="the server's API token, when it has one (default: env STEPSTONE_API_TOKEN)")
 
 
+def _robust(args) -> dict | None:
+    """`--robust-*` as RunOptions.robust (None: off); RunSpec.build checks the values."""
+    extra = {k: v for k, v in {"max_fail_share": args.robust_max_fail_share,
+                               "magnitude": args.robust_magnitude}.items() if v is not None}
+    if args.robust_scenarios is None:
+        if extra:
+            raise UsageError("--robust-max-fail-share and --robust-magnitude need --robust-scenarios K")
+        return None
+    return {"scenarios": args.robust_scenarios, **extra}
+
+
 def _run_options(p, *, server: bool) -> None:
     """The options of a run, as `continue` and `submit` take them (unset: the task's own)."""
     p.add_argument("--delta-gamma", type=_gamma, help="the continuation step (default: the task's)")
@@ -626,6 +638,14 @@ def _run_options(p, *, server: bool) -> None:
                    help="multiplies every parameter's window" + (" (default: 1)" if server else ""))
     p.add_argument("--batch-size", type=_positive_int, default=None if server else 16,
                    help="STOC draws evaluated per batch" + (" (default: 16)" if server else ""))
+    p.add_argument("--robust-scenarios", type=_positive_int, metavar="K",
+                   help="robust evaluation: every candidate on K scenarios of the perturbation family, the "
+                        "same K within a continuation step (at most 32; default: off)")
+    p.add_argument("--robust-max-fail-share", type=_gamma, metavar="S",
+                   help="with --robust-scenarios: a candidate fails when more than this share of its "
+                        "scenarios fail (default: 0.25)")
+    p.add_argument("--robust-magnitude", choices=("small", "large", "mixed"),
+                   help="with --robust-scenarios: the magnitude drawn from (default: small)")
 
 
 def build_parser() -> argparse.ArgumentParser:

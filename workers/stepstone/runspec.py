@@ -11,7 +11,7 @@ with its field; names come back canonical and the comparison gamma resolved.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
@@ -26,6 +26,29 @@ MAX_REPORT_RUNS = 400
 _FROZEN = ConfigDict(extra="forbid", frozen=True)
 # Numbers are strict (strict=True on each field): a boolean or a string is never a number, so
 # `"budget": true` or `"60"` is a 422, not 1 or 60; a float field takes an integer.
+
+
+MAX_ROBUST_SCENARIOS = 32
+PERTURBATION_KINDS = ("placement", "speed", "push", "friction", "mass")  # stepstone.perturb.KINDS
+
+
+class RobustOptions(BaseModel):
+    """Robust evaluation: every candidate runs on K scenarios of the declared perturbation
+    family, the same K for every candidate of a continuation step (redrawn per step from the
+    seed), and its f combines them (stepstone.robust; docs/science.md#robust-evaluation)."""
+
+    model_config = _FROZEN
+    scenarios: int = Field(4, ge=1, le=MAX_ROBUST_SCENARIOS, strict=True,
+                           description="K: scenarios each candidate runs on (each one a simulation)")
+    max_fail_share: float = Field(0.25, ge=0, lt=1, strict=True, allow_inf_nan=False,
+                                  description="a candidate fails when more than this share of its scenarios fail")
+    fail_penalty: float = Field(1.0, ge=0, le=1e6, strict=True, allow_inf_nan=False,
+                                description="added to f per unit of the share of scenarios failed")
+    magnitude: Literal["small", "large", "mixed"] = Field(
+        "small", description="the family's magnitude drawn from (mixed: both)")
+    kinds: tuple[Literal[PERTURBATION_KINDS], ...] | None = Field(  # type: ignore[valid-type]
+        None, min_length=1, max_length=len(PERTURBATION_KINDS),
+        description="the perturbation kinds drawn from (default: all five)")
 
 
 class RunOptions(BaseModel):
@@ -48,6 +71,8 @@ class RunOptions(BaseModel):
         0, ge=0, le=MAX_REPORT_RUNS, strict=True,
         description="runs of the per-kind robustness report of the final controller under the declared "
                     f"perturbation family (0: none; else at least {REPORT_MIN_RUNS})")
+    robust: RobustOptions | None = Field(
+        None, description="robust evaluation: each candidate on K perturbed scenarios (default: off)")
 
     @classmethod
     def from_stored(cls, options: dict[str, Any] | None) -> RunOptions:
@@ -105,7 +130,7 @@ class _Run(BaseModel):
             problems.append((("task",), str(err)))
             return problems, fixed
         fixed["task"] = task.name
-        problems += [(("options", f), msg) for f, msg in _option_problems(task, self.options)]
+        problems += [(("options", *f.split(".")), msg) for f, msg in _option_problems(task, self.options)]
         if self.options.compare_gamma is None:  # stored, so every job of an experiment compares at one gamma
             fixed["options"] = self.options.model_copy(update={"compare_gamma": task.compare_gamma})
         return problems, fixed
@@ -113,6 +138,8 @@ class _Run(BaseModel):
 
 def _option_problems(task, o: RunOptions) -> list[tuple[str, str]]:
     out: list[tuple[str, str]] = []
+    if o.robust is not None and o.robust.kinds is not None and len(set(o.robust.kinds)) != len(o.robust.kinds):
+        out.append(("robust.kinds", "must not list a kind twice"))
     if 0 < o.robustness_report_runs < REPORT_MIN_RUNS:
         out.append(("robustness_report_runs", f"must be 0 (no report) or at least {REPORT_MIN_RUNS}"))
     lo, hi = sorted((task.gamma0, task.gamma_limit))
@@ -189,15 +216,20 @@ class RunSpec(_Run):
 
         task, o = self.task_for(), self.options
 
-        def batch_fn(points):
+        def batch_fn(points, step):
             results = evaluator.evaluate(task, [Candidate(g, tuple(t)) for g, t in points])
             return [Outcome(f=r.f, failed=r.failed, terms=r.terms, reason=r.reason) for r in results]
 
+        scenarios = 1
+        if o.robust is not None:  # each point on K scenarios of its step, all in one call
+            from stepstone import robust
+
+            batch_fn, scenarios = robust.batch_fn(task, evaluator, o.robust, self.seed), o.robust.scenarios
         return Problem(name=task.name, gamma0=task.gamma0, delta_gamma=self.delta_gamma,
                        gamma_target=task.check_gamma(self.gamma_target), theta0=task.theta0(), lower=task.lower(),
                        upper=task.upper(), window=task.window() * o.window_scale,
                        c0=task.c0 if o.c0 is None else float(o.c0), parameter_names=task.parameter_names,
-                       batch_fn=batch_fn)
+                       batch_fn=batch_fn, scenarios=scenarios)
 
     def method_for(self, evaluator=None, *, checkpoint: dict | None = None) -> Method:
         """The method, new or restored from a checkpoint (default evaluator: an in-process

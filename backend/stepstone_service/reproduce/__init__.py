@@ -10,6 +10,9 @@ and runner, then REPRODUCTION.md beside the paper's results.
 * `videos` (`--videos-only`, or `--videos` after the runs): each task's best stored
   controller rendered by MuJoCo, the montage and its still, and videos.json, which the
   report reads to link them;
+* `robustness` (`--robustness-only`, or `--robustness` after the runs): every stored
+  path's final controller and its interpolated controllers under the perturbation family,
+  and robustness.json, which the report reads to show survival per kind;
 * `paper`: what the paper reports; `common`: the folder layout and the summaries' I/O.
 
 The package imports none of them itself, so the API process (which reads the folder layout

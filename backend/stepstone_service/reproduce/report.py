@@ -10,9 +10,11 @@ import os
 import statistics
 from pathlib import Path
 
+from stepstone import perturb
 from stepstone.completion import WALK_ON_FOOTFALLS
 from stepstone.methods import PAPER_METHODS
 from stepstone.tasks import TASK_NAMES, get_task
+from stepstone_service.reproduce import robustness as robust
 from stepstone_service.reproduce.common import character_folder, fmt, ordered_methods, ordered_tasks
 from stepstone_service.reproduce.figures import figures, plotly_js
 from stepstone_service.reproduce.paper import TARGET_METHODS, landmarks, paper_result
@@ -265,6 +267,114 @@ def targets_section(summaries: dict[str, dict]) -> list[str]:
     return lines
 
 
+def _pct(share) -> str:
+    return "–" if share is None else f"{100 * share:.0f}"
+
+
+def _mean(values) -> float | None:
+    values = [v for v in values if v is not None]
+    return statistics.mean(values) if values else None
+
+
+def _kind_shares(e: dict) -> dict:
+    """An entry's survival shares: per kind and magnitude, overall, and the family's."""
+    r = e.get("robustness") or {}
+    out = {(k, m): ((r.get("by_kind") or {}).get(k) or {}).get(m, {}).get("share")
+           for k in perturb.KINDS for m in perturb.MAGNITUDES}
+    out["all"] = r.get("share")
+    out["family"] = (e.get("family") or {}).get("share")
+    return out
+
+
+def _robustness_row(task: str, method: str, seed: str, gamma, shares: dict, old, family_runs, reasons) -> str:
+    kinds = " | ".join(f"{_pct(shares[k, 'small'])} / {_pct(shares[k, 'large'])}" for k in perturb.KINDS)
+    family = _pct(shares["family"]) + (f" ({family_runs})" if family_runs else "")
+    return (f"| {task} | {method} | {seed} | {fmt(gamma)} | {kinds} | {_pct(shares['all'])} | {_pct(old)} | "
+            f"{family} | {reasons} |")
+
+
+def robustness_section(summaries: dict[str, dict], doc: dict | None, *, root: Path,
+                       out: Path | None = None) -> list[str]:
+    """Per character, every stored path's final controller under the perturbation family, per kind and
+    magnitude, beside the old 16-run robustness and the family robustness of its interpolated
+    controllers (robustness.json, `stepstone reproduce --robustness-only`); one row per task and
+    method (the first seed), and the seeds' mean where there are several."""
+    lines = ["## Robustness per kind", ""]
+    where = _rel(root / robust.FILE, out) if out is not None else robust.FILE
+    if not doc:
+        return lines + ["Not measured yet: `stepstone reproduce --robustness-only` runs every stored path's final "
+                        "controller and its interpolated controllers under the declared perturbation family "
+                        f"(`workers/stepstone/perturb.py`), writes `{where}` and rebuilds "
+                        "this report (minutes).", ""]
+    st = doc["settings"]
+    cells = len(perturb.CELLS)
+    goal = (f"≥ {100 * robust.GOAL:.0f} % on every {robust.GOAL_CHARACTER} task for "
+            f"{' and '.join(robust.GOAL_METHODS)}")
+    lines += [f"Each stored path's final controller (its last point, at the γ it reached) under {st['runs']} "
+              f"perturbed runs of the declared family (`workers/stepstone/perturb.py`), {st['runs'] // cells} per "
+              f"kind and magnitude, seed {st['seed']} for every path, so the controllers of a task meet the same "
+              f"scenarios. The kinds, small / large (each change's size drawn in the band, its sign at random): "
+              f"{doc['family_text']}. A cell is the percentage of its runs whose task was done (the completion "
+              f"rules), small / large; *all* over the {st['runs']}; *16-run* the robustness column of the task "
+              "tables, for comparison; *family* the interpolated controllers at every midpoint between "
+              f"consecutive path points, {st['runs_per_midpoint']} runs each (runs in brackets); *failures* the "
+              "final controller's commonest reasons. A *mean* row averages a task's seeds. This is the baseline "
+              f"the robust continuation of issue #14 must beat: its goal is {goal}.", "",
+              f"Measured by `{doc['command']}`, {doc['wall_s'] / 60:.1f} minutes on this machine "
+              f"(stepstone {doc['versions']['stepstone']}, MuJoCo {doc['versions']['mujoco']}), stored in "
+              f"`{where}`."
+              + (" **The family in `perturb.py` has changed since: these are the old family's numbers;** "
+                 "`stepstone reproduce --robustness-only` measures them again." if doc["family"] !=
+                 perturb.public() else ""), ""]
+    entries = doc.get("entries", {})
+    stale = False
+    for character, summary in summaries.items():
+        lines += [f"### Robustness per kind: {character}", "",
+                  "| task | method | seed | γ | " + " | ".join(perturb.KINDS) + " | all | 16-run | family | "
+                  "failures |", "|---|---|---|---|" + "---|" * len(perturb.KINDS) + "---|---|---|---|"]
+        below = []
+        for task in ordered_tasks(summary["tasks"]):
+            runs = summary["tasks"][task]
+            for method in ordered_methods({m for rows in runs.values() for m in rows}):
+                rows = [runs[s][method] for s in sorted(runs) if method in runs[s]]
+                measured = []
+                for i, row in enumerate(rows):
+                    e = entries.get(robust.key(character, row["file"]))
+                    if e is None or not robust.current(e, root):
+                        stale |= e is not None
+                        if i == 0:
+                            lines.append(f"| {task} | {method} | {row['seed']} | {fmt(row['gamma_reached'])} | "
+                                         + ("stale" if e is not None else "not measured")
+                                         + " |" + " |" * (len(perturb.KINDS) + 3))
+                        continue
+                    measured.append((row, e, _kind_shares(e)))
+                    if i == 0:
+                        reasons = ", ".join(f"{why} {n}" for why, n in
+                                            list(((e.get("robustness") or {}).get("reasons") or {}).items())[:2])
+                        lines.append(_robustness_row(task, method, str(row["seed"]), row["gamma_reached"],
+                                                     measured[-1][2], row.get("robustness"),
+                                                     (e.get("family") or {}).get("runs"), reasons or "–"))
+                if len(rows) > 1 and len(measured) > 1:
+                    keys = measured[0][2].keys()
+                    mean = {k: _mean(m[2][k] for m in measured) for k in keys}
+                    seeds = [str(m[0]["seed"]) for m in measured]
+                    lines.append(_robustness_row(task, method, f"mean of {', '.join(seeds)}",
+                                                 _mean(m[0]["gamma_reached"] for m in measured), mean,
+                                                 _mean(m[0].get("robustness") for m in measured), None, ""))
+                if character == robust.GOAL_CHARACTER and method in robust.GOAL_METHODS and measured:
+                    share = _mean(m[2]["all"] for m in measured)
+                    if share is not None and share < robust.GOAL:
+                        below.append(f"{task} {method} {_pct(share)} %")
+        lines.append("")
+        if character == robust.GOAL_CHARACTER and below:
+            lines += [f"Below the goal now ({' and '.join(robust.GOAL_METHODS)}, *all*, the seeds' mean where "
+                      f"there are several): {'; '.join(below)}.", ""]
+    if stale:
+        lines += ["*stale*: the path file changed since it was measured; `stepstone reproduce --robustness-only` "
+                  "measures it again.", ""]
+    return lines
+
+
 def report(summaries: dict[str, dict], *, root: Path, out: Path) -> str:
     """REPRODUCTION.md from each character's summary ({"tasks", "wall_s", "command"}), with
     the figures redrawn beside each character's paths."""
@@ -279,6 +389,7 @@ def report(summaries: dict[str, dict], *, root: Path, out: Path) -> str:
     manifest = load_manifest(root)
     clips = (manifest or {}).get("clips", {})
     lines += targets_section(summaries)
+    lines += robustness_section(summaries, robust.load(root), root=root, out=out)
     lines += videos_section(manifest, root=root, out=out)
     planar = summaries.get("planar")
     if planar:

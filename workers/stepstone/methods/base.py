@@ -173,10 +173,11 @@ class Method:
     # --- helpers for the methods
 
     def evaluate(self, points: Sequence[tuple[float, np.ndarray]], *, count: bool = True) -> list[Outcome]:
-        """Evaluate a batch. Every simulation counts as one evaluation, unless the
-        caller counts them itself (STOC counts up to its accepted draw)."""
-        out = self.problem.evaluate(points)
-        self.state.simulations += len(points)
+        """Evaluate a batch, keyed by the current step. Every point counts as one evaluation,
+        unless the caller counts them itself (STOC counts up to its accepted draw); every
+        simulation it took (a point's `problem.scenarios`) counts as one simulation."""
+        out = self.problem.evaluate(points, step=self.state.step)
+        self.state.simulations += len(points) * self.problem.scenarios
         if count:
             self.state.evaluations += len(points)
         return out

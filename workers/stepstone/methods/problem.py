@@ -1,7 +1,9 @@
 """A continuation problem: what the methods see of a task, and its evaluator.
 
 The methods never touch the simulator: they ask a `Problem` to evaluate
-(gamma, theta) pairs, in order, as one batch. `RunSpec.problem`
+(gamma, theta) pairs, in order, as one batch, keyed by the continuation step they belong
+to (`MethodState.step`: deterministic and in every checkpoint, so a batch function may
+draw per-step randomness from it, as robust evaluation's common scenarios do). `RunSpec.problem`
 (stepstone/runspec.py) adapts a task and any evaluator (batched, serial, Ray);
 tests build a `Problem` around an analytic function instead.
 """
@@ -26,7 +28,9 @@ class Outcome:
     reason: str | None = None
 
 
-BatchFn = Callable[[Sequence[tuple[float, np.ndarray]]], list[Outcome]]
+# batch_fn(points, step): the outcomes of the points, in order; `step` is the continuation step
+# the batch belongs to (the same for every batch of a step, whatever its size)
+BatchFn = Callable[[Sequence[tuple[float, np.ndarray]], int], list[Outcome]]
 
 
 @dataclasses.dataclass
@@ -42,6 +46,7 @@ class Problem:
     c0: float
     parameter_names: tuple[str, ...]
     batch_fn: BatchFn
+    scenarios: int = 1  # simulations per evaluated point (robust evaluation runs each on K scenarios)
     simulations: int = 0  # every simulation run, speculative ones included
 
     def __post_init__(self):
@@ -70,9 +75,9 @@ class Problem:
     def clip(self, theta: np.ndarray) -> np.ndarray:
         return np.clip(theta, self.lower, self.upper)
 
-    def evaluate(self, points: Sequence[tuple[float, np.ndarray]]) -> list[Outcome]:
+    def evaluate(self, points: Sequence[tuple[float, np.ndarray]], *, step: int = 0) -> list[Outcome]:
         if not points:
             return []
-        out = self.batch_fn([(float(g), np.asarray(t, dtype=float)) for g, t in points])
-        self.simulations += len(points)
+        out = self.batch_fn([(float(g), np.asarray(t, dtype=float)) for g, t in points], int(step))
+        self.simulations += len(points) * self.scenarios
         return out
