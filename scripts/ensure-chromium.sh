@@ -37,23 +37,11 @@ if find_chromium; then
     exit 0
 fi
 
-if command -v apt-get >/dev/null 2>&1; then
-    SUDO=""
-    if [ "$(id -u)" -ne 0 ]; then
-        if command -v sudo >/dev/null 2>&1 && sudo -n true 2>/dev/null; then
-            SUDO="sudo -n"
-        else
-            SUDO="none"
-        fi
-    fi
-    if [ "$SUDO" != "none" ]; then
-        echo "ensure-chromium: no Chromium found; installing the chromium package with apt-get" >&2
-        $SUDO apt-get update >&2
-        DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y chromium >&2
-        if find_chromium; then
-            exit 0
-        fi
-    fi
+case "$0" in */*) HERE=${0%/*} ;; *) HERE=. ;; esac  # (no dirname: the tests run it on a bare PATH)
+echo "ensure-chromium: no Chromium found; installing the chromium package with apt-get, if this system can" >&2
+. "$HERE/apt-install.sh"
+if apt_install chromium && find_chromium; then
+    exit 0
 fi
 
 cat >&2 <<'MSG'

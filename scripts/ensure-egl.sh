@@ -16,23 +16,11 @@ if probe 2>/dev/null; then
     exit 0
 fi
 
-if command -v apt-get >/dev/null 2>&1; then
-    SUDO=""
-    if [ "$(id -u)" -ne 0 ]; then
-        if command -v sudo >/dev/null 2>&1 && sudo -n true 2>/dev/null; then
-            SUDO="sudo -n"
-        else
-            SUDO="none"
-        fi
-    fi
-    if [ "$SUDO" != "none" ]; then
-        echo "ensure-egl: MuJoCo cannot render; installing Mesa's EGL with apt-get" >&2
-        $SUDO apt-get update >&2
-        DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y libegl1 libegl-mesa0 libgl1-mesa-dri >&2
-        if probe; then
-            exit 0
-        fi
-    fi
+echo "ensure-egl: MuJoCo cannot render; installing Mesa's EGL with apt-get, if this system can" >&2
+case "$0" in */*) HERE=${0%/*} ;; *) HERE=. ;; esac  # (no dirname: the tests run it on a bare PATH)
+. "$HERE/apt-install.sh"
+if apt_install libegl1 libegl-mesa0 libgl1-mesa-dri && probe; then
+    exit 0
 fi
 probe || true
 echo "ensure-egl: MuJoCo cannot render offscreen here, so the rendering tests cannot run (see the message above)" >&2

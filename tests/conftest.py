@@ -1,6 +1,7 @@
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -92,3 +93,40 @@ def rendering():
         if os.environ.get("CI"):
             pytest.fail(f"MuJoCo cannot render here: {err}")
         pytest.skip(f"rendering tests skipped: {err}")
+
+
+# --- a real browser: Debian's Chromium (scripts/ensure-chromium.sh) driven by Playwright
+
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run"]
+
+
+def _chromium() -> str:
+    """The browser, as scripts/ensure-chromium.sh finds it (STEPSTONE_CHROMIUM, else chromium,
+    chromium-browser, google-chrome on PATH; installed with apt-get only where apt-get exists).
+    Otherwise skipped, with the script's message naming what to install (a failure under CI)."""
+    script = Path(__file__).resolve().parents[1] / "scripts" / "ensure-chromium.sh"
+    try:
+        out = subprocess.run(["sh", str(script)], capture_output=True, text=True, timeout=900)
+    except (subprocess.SubprocessError, OSError) as err:
+        out = None
+        why = f"{script.name} did not run ({err})"
+    else:
+        why = out.stderr.strip() or f"{script.name} exited {out.returncode}"
+    if out is not None and out.returncode == 0 and out.stdout.strip():
+        return out.stdout.strip().splitlines()[-1]
+    if os.environ.get("CI"):
+        pytest.fail(f"no browser for the dashboard tests: {why}")
+    pytest.skip(f"browser tests skipped: {why}")
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """Chromium through Playwright (tests/test_dashboard.py, test_video.py)."""
+    path = _chromium()
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=path, args=CHROMIUM_ARGS)
+        yield b
+        b.close()

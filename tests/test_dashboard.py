@@ -8,9 +8,7 @@ docs/img/experiment.png (linked from the README)."""
 from __future__ import annotations
 
 import json
-import os
 import re
-import subprocess
 import time
 import urllib.request
 from pathlib import Path
@@ -21,31 +19,10 @@ from live_server import stepstone_server
 ROOT = Path(__file__).resolve().parents[1]
 ARTIFACTS = ROOT / "tests" / "artifacts"
 DOCS_SHOT = ROOT / "docs" / "img" / "experiment.png"
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                 "--disable-component-update", "--disable-sync", "--no-first-run"]
 LAPTOP = {"width": 1280, "height": 900}
 PHONE = {"width": 390, "height": 844}
 
 pytestmark = pytest.mark.slow
-
-
-def _chromium() -> str:
-    """The browser, as scripts/ensure-chromium.sh finds it (STEPSTONE_CHROMIUM, else chromium,
-    chromium-browser, google-chrome on PATH; installed with apt-get only where apt-get exists).
-    None: skipped, with the script's message naming what to install (a failure under CI)."""
-    script = ROOT / "scripts" / "ensure-chromium.sh"
-    try:
-        out = subprocess.run(["sh", str(script)], capture_output=True, text=True, timeout=900)
-    except (subprocess.SubprocessError, OSError) as err:
-        out = None
-        why = f"{script.name} did not run ({err})"
-    else:
-        why = out.stderr.strip() or f"{script.name} exited {out.returncode}"
-    if out is not None and out.returncode == 0 and out.stdout.strip():
-        return out.stdout.strip().splitlines()[-1]
-    if os.environ.get("CI"):
-        pytest.fail(f"no browser for the dashboard tests: {why}")
-    pytest.skip(f"browser tests skipped: {why}")
 
 
 def _get(url: str, timeout: float = 5.0):
@@ -66,17 +43,6 @@ def server(tmp_path_factory):
     (no examples: the empty state is part of what the test checks)."""
     with stepstone_server(tmp_path_factory.mktemp("dashboard"), STEPSTONE_POLL_S="0.25") as base:
         yield base
-
-
-@pytest.fixture(scope="module")
-def browser():
-    path = _chromium()
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=path, args=CHROMIUM_ARGS)
-        yield b
-        b.close()
 
 
 @pytest.fixture

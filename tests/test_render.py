@@ -8,6 +8,7 @@ from pathlib import Path
 
 import imageio.v2 as imageio
 import pytest
+from media import decode_video
 
 from stepstone import render, replay
 from stepstone.methods.path import Path as SolutionPath
@@ -18,19 +19,6 @@ STEPUP = ROOT / "docs" / "reproduction" / "paths" / "stepup-stoc2-seed0.json"
 STEPUP3 = ROOT / "docs" / "reproduction" / "paths" / "stepup-stoc3-seed0.json"
 
 
-def _decode(path: Path) -> tuple[int, tuple[int, int], float]:
-    reader = imageio.get_reader(path)
-    try:
-        n, shape = 0, None
-        for frame in reader:
-            n += 1
-            shape = frame.shape
-        fps = reader.get_meta_data().get("fps")
-    finally:
-        reader.close()
-    return n, (shape[1], shape[0]), fps
-
-
 def test_render_writes_a_playable_video_of_the_stated_length(rendering, run_cli, tmp_path):
     out = tmp_path / "hill.mp4"
     proc = run_cli("render", "--task", "hill", "--params", str(HILL), "--seconds", "2", "--size", "160x90",
@@ -39,7 +27,7 @@ def test_render_writes_a_playable_video_of_the_stated_length(rendering, run_cli,
     info = json.loads(proc.stdout)
     assert info["frames"] == 60 and info["seconds"] == pytest.approx(2.0)
     assert info["clips"][0]["done"] is True and info["clips"][0]["label"].startswith("STOC2")
-    n, size, fps = _decode(out)
+    n, size, fps = decode_video(out)
     assert (n, size, fps) == (60, (160, 90), 30)
 
 
@@ -51,7 +39,7 @@ def test_a_whole_run_is_rendered_in_real_time(rendering, tmp_path):
     rec = replay.record("HILL", gamma, clip.theta)
     out = tmp_path / "whole.mp4"
     info = render.render_video([clip], out, size=(96, 64))
-    n, size, _ = _decode(out)
+    n, size, _ = decode_video(out)
     assert n == info.frames == len(rec.qpos)
     assert info.seconds == pytest.approx(rec.seconds) and rec.seconds > 8  # the climb and the walk on
     assert size == (96, 64)
@@ -66,14 +54,14 @@ def test_controllers_side_by_side_share_one_clock(rendering, run_cli, tmp_path):
     info = json.loads(proc.stdout)
     assert [c["gamma"] for c in info["clips"]] == [0.3, 0.3]
     assert [c["label"].split()[0] for c in info["clips"]] == ["STOC2", "STOC3"]
-    assert _decode(out)[:2] == (30, (256, 72))
+    assert decode_video(out)[:2] == (30, (256, 72))
 
 
 def test_a_gif_and_a_still(rendering, run_cli, tmp_path):
     gif, png = tmp_path / "a.gif", tmp_path / "a.png"
     assert run_cli("render", "--task", "ice", "--seconds", "0.5", "--size", "96x64", "--out", str(gif),
                    "--quiet").returncode == 0
-    assert _decode(gif)[:2] == (15, (96, 64))
+    assert decode_video(gif)[:2] == (15, (96, 64))
     assert run_cli("render", "--task", "ice", "--size", "96x64", "--out", str(png), "--quiet").returncode == 0
     assert imageio.imread(png).shape == (64, 96, 3)
 

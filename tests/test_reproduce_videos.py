@@ -9,6 +9,7 @@ from pathlib import Path
 
 import imageio.v2 as imageio
 import pytest
+from media import decode_video
 
 from stepstone.tasks import get_task
 from stepstone_service.reproduce import common, report, videos
@@ -17,17 +18,6 @@ ROOT = Path(__file__).resolve().parents[1]
 STORED = ROOT / "docs" / "reproduction"
 REPRODUCTION = ROOT / "REPRODUCTION.md"
 MAX_CLIP_BYTES = 600 * 1024
-
-
-def _decode(path: Path) -> tuple[int, tuple[int, int]]:
-    reader = imageio.get_reader(path)
-    try:
-        n, shape = 0, None
-        for frame in reader:
-            n, shape = n + 1, frame.shape
-    finally:
-        reader.close()
-    return n, (shape[1], shape[0])
 
 
 def _copy_stored(dst: Path, pattern: str = "*.json") -> Path:
@@ -68,9 +58,10 @@ def test_the_videos_step_renders_decodable_clips_and_the_report_links_them(rende
                                still_tile=(128, 72))
     clip = doc["clips"]["planar/HILL"]
     assert clip["done"] and clip["reached_target"] and clip["gamma"] == 30.0 and clip["method"]
-    assert _decode(root / clip["video"]) == (30, (160, 90)) == (clip["frames"], (clip["width"], clip["height"]))
+    decoded = decode_video(root / clip["video"])[:2]
+    assert decoded == (30, (160, 90)) == (clip["frames"], (clip["width"], clip["height"]))
     assert clip["run_seconds"] > clip["seconds"] == 1.0
-    assert montage == tmp_path / "docs" / "montage.mp4" and _decode(montage) == (15, (128, 72))
+    assert montage == tmp_path / "docs" / "montage.mp4" and decode_video(montage)[:2] == (15, (128, 72))
     assert imageio.imread(still).shape[:2] == (72, 3 * 128)  # the HILL frame and the note
     assert json.loads((root / "videos" / "videos.json").read_text()) == doc
 

@@ -12,10 +12,10 @@ import urllib.error
 import urllib.request
 from pathlib import Path
 
-import imageio.v2 as imageio
 import pytest
 from fastapi.testclient import TestClient
 from live_server import stepstone_server
+from media import decode_video
 
 from stepstone import replay
 from stepstone.runspec import RunSpec
@@ -152,19 +152,6 @@ def _json(url: str):
     return json.loads(body)
 
 
-def _decode(path: Path) -> tuple[int, tuple[int, int], float]:
-    reader = imageio.get_reader(path)
-    try:
-        n, shape = 0, None
-        for frame in reader:
-            n += 1
-            shape = frame.shape
-        fps = reader.get_meta_data().get("fps")
-    finally:
-        reader.close()
-    return n, (shape[1], shape[0]), fps
-
-
 def _wait(fn, timeout: float, what: str, interval: float = 0.1):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -245,7 +232,7 @@ def test_the_video_is_the_recorded_run_rendered_once_and_cached(server, renderin
     ctrl = _json(f"{base}/api/jobs/{job['id']}/controller?gamma={gamma!r}")
     task = get_task("HILL")
     rec = replay.record("HILL", gamma, [ctrl["theta"][name] for name in task.parameter_names])
-    n, size, fps = _decode(out)
+    n, size, fps = decode_video(out)
     assert (n, size, fps) == (len(rec.qpos), SIZE, 30)
     assert n > 200  # ~11 s
 
@@ -289,19 +276,6 @@ def test_without_egl_the_video_is_a_clear_501_and_the_api_stays_healthy(tmp_path
 
 
 # --- the job page plays it (Chromium via Playwright, as tests/test_dashboard.py drives it)
-
-
-@pytest.fixture(scope="module")
-def browser():
-    from test_dashboard import CHROMIUM_ARGS, _chromium
-
-    path = _chromium()
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=path, args=CHROMIUM_ARGS)
-        yield b
-        b.close()
 
 
 def test_the_job_page_renders_and_plays_the_video(server, rendering, browser):

@@ -376,7 +376,6 @@ def cmd_render(args) -> int:
 
     out = render.check_out(args.out)
     _writable(str(out))
-    render.check_camera(args.camera)
     render.check_available()
     clips = _clips(args)
     bar = None if args.quiet else tqdm(total=0, unit="frame", desc="rendering", leave=False)
@@ -648,6 +647,16 @@ def _run_options(p, *, server: bool) -> None:
                    help="with --robust-scenarios: the magnitude drawn from (default: small)")
 
 
+def _controller_arguments(p, verb: str, *, character_help: str) -> None:
+    """--task, --params, --at-gamma and --character: one controller, as evaluate, inspect,
+    robustness and export take it (`_task_and_params` and `_controller` read them)."""
+    p.add_argument("--task", required=True, help="a task (any case)")
+    p.add_argument("--params", help="JSON object of parameter values, or a path file (default: theta0)")
+    p.add_argument("--at-gamma", type=_gamma, help=f"the gamma to {verb} at (default: a path's last point, else "
+                   "gamma0); with a path file, the controller interpolated there")
+    p.add_argument("--character", type=_character, help=character_help)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from stepstone.methods import METHODS
 
@@ -682,13 +691,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(fn=cmd_evaluate)
 
     p = sub.add_parser("inspect", help="one controller examined: completion checks, joint torques, contacts")
-    p.add_argument("--task", required=True, help="a task (any case)")
-    p.add_argument("--params", help="JSON object of parameter values, or a path file (default: theta0)")
-    p.add_argument("--at-gamma", type=_gamma, help="the gamma to inspect at (default: a path's last point, "
-                   "else gamma0); with a path file, the controller interpolated there")
+    _controller_arguments(p, "inspect", character_help=character_from_path)
     p.add_argument("--walk-on", type=_nonnegative_int, default=WALK_ON_FOOTFALLS,
                    help="footfalls past the scored window (0 to 40)")
-    p.add_argument("--character", type=_character, help=character_from_path)
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(fn=cmd_inspect)
 
@@ -697,15 +702,11 @@ def build_parser() -> argparse.ArgumentParser:
                        "(placement, speed, push, friction, mass; each small and large, stepstone.perturb) and "
                        "print the share survived per kind and magnitude. With --family, the controllers "
                        "interpolated at every midpoint between a path's points.")
-    p.add_argument("--task", required=True, help="a task (any case)")
-    p.add_argument("--params", help="JSON object of parameter values, or a path file (default: theta0)")
-    p.add_argument("--at-gamma", type=_gamma, help="the gamma to test at (default: a path's last point, else "
-                   "gamma0); with a path file, the controller interpolated there")
+    _controller_arguments(p, "test", character_help=character_from_path)
     p.add_argument("--family", action="store_true", help="the path's interpolated controllers at its midpoints")
     p.add_argument("--runs", type=_positive_int, help="perturbed runs, spread evenly over kinds and magnitudes "
                    "(default: 40, at least 32; with --family, per midpoint, default 10)")
     p.add_argument("--seed", type=int, default=0, help="the scenarios' seed")
-    p.add_argument("--character", type=_character, help=character_from_path)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(fn=cmd_robustness)
@@ -776,8 +777,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gamma", type=_gamma, help="the task's gamma to render at (default: --at-gamma's, or the "
                    "path's last point, or gamma0)")
     p.add_argument("--character", type=_character, help=character_from_path)
-    p.add_argument("--camera", default="side", choices=("side", "front", "track"), help="the view; it follows "
-                   "the walker")
+    # render.CAMERAS, not imported to build the parser (it imports MuJoCo); render_video checks it again
+    p.add_argument("--camera", default="side", choices=("side", "front", "track"),
+                   help="the view; it follows the walker")
     p.add_argument("--size", type=_size, default=(640, 360), metavar="WxH", help="each controller's picture")
     p.add_argument("--seconds", type=_gamma, help="cut the video after this many seconds (default: the whole run)")
     p.add_argument("--out", default="skill.mp4", help="the video: .mp4, .gif, or .png (the first frame)")
@@ -786,11 +788,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(fn=cmd_render)
 
     p = sub.add_parser("export", help="a controller as a MuJoCo scene, its parameters, and a standalone runner")
-    p.add_argument("--task", required=True, help="a task (any case)")
-    p.add_argument("--params", help="JSON object of parameter values, or a path file (default: theta0)")
-    p.add_argument("--at-gamma", type=_gamma, help="the gamma to export at (default: a path's last point, "
-                   "else gamma0)")
-    p.add_argument("--character", type=_character, help=character_from_path)
+    _controller_arguments(p, "export", character_help=character_from_path)
     p.add_argument("--out", required=True, help="a new or empty directory to write into")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(fn=cmd_export)
