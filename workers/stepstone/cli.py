@@ -416,6 +416,50 @@ def cmd_export(args) -> int:
     return 0
 
 
+def cmd_course(args) -> int:
+    from stepstone import continuation, course
+    from stepstone.methods.path import Path as SolutionPath
+
+    if args.list:
+        rows = [course.named(n).public() for n in course.COURSES]
+        _emit(rows, args.json, "\n".join(f"{r['name']:15} {r['task']:7} {r['footfalls']:3} footfalls  {r['title']}"
+                                         for r in rows))
+        return 0
+    if not args.path:
+        raise UsageError("--path PATH.json is required (or --list)")
+    data = _read_json(args.path)
+    if not _is_path(data):
+        raise UsageError(f"{args.path} is not a path file (no points)")
+    path = SolutionPath.from_json(data)
+    character = data.get("character") or (data.get("spec") or {}).get("character") or "planar"
+    if args.course_file:
+        chosen = course.parse(_read_json(args.course_file), character)
+    else:
+        chosen = course.named(args.course or _DEFAULT_COURSE.get(path.task, ""), character)
+    out = _writable(args.video, "--video") if args.video else None
+    result = continuation.walk_course(path, chosen, character=character, record=out is not None)
+    report = {"path": args.path, "character": character, **result.public()}
+    if out is not None:
+        from stepstone import render
+
+        report["video"] = render.render_course(result, out).__dict__
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        verdict = "done" if result.done else f"NOT done: {result.reason}"
+        print(f"{chosen.name} ({chosen.task}, {character}): {result.footfalls} of {chosen.footfalls} footfalls, "
+              f"{result.distance_m:.1f} m in {result.sim_time_s:.1f} s: {verdict}")
+        for i, o in enumerate(result.obstacles, 1):
+            gamma = "plain ground" if o["gamma"] is None else f"γ {o['gamma']:g}"
+            print(f"  {i}. {gamma}: {'passed' if o['passed'] else o['reason']}")
+        if out is not None:
+            print(f"video: {out} ({report['video']['seconds']:.1f} s)")
+    return 0 if result.done else 1
+
+
+_DEFAULT_COURSE = {"STEPUP": "staircase", "HILL": "changing-slope", "ICE": "ice-patches"}
+
+
 def cmd_continue(args) -> int:
     from tqdm import tqdm
 
@@ -710,6 +754,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(fn=cmd_robustness)
+
+    p = sub.add_parser("course", help="walk a course of several obstacles with a path's controllers, online",
+                       description="Walk a course (a staircase, a hill of changing slope, ice patches) with the "
+                       "controllers of a solution path: before each footfall the controller for what lies "
+                       "ahead, interpolated from the path. Exit status 0 when the course is done, 1 when not.")
+    p.add_argument("--path", help="a path file (stepstone continue's, or a job's download)")
+    p.add_argument("--course", help="a course by name (default: the path's task's; see --list)")
+    p.add_argument("--course-file", help="a course document of your own (JSON, schema stepstone.course/1)")
+    p.add_argument("--video", help="also render the walk to this .mp4/.gif/.png")
+    p.add_argument("--list", action="store_true", help="list the built-in courses")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(fn=cmd_course)
 
     p = sub.add_parser("continue", help="run one continuation method here and write its path as JSON")
     p.add_argument("--task", required=True, help="a task (any case)")

@@ -50,8 +50,8 @@ WALK_ON_FOOTFALLS = 20  # footfalls past the scored window a controller must kee
 MAX_PENETRATION_M = 0.01
 MIN_STRIDE_SHARE = 0.25
 MIN_SPEED_SHARE = 0.25
-_RISE_MIN_M = 0.05  # on an incline, each footfall at least this much farther up the slope
-_Z_TOL_M = 0.03  # a footfall on the step top lands within this of the flat-ground landing height + gamma
+RISE_MIN_M = 0.05  # on an incline, each footfall at least this much farther up the slope
+Z_TOL_M = 0.03  # a footfall on the step top lands within this of the flat-ground landing height + gamma
 _FLUSH_M = 1e-3  # a sill this low is floor: the obstacle rules start above it
 
 
@@ -128,7 +128,7 @@ def _progress(goal: Goal, scene: Scene, x: np.ndarray, z: np.ndarray) -> np.ndar
 def _in_region(goal: Goal, scene: Scene, x: np.ndarray, z: np.ndarray) -> np.ndarray:
     inside = x >= region_centre_x(goal, scene) - 1e-9
     if goal.on_top:
-        inside &= np.abs(z - (scene.flat_land_z_m + scene.gamma)) <= _Z_TOL_M
+        inside &= np.abs(z - (scene.flat_land_z_m + scene.gamma)) <= Z_TOL_M
     return inside
 
 
@@ -153,7 +153,7 @@ def _footfall_rules(goal: Goal, scene: Scene, rec: np.ndarray, progress: np.ndar
         if not _in_region(goal, scene, x[i:i + 1], z[i:i + 1])[0]:
             return f"footfall {i - k0} not {goal.region}"
         if goal.rising:
-            if progress[i] - progress[i - 1] < _RISE_MIN_M:
+            if progress[i] - progress[i - 1] < RISE_MIN_M:
                 return f"did not climb (footfall {i - k0} no higher than the last)"
     return None
 
@@ -179,7 +179,7 @@ def check(goal: Goal, scene: Scene, *, status: int, rec: np.ndarray, k0: int, st
         return Check(False, goal.missing or f"did not get {goal.region}", measures)
     if goal.on_top:  # before the first footfall on the step, the feet stay on the floor (not on the riser)
         for i in range(k0, first_in if first_in is not None else k0):
-            if abs(z[i] - scene.flat_land_z_m) > _Z_TOL_M:
+            if abs(z[i] - scene.flat_land_z_m) > Z_TOL_M:
                 return Check(False, f"footfall on the riser (footfall {i - k0}, at {z[i]:.2f} m)", measures)
     for i in window:
         reason = _footfall_rules(goal, scene, rec, p, prev_same, i, first_in, k0)

@@ -186,3 +186,17 @@ def final_report(path: Path, spec: RunSpec, evaluator: Evaluator) -> dict:
     if reached:
         out["walks_on_compare"] = walks_on(task, evaluator, compare, path.theta_at(compare))
     return out
+
+
+def walk_course(path: Path, course_obj, *, character: str = "planar", record: bool = False):
+    """A path used online: `course_obj` (a `course.Course` of the path's task) walked with θ(γ)
+    interpolated from the path's points (`Path.theta_at`), the nominal controller on plain
+    ground. A course that asks for γ beyond the path, or of another task, is an InvalidInput."""
+    from stepstone import course
+
+    if course_obj.task != path.task:
+        raise InvalidInput(f"course {course_obj.name!r} is a {course_obj.task} course, and this is a {path.task} path")
+    if not path.points:
+        raise InvalidInput("the path has no points")
+    return course.run(course_obj, path.theta_at, character=character, gamma_reached=path.gamma_reached,
+                      record=record)

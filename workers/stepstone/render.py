@@ -129,7 +129,11 @@ def check_available() -> None:
 def _dressed_model(clip: Clip) -> mujoco.MjModel:
     """The clip's scene as the evaluator builds it, with visuals added (materials, a sky, a
     light on the pelvis); the bodies, joints and qpos are the evaluator's."""
-    spec = evaluation.scene_spec(clip.task, clip.character, float(clip.gamma))
+    return _dress(evaluation.scene_spec(clip.task, clip.character, float(clip.gamma)))
+
+
+def _dress(spec: mujoco.MjSpec) -> mujoco.MjModel:
+    """A scene's spec with visuals added, compiled: bodies, joints and qpos unchanged."""
     spec.visual.global_.offwidth = 1920
     spec.visual.global_.offheight = 1080
     spec.visual.quality.shadowsize = 1024
@@ -148,7 +152,8 @@ def _dressed_model(clip: Clip) -> mujoco.MjModel:
                      width=256, height=256)
     block = spec.add_material(name="stepstone_block", texrepeat=[4, 4], texuniform=True)
     block.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "stepstone_tiles"
-    for geom in spec.worldbody.geoms:  # the floor, and the task's world: a step, a sill, a ramp, ice
+    scenery = list(spec.worldbody.geoms) + [g for b in spec.worldbody.bodies if b.mocap for g in b.geoms]
+    for geom in scenery:  # the floor, and the task's world: a step, a sill, a ramp, ice (a course's steps)
         if geom.type == mujoco.mjtGeom.mjGEOM_PLANE:
             geom.material = "stepstone_grid"
             geom.rgba = [1, 1, 1, 1]
@@ -164,14 +169,14 @@ def _dressed_model(clip: Clip) -> mujoco.MjModel:
 
 
 class _Tile:
-    """One clip's renderer and camera, drawing its recorded frames."""
+    """One recording's renderer and camera, drawing its recorded frames."""
 
-    def __init__(self, clip: Clip, rec: replay.Recording, camera: str, width: int, height: int):
-        self.clip, self.rec = clip, rec
-        self.model = _dressed_model(clip)
-        if self.model.nq != rec.model.nq:
-            raise RuntimeError("the dressed scene's qpos differs from the evaluator's")
+    def __init__(self, model: mujoco.MjModel, qpos: np.ndarray, planar: bool, caption: list[str], camera: str,
+                 width: int, height: int, mocap_pos: np.ndarray | None = None):
+        self.model, self.qpos, self.planar, self.caption = model, qpos, planar, caption
         self.data = mujoco.MjData(self.model)
+        if mocap_pos is not None and self.model.nmocap:
+            self.data.mocap_pos[:] = mocap_pos
         self.renderer = mujoco.Renderer(self.model, height, width)
         self.cam = mujoco.MjvCamera()
         self.cam.type = mujoco.mjtCamera.mjCAMERA_FREE
@@ -179,15 +184,21 @@ class _Tile:
         self.opt = mujoco.MjvOption()
         self.pelvis = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "pelvis")
         self.look: np.ndarray | None = None
-        self.caption = _caption(clip, rec)
+
+    @classmethod
+    def of_clip(cls, clip: Clip, rec: replay.Recording, camera: str, width: int, height: int) -> _Tile:
+        model = _dressed_model(clip)
+        if model.nq != rec.model.nq:
+            raise RuntimeError("the dressed scene's qpos differs from the evaluator's")
+        return cls(model, rec.qpos, rec.planar, _caption(clip, rec), camera, width, height)
 
     def frame(self, k: int) -> np.ndarray:
-        k = min(k, len(self.rec.qpos) - 1)  # a clip that ended holds its last frame
-        self.data.qpos[:] = self.rec.qpos[k]
+        k = min(k, len(self.qpos) - 1)  # a clip that ended holds its last frame
+        self.data.qpos[:] = self.qpos[k]
         mujoco.mj_forward(self.model, self.data)
         target = self.data.xpos[self.pelvis].copy()
         target[2] -= _LOOK_BELOW_PELVIS_M
-        if self.rec.planar:
+        if self.planar:
             target[1] = 0.0
         if self.look is None:
             self.look = target
@@ -268,7 +279,7 @@ def frames(clips: Sequence[Clip], *, camera: str = "side", size: tuple[int, int]
     limit = None if max_seconds is None else max(1, int(round(max_seconds * FPS)))
     if sequence:
         for clip, rec in zip(clips, recs, strict=True):
-            tile = _Tile(clip, rec, camera, width, height)
+            tile = _Tile.of_clip(clip, rec, camera, width, height)
             try:
                 n = len(rec.qpos) if limit is None else min(limit, len(rec.qpos))
                 for k in range(n):
@@ -277,7 +288,7 @@ def frames(clips: Sequence[Clip], *, camera: str = "side", size: tuple[int, int]
             finally:
                 tile.close()
         return
-    tiles = [_Tile(c, r, camera, width, height) for c, r in zip(clips, recs, strict=True)]
+    tiles = [_Tile.of_clip(c, r, camera, width, height) for c, r in zip(clips, recs, strict=True)]
     try:
         n = max(len(r.qpos) for r in recs)
         n = n if limit is None else min(n, limit)
@@ -360,3 +371,38 @@ def _counted(stream: Iterator[np.ndarray], total: int, on_frame: Callable[[int, 
     for k, img in enumerate(stream, 1):
         yield img
         on_frame(k, total)
+
+
+def render_course(run, out: str | os.PathLike, *, camera: str = "side", size: tuple[int, int] = DEFAULT_SIZE,
+                  max_seconds: float | None = None, fps: int = FPS,
+                  on_frame: Callable[[int, int], None] | None = None) -> VideoInfo:
+    """A recorded course walk (`course.run(..., record=True)`) rendered into the video `out`; the
+    course's steps stand where their footfalls placed them."""
+    from stepstone import course
+
+    out = check_out(out)
+    check_camera(camera)
+    width, height = check_size(*size)
+    check_available()
+    if run.qpos is None:
+        raise ValueError("the course run was not recorded (course.run(..., record=True))")
+    model = _dress(course.scene_spec(run.course, run.character))
+    verdict = "course done" if run.done else f"not done: {run.reason}"
+    caption = [f"{run.course.task} course \u201c{run.course.name}\u201d, {run.character}: {run.course.title}",
+               f"{run.footfalls} of {run.course.footfalls} footfalls  \u00b7  {verdict}"]
+    tile = _Tile(model, run.qpos, run.character == "planar", caption, camera, width, height,
+                 mocap_pos=run.mocap_pos)
+    limit = len(run.qpos) if max_seconds is None else min(len(run.qpos), max(1, int(round(max_seconds * FPS))))
+
+    def stream():
+        try:
+            for k in range(limit):
+                yield _draw_caption(tile.frame(k), tile.caption)
+        finally:
+            tile.close()
+
+    frames_ = stream() if on_frame is None else _counted(stream(), limit, on_frame)
+    n, (w, h) = write(frames_, out, fps=fps)
+    return VideoInfo(path=str(out), frames=n, seconds=n / fps, width=w, height=h, bytes=out.stat().st_size,
+                     clips=[{"task": run.course.task, "character": run.character, "course": run.course.name,
+                             "done": run.done, "reason": run.reason, "seconds": len(run.qpos) / FPS}])

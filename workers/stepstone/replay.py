@@ -79,17 +79,30 @@ def record_motion(task_name: str, gamma: float, theta: Sequence[float], *, chara
     points along (sin pitch, cos pitch) in the x-z plane.
     """
     rec = record(task_name, gamma, theta, character=character)
-    model = rec.model
-    pose = _pose if rec.planar else _pose3
+    return {"task": rec.task.name, "gamma": float(gamma), "character": character, "fps": simulation.RECORD_FPS,
+            "view": "side" if rec.planar else "3d", **scene_frames(rec.model, rec.qpos, planar=rec.planar),
+            "result": rec.result.public(), "inspect": rec.report,
+            "frame_times_s": [round(float(t), 4) for t in rec.frame_times_s]}
+
+
+def scene_frames(model: mujoco.MjModel, qpos_frames: np.ndarray, *, planar: bool,
+                 mocap_pos: np.ndarray | None = None) -> dict:
+    """The geoms of a model and each frame's poses of the moving ones, from recorded qpos: what a
+    viewer draws. Geoms of the world and of mocap bodies (a course's placed steps, at
+    `mocap_pos`) are static, drawn once."""
+    pose = _pose if planar else _pose3
     data = mujoco.MjData(model)
-    data.qpos[:] = rec.qpos[0]
+    if mocap_pos is not None and model.nmocap:
+        data.mocap_pos[:] = mocap_pos
+    data.qpos[:] = qpos_frames[0]
     mujoco.mj_kinematics(model, data)
     geoms, moving = [], []
     for g in range(model.ngeom):
         kind = _TYPES.get(int(model.geom_type[g]))
         if kind is None:
             continue
-        static = model.geom_bodyid[g] == 0
+        body = model.geom_bodyid[g]
+        static = body == 0 or model.body_mocapid[body] >= 0
         size = [round(float(s), 4) for s in model.geom_size[g]]
         geom = {"name": mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}", "type": kind,
                 "size": size, "rgba": [round(float(c), 3) for c in model.geom_rgba[g]], "static": bool(static)}
@@ -99,12 +112,8 @@ def record_motion(task_name: str, gamma: float, theta: Sequence[float], *, chara
             moving.append(g)
         geoms.append(geom)
     frames = []
-    for qpos in rec.qpos:
+    for qpos in qpos_frames:
         data.qpos[:] = qpos
         mujoco.mj_kinematics(model, data)
         frames.append([pose(data, g) for g in moving])
-    return {"task": rec.task.name, "gamma": float(gamma), "character": character, "fps": simulation.RECORD_FPS,
-            "view": "side" if rec.planar else "3d", "geoms": geoms,
-            "moving": [i for i, g in enumerate(geoms) if not g["static"]],
-            "frames": frames, "result": rec.result.public(), "inspect": rec.report,
-            "frame_times_s": [round(float(t), 4) for t in rec.frame_times_s]}
+    return {"geoms": geoms, "moving": [i for i, g in enumerate(geoms) if not g["static"]], "frames": frames}

@@ -229,7 +229,7 @@ class RunSpec(_Run):
                        gamma_target=task.check_gamma(self.gamma_target), theta0=task.theta0(), lower=task.lower(),
                        upper=task.upper(), window=task.window() * o.window_scale,
                        c0=task.c0 if o.c0 is None else float(o.c0), parameter_names=task.parameter_names,
-                       batch_fn=batch_fn, scenarios=scenarios)
+                       batch_fn=batch_fn, scenarios=scenarios, step_keyed=o.robust is not None)
 
     def method_for(self, evaluator=None, *, checkpoint: dict | None = None) -> Method:
         """The method, new or restored from a checkpoint (default evaluator: an in-process

@@ -243,6 +243,57 @@ def run_serial(inputs: EpisodeInputs) -> Episodes:
                     sim_steps=sum(o.sim_steps for o in out))
 
 
+def run_stepped(inputs: EpisodeInputs, on_footfall, *, record: bool = False,
+                setup=None, teardown=None) -> Episodes:
+    """One simulation (row 0 of `inputs`) alone in its own MjData, as `run_serial` steps it,
+    calling `on_footfall(n, controllers, data)` after every physics step in which a footfall
+    landed (n: footfalls so far). The callback may change what the controller reads next — its
+    `modified` table, the `I_ACTIVE` flag of `ist`, the `params` row — and the scene's mocap
+    bodies; it returns True to end the run as DONE. A course (`stepstone.course`) runs so.
+    `setup(data)` runs once before the first step, `teardown(data)` once after the last."""
+    character = inputs.character
+    model = inputs.models[0]
+    data = mujoco.MjData(model)
+    data.qpos[:], data.qvel[:], start = _initial_state(inputs, model, 0)
+    if setup is not None:
+        setup(data)
+    mujoco.mj_forward(model, data)
+    ctl = _Controllers(inputs, model, slice(0, 1), start.left_foot_x, data.qpos[None])
+    root_x0 = data.qpos[ctl.adr[kn.A_ROOT_X]]
+    every = int(round(1.0 / (RECORD_FPS * model.opt.timestep)))
+    frames, frame_t = [], []
+    ist, xs, userdata = ctl.ist[0], ctl.xs[0], data.userdata
+    seen, k = 0, 0
+    with mjcb.control_callback(kn.callback_address()):
+        userdata[:] = ctl.userdata(model)[0]
+        try:
+            while ist[kn.I_STATUS] == kn.RUNNING:
+                if record and k % every == 0:
+                    frames.append(data.qpos.copy())
+                    frame_t.append(k * model.opt.timestep)
+                last = xs[kn.X_LAST_T]
+                mujoco.mj_step(model, data)
+                k += 1
+                if userdata[kn.U_MAGIC] != character.magic:
+                    ctl.unlinked(np.zeros(1, np.int64), userdata[None])
+                    break
+                if xs[kn.X_LAST_T] == last:
+                    ctl.check_ran(np.zeros(1, np.int64), np.array([last]))
+                if ist[kn.I_STEPS] > seen and ist[kn.I_STATUS] == kn.RUNNING:
+                    seen = int(ist[kn.I_STEPS])
+                    if on_footfall(seen, ctl, data):
+                        ist[kn.I_STATUS] = kn.DONE
+        finally:
+            userdata[:] = 0.0
+    if teardown is not None:
+        teardown(data)
+    if record:
+        frames.append(ctl.qlast[0].copy())
+        frame_t.append(k * model.opt.timestep)
+    return ctl.episodes(np.array([root_x0]), frames=np.stack(frames)[None] if record else None,
+                        frame_times_s=np.asarray(frame_t) if record else None)
+
+
 def walk_flat(*, character_name: str = "planar", steps: int = 30, t_max_s: float = 60.0,
               record: bool = False) -> Episodes:
     """The nominal controller on flat ground from the start state, for `steps` footfalls."""

@@ -47,6 +47,9 @@ class Problem:
     parameter_names: tuple[str, ...]
     batch_fn: BatchFn
     scenarios: int = 1  # simulations per evaluated point (robust evaluation runs each on K scenarios)
+    # True when f depends on the step (robust evaluation redraws its scenarios per step): an f
+    # measured in an earlier step is then no fair comparison for this step's candidates
+    step_keyed: bool = False
     simulations: int = 0  # every simulation run, speculative ones included
 
     def __post_init__(self):

@@ -8,6 +8,11 @@ evaluated in batches; the accepted one is the first improving sample in draw
 order, and the count of evaluations is the draws up to and including it, so
 neither depends on the batch size. Speculative simulations beyond it are
 counted apart, as `simulations`.
+
+When f depends on the step (`Problem.step_keyed`: robust evaluation's scenarios are redrawn
+per step), each step first re-scores the incumbent on this step's scenarios (one evaluation),
+so candidates are compared with it on common random numbers; an incumbent that fails them is
+beaten by any candidate that survives. Without it nothing changes (the paper's STOC).
 """
 
 from __future__ import annotations
@@ -51,6 +56,12 @@ class Stoc(Method):
     def _step(self) -> None:
         step = self.state.step
         current = self.objective(self.state.gamma, self.state.f)
+        if self.problem.step_keyed:
+            if self.remaining() <= 0:
+                self.stop(StopReason.BUDGET)
+                return
+            (again,) = self.evaluate([(self.state.gamma, self.theta())])
+            current = np.inf if again.failed else self.objective(self.state.gamma, again.f)
         stall = int(self.options.get("stall_samples", STALL_SAMPLES))
         drawn = 0
         # batches start at the draws the last step needed and double: few wasted

@@ -23,18 +23,25 @@ def incline_x(layout: Layout) -> float:
     return layout.footfalls_x[_N_WARM] + _FOOT_AHEAD_M
 
 
-def _build(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
-    gait.add_floor(spec)
+def add_incline(spec: mujoco.MjSpec, name: str, x0: float, z0: float, gamma: float,
+                half_length_m: float = _RAMP_HALF_M[0]) -> tuple[float, float]:
+    """An incline of gamma degrees whose surface starts at (x0, z0) and runs 2 half_length_m
+    up along the ground; returns where its surface ends (x, z)."""
     a = math.radians(gamma)
-    length, _, thick = _RAMP_HALF_M
-    x0 = incline_x(layout)
-    centre = [x0 + length * math.cos(a) + thick * math.sin(a), 0,
-              length * math.sin(a) - thick * math.cos(a)]
+    _, half_y, thick = _RAMP_HALF_M
+    centre = [x0 + half_length_m * math.cos(a) + thick * math.sin(a), 0,
+              z0 + half_length_m * math.sin(a) - thick * math.cos(a)]
     spec.worldbody.add_geom(
-        name="ramp", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(_RAMP_HALF_M), pos=centre,
+        name=name, type=mujoco.mjtGeom.mjGEOM_BOX, size=[half_length_m, half_y, thick], pos=centre,
         quat=[math.cos(-a / 2), 0, math.sin(-a / 2), 0],
         friction=gait.surface(gait.FLOOR_FRICTION), contype=1, conaffinity=2,
         rgba=[0.5, 0.65, 0.45, 1])
+    return x0 + 2 * half_length_m * math.cos(a), z0 + 2 * half_length_m * math.sin(a)
+
+
+def _build(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
+    gait.add_floor(spec)
+    add_incline(spec, "ramp", incline_x(layout), 0.0, gamma)
 
 
 def _row(gamma: float, layout: Layout) -> dict:

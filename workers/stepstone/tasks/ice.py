@@ -19,7 +19,7 @@ _N_WARM = 1
 _ICE_AHEAD_M = 0.25  # the ice's edge, ahead of the invoking footfall
 _L_HAT_M = 0.2
 _IMPRATIO = 10.0
-_MAX_SLIP_M = 0.03  # more in one step is lost footing (0.008 m is the foot's roll)
+MAX_SLIP_M = 0.03  # more in one step is lost footing (0.008 m is the foot's roll)
 # STEPUP's without cd (the 3D character keeps its lateral swing hip)
 _FIELDS = ("stance_ankle", "swing_ankle", "stance_knee", "swing_knee", "swing_hip", "waist",
            "swing_hip_lat", "dwell")
@@ -29,16 +29,28 @@ def ice_x(layout: Layout) -> float:
     return layout.footfalls_x[_N_WARM - 1] + _ICE_AHEAD_M
 
 
-def _build(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
+FLOOR_RGBA, ICE_RGBA = [0.85, 0.85, 0.8, 1], [0.75, 0.9, 1.0, 1]
+
+
+def slippery_contacts(spec: mujoco.MjSpec) -> None:
+    """The contact model for walking on ice: elliptic friction cones that grip (impratio)."""
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = _IMPRATIO
+
+
+def add_ground(spec: mujoco.MjSpec, name: str, lo: float, hi: float, mu: float, rgba) -> None:
+    """A stretch of level ground from x = lo to hi with friction coefficient mu."""
+    spec.worldbody.add_geom(
+        name=name, type=mujoco.mjtGeom.mjGEOM_BOX, size=[(hi - lo) / 2, 2.0, 0.5],
+        pos=[(hi + lo) / 2, 0, -0.5], friction=gait.surface(mu), contype=1,
+        conaffinity=2, rgba=rgba)
+
+
+def _build(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
+    slippery_contacts(spec)
     x0 = ice_x(layout)
-    for name, lo, hi, mu, rgba in (("floor", -20.0, x0, gait.FLOOR_FRICTION, [0.85, 0.85, 0.8, 1]),
-                                   ("ice", x0, x0 + 40.0, gamma, [0.75, 0.9, 1.0, 1])):
-        spec.worldbody.add_geom(
-            name=name, type=mujoco.mjtGeom.mjGEOM_BOX, size=[(hi - lo) / 2, 2.0, 0.5],
-            pos=[(hi + lo) / 2, 0, -0.5], friction=gait.surface(mu), contype=1,
-            conaffinity=2, rgba=rgba)
+    add_ground(spec, "floor", -20.0, x0, gait.FLOOR_FRICTION, FLOOR_RGBA)
+    add_ground(spec, "ice", x0, x0 + 40.0, gamma, ICE_RGBA)
 
 
 # gamma0: the lowest friction the nominal gait supports. The paper's 0.18 is its own gait's;
@@ -57,7 +69,7 @@ def _region_x(gamma: float, layout: Layout) -> float:
 
 # Across the ice: the heel on it within the first three scored footfalls, then at least 8
 # footfalls on it covering 2.5 m.
-_GOAL = Goal(region="on the ice", enter_by=2, n_region=8, region_m=2.5, min_speed_m_s=0.4, max_slip_m=_MAX_SLIP_M)
+_GOAL = Goal(region="on the ice", enter_by=2, n_region=8, region_m=2.5, min_speed_m_s=0.4, max_slip_m=MAX_SLIP_M)
 
 
 def _style(records: np.ndarray, k0: int, gamma: float) -> dict[str, float]:

@@ -10,7 +10,7 @@ from stepstone.characters import kernel as kn
 from stepstone.completion import Goal
 from stepstone.tasks.base import Layout, Task, add_obstacle_sensors, state_parameters
 
-_EDGE_AHEAD_M = 0.2  # the obstacle's near edge, ahead of the footfall that invokes
+EDGE_AHEAD_M = 0.2  # the obstacle's near edge, ahead of the footfall that invokes
 _SILL_WIDTH_M = 0.04
 _W1, _W2 = 10.0, 0.1
 _IMPULSE_REF_NS = 10.0  # contact and later-step weights (SPEC §3)
@@ -31,7 +31,7 @@ _SILL_GOAL = Goal(region="beyond the sill", enter_by=1, n_region=_N_ON, obstacle
 
 
 def edge_x(layout: Layout) -> float:
-    return layout.footfalls_x[_N_WARM - 1] + _EDGE_AHEAD_M
+    return layout.footfalls_x[_N_WARM - 1] + EDGE_AHEAD_M
 
 
 def _build_step(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
