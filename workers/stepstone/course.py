@@ -175,8 +175,9 @@ def parse(doc, character: str = "planar") -> Course:
     seed = _number(problems, "seed", doc.get("seed", 0), lo=0, hi=2**32 - 1, integer=True)
     if footfall_kind:
         total = (lead or 0) + sum(s.footfalls for s in segments)
-        if "footfalls" in doc:
-            problems.append("footfalls: a STEPUP course's footfalls follow from its lead and segments; leave it out")
+        if "footfalls" in doc and doc["footfalls"] != total:
+            problems.append(f"footfalls: {doc['footfalls']!r}, but the lead and the segments make {total} "
+                            "(a STEPUP course's footfalls follow from them; leave it out)")
     else:
         total = _number(problems, "footfalls", doc.get("footfalls"), lo=4, hi=MAX_FOOTFALLS, integer=True)
     if footfall_kind and total > MAX_FOOTFALLS:
