@@ -77,7 +77,7 @@ def cmd_reproduce(args) -> int:
     if root.exists() and not root.is_dir():
         raise UsageError(f"--out-dir {args.out_dir} is not a directory")
     only = [f for f, on in (("--report-only", args.report_only), ("--videos-only", args.videos_only),
-                            ("--robustness-only", args.robustness_only)) if on]
+                            ("--robustness-only", args.robustness_only), ("--robust-only", args.robust_only)) if on]
     if len(only) > 1:
         raise UsageError(f"{' and '.join(only)}: pick one (--videos-only and --robustness-only rebuild the report "
                          "too)")
@@ -99,6 +99,17 @@ def cmd_reproduce(args) -> int:
         _emit({"report": args.report, "robustness": str(root / "robustness.json"), "wall_s": doc["wall_s"]},
               args.json, f"measured {len(doc['entries'])} stored paths under the perturbation family into "
               f"{root}/robustness.json ({doc['wall_s'] / 60:.1f} min) and wrote {args.report}")
+        return 0
+    if args.robust_only:  # issue #14's robust runs (those not stored yet), their courses, then the report
+        from stepstone_service.reproduce import adaptation
+
+        doc = adaptation.measure(root, tasks=[t for t in adaptation.TASKS if t in tasks], jobs=args.jobs,
+                                 command=command,
+                                 log=(lambda _: None) if args.quiet else (lambda line: print(line, file=sys.stderr)))
+        report.report(common.load_summaries(root), root=root, out=Path(args.report))
+        _emit({"report": args.report, "robust": str(adaptation.file_path(root)), "wall_s": doc["wall_s"]},
+              args.json, f"measured {len(doc['entries'])} robust runs into {adaptation.file_path(root)} "
+              f"({doc['wall_s'] / 60:.1f} min) and wrote {args.report}")
         return 0
     if args.videos:
         from stepstone import render
@@ -178,6 +189,10 @@ def add_commands(sub) -> None:
     p.add_argument("--robustness-only", action="store_true",
                    help="measure every stored path's final controller and its interpolated controllers under the "
                         "perturbation family (<out-dir>/robustness.json), then rebuild the report; runs nothing")
+    p.add_argument("--robust-only", action="store_true",
+                   help="issue #14's robust adaptation: HYBRID and STOC2 with robust evaluation on every planar task "
+                        "(runs not stored in <out-dir>/robust/paths yet; long), the courses of every robust and "
+                        "non-robust path (<out-dir>/robust.json), then the report")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(fn=cmd_reproduce)

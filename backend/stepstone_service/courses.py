@@ -16,12 +16,13 @@ import threading
 from collections import OrderedDict
 
 from stepstone import continuation, course, replay, simulation
+from stepstone.characters import get_character
 from stepstone.errors import InvalidInput
 from stepstone_service import paths
 from stepstone_service.motion import Busy
 from stepstone_service.records import JobRecord, PointRecord
 
-__all__ = ["Busy", "CourseRefused", "NoPoints", "course_walk", "courses_public"]
+__all__ = ["Busy", "CourseRefused", "NoPoints", "course_names", "course_walk", "courses_public", "document_schema"]
 
 CACHE_SIZE = 16  # a course's motion is ~1000 frames: larger than a /motion answer
 _cache: OrderedDict[tuple, dict] = OrderedDict()
@@ -71,6 +72,41 @@ def problem_items(problems: list[str]) -> list[tuple[tuple[str | int, ...], str]
     return out
 
 
+def document_schema() -> dict:
+    """The JSON Schema of a course document (`stepstone.course/1`), for the API's OpenAPI schema.
+    `course.parse` is the one validation: it checks more than this says (each γ within the task's
+    range, the footfall counts), every problem named with its field."""
+    segment = {"type": "object", "additionalProperties": False, "properties": {
+        "gamma": {"type": ["number", "null"], "description": "the obstacle's γ in the task's unit (a step's rise, "
+                                                              "a slope, a friction); null: plain ground (HILL, ICE)"},
+        "footfalls": {"type": "integer", "minimum": 1, "maximum": course.MAX_FOOTFALLS,
+                      "description": "STEPUP: footfalls from this step's invoking footfall to the next one's"},
+        "length_m": {"type": "number", "minimum": 0.2, "maximum": 100.0,
+                     "description": "HILL, ICE: the stretch's length along the ground"}}}
+    return {"type": "object", "title": "CourseDocument", "additionalProperties": False,
+            "description": f"a course document ({course.SCHEMA}); every field is checked, each problem named "
+                           "with its field",
+            "required": ["task", "segments"],
+            "properties": {
+                "schema": {"type": "string", "enum": [course.SCHEMA]},
+                "name": {"type": "string", "minLength": 1, "maxLength": 80},
+                "title": {"type": "string"},
+                "task": {"type": "string", "enum": list(course.TASKS)},
+                "footfalls": {"type": "integer", "minimum": 4, "maximum": course.MAX_FOOTFALLS,
+                              "description": "HILL, ICE: the footfalls the walker makes in all (STEPUP: leave it out, "
+                                             "it follows from lead_footfalls and the segments)"},
+                "segments": {"type": "array", "minItems": 1, "maxItems": course.MAX_SEGMENTS, "items": segment},
+                "lead_footfalls": {"type": "integer", "minimum": 1, "maximum": 20,
+                                   "description": "STEPUP: flat footfalls before the first step's invoking one"},
+                "jitter_m": {"type": "number", "minimum": 0, "maximum": course.MAX_JITTER_M,
+                             "description": "STEPUP: each step's edge moves by up to this, seeded"},
+                "seed": {"type": "integer", "minimum": 0, "maximum": 2**32 - 1}}}
+
+
+def course_names() -> list[str]:
+    return list(course.COURSES)
+
+
 def courses_public() -> list[dict]:
     """The built-in courses' documents (`Course.public()`: name, task, title, footfalls, segments)."""
     return [course.named(name).public() for name in course.COURSES]
@@ -106,16 +142,31 @@ def _store(key: tuple, value: dict) -> None:
             _cache.popitem(last=False)
 
 
-def _walk(job: JobRecord, points: list[PointRecord], chosen: course.Course) -> dict:
+def _checked_path(job: JobRecord, points: list[PointRecord], chosen: course.Course):
+    """The job's path, once the course is of its task and asks for no gamma beyond it (the
+    checks `walk_course` makes, here before a slot is taken)."""
     path = paths.job_path(job, points)
     try:
-        run = continuation.walk_course(path, chosen, character=job.character, record=True)
-    except InvalidInput as err:  # another task's course, or a gamma beyond the path
+        if chosen.task != path.task:
+            raise InvalidInput(f"course {chosen.name!r} is a {chosen.task} course, and job {job.id} runs {path.task}")
+        course.check_path_covers(chosen, job.spec.task_for(), path.gamma_reached)
+    except InvalidInput as err:
         raise CourseRefused([((), str(err))]) from None
-    planar = run.model.nq == run.qpos.shape[1] and job.character == "planar"
-    n = len(run.qpos)
-    # frames are recorded every 1/RECORD_FPS s and once more where the run stopped
-    times = [round(k / simulation.RECORD_FPS, 4) for k in range(n - 1)] + [round(float(run.sim_time_s), 4)]
+    return path
+
+
+def _walk(job: JobRecord, path, chosen: course.Course) -> dict:
+    try:
+        run = continuation.walk_course(path, chosen, character=job.character, record=True)
+    except InvalidInput as err:  # checked before; walk_course checks again
+        raise CourseRefused([((), str(err))]) from None
+    planar = get_character(job.character).planar
+    # frames are recorded every `every` physics steps (as simulation.run_stepped does: 33 ms at
+    # 1 ms steps) and once more where the run stopped
+    dt = float(run.model.opt.timestep)
+    every = int(round(1.0 / (simulation.RECORD_FPS * dt)))
+    times = [round(k * every * dt, 4) for k in range(len(run.qpos) - 1)]
+    times.append(round(max(float(run.sim_time_s), times[-1] if times else 0.0), 4))
     return {"course": chosen.public(), "result": run.public(),
             "motion": {"task": chosen.task, "character": job.character, "course": chosen.name,
                        "fps": simulation.RECORD_FPS, "view": "side" if planar else "3d",
@@ -137,6 +188,7 @@ def course_walk(job: JobRecord, points: list[PointRecord], course_spec: str | di
     if not points:
         raise NoPoints(f"job {job.id} has no path points yet")
     chosen = _parse(course_spec, job.character)
+    path = _checked_path(job, points, chosen)
     doc = json.dumps(chosen.public(), sort_keys=True)
     key = (job.id, job.character, doc,
            tuple((float(p.gamma), tuple(float(v) for v in p.theta.values())) for p in points))
@@ -147,7 +199,7 @@ def course_walk(job: JobRecord, points: list[PointRecord], course_spec: str | di
         try:
             out = _cached(key)  # another request may have walked it meanwhile
             if out is None:
-                out = _walk(job, points, chosen)
+                out = _walk(job, path, chosen)
                 _store(key, out)
         finally:
             if slots is not None:

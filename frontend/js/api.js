@@ -100,6 +100,9 @@ export function createApi({ base = "", fetchImpl = (...a) => fetch(...a), storag
     controller: (id, gamma) => get(`/api/jobs/${id}/controller${query({ gamma })}`),
     motion: (id, gamma) => get(`/api/jobs/${id}/motion${query({ gamma })}`),
     video,
+    courses: () => get("/api/courses"),
+    /** Walk a course (a built-in one's name, or a course document) with the job's path. */
+    walkCourse: (id, course) => post(`/api/jobs/${id}/course`, { course }),
     experiments: (filters = {}) => get(`/api/experiments${query(filters)}`),
     experiment: (id) => get(`/api/experiments/${id}`),
     createExperiment: (body) => post("/api/experiments", body),

@@ -91,3 +91,29 @@ export function robustnessRows(report) {
     both: cell({ runs: report.runs, survived: report.survived }) });
   return rows;
 }
+
+/** The built-in courses a job's task can walk (GET /api/courses), as select options {value, label}. */
+export function courseOptions(courses, task) {
+  return (courses || []).filter((c) => c.task === task)
+    .map((c) => ({ value: c.name, label: `${c.name} · ${c.footfalls} footfalls: ${c.title}` }));
+}
+
+/** A course run's verdict line: {text, ok}. */
+export function courseVerdict(result, course = null) {
+  if (!result) return { text: "", ok: null };
+  const of = course?.footfalls ?? result.course?.footfalls;
+  if (result.done) return { text: `Course done: ${result.footfalls} of ${of ?? result.footfalls} footfalls`, ok: true };
+  return { text: `Not done: ${result.reason || result.status || "the course was not finished"}`, ok: false };
+}
+
+/** A course run's obstacles as table rows: [{n, gamma, footfalls, verdict, ok}] (γ with its unit,
+ * "plain ground" for a stretch without one; "passed" or why not). */
+export function courseObstacleRows(result, unit = "") {
+  return (result?.obstacles || []).map((o, i) => ({
+    n: String(i + 1),
+    gamma: o.gamma === null || o.gamma === undefined ? "plain ground" : fmtGamma(o.gamma, unit),
+    footfalls: o.footfalls === undefined ? "–" : String(o.footfalls),
+    verdict: o.passed ? "passed" : o.reason || (o.reached ? "not passed" : "not reached"),
+    ok: Boolean(o.passed),
+  }));
+}

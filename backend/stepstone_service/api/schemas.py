@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import datetime as dt
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, create_model
+from pydantic import BaseModel, ConfigDict, Field, WithJsonSchema, create_model
 
 from stepstone.methods.path import SCHEMA, STOP_REASONS, point_fields
 from stepstone.runspec import MAX_BUDGET, ExperimentSpec, RunOptions, RunSpec
+from stepstone_service import courses
 
 _STRICT = ConfigDict(extra="forbid")
 
@@ -115,6 +116,74 @@ class ControllerPublic(BaseModel):
     gamma_unit: str
     theta: dict[str, float]
     units: dict[str, str]
+
+
+# --- courses (POST /api/jobs/{id}/course): a built-in course by name, or a course document. The
+# document is checked by stepstone.course.parse (every problem with its field, a 422 located at
+# ["body", "course", <field>, ...]), so pydantic takes any JSON here and the schema documents it.
+
+CourseSpec = Annotated[Any, WithJsonSchema({
+    "oneOf": [{"type": "string", "description": "a built-in course's name (GET /api/courses)",
+               "examples": courses.course_names()}, courses.document_schema()],
+    "description": "a built-in course by name, or a course document of your own"})]
+
+
+class CourseRequest(BaseModel):
+    """Walk a course with the job's path: its controllers used online, θ(γ) of what lies ahead."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{"course": "changing-slope"}, {
+        "course": {"task": "HILL", "name": "two-slopes", "footfalls": 30,
+                   "segments": [{"gamma": 10, "length_m": 3}, {"gamma": 20, "length_m": 10}]}}]})
+    course: CourseSpec = Field(..., description="a course's name (GET /api/courses) or a course document "
+                                                "(stepstone.course/1)")
+
+
+_RESULT = ConfigDict(extra="allow")
+
+
+class CourseObstacle(BaseModel):
+    model_config = _RESULT
+    gamma: float | None
+    reached: bool
+    passed: bool
+    reason: str | None
+
+
+class CourseResult(BaseModel):
+    """`stepstone.course.CourseRun.public()`: done or why not, per obstacle, per footfall."""
+
+    model_config = _RESULT
+    done: bool
+    reason: str | None = Field(..., description="why the course is not done (the first broken rule); null if done")
+    footfalls: int
+    status: str
+    obstacles: list[CourseObstacle]
+    controllers: list[dict[str, Any]] = Field(..., description="per footfall that switched: the γ the controller "
+                                                               "ran (null: nominal)")
+    sim_time_s: float
+    distance_m: float
+
+
+class CourseMotion(BaseModel):
+    """The run as the replay draws it (the format of /motion, without its γ, result and checks)."""
+
+    model_config = _RESULT
+    task: str
+    character: str
+    course: str
+    fps: int
+    view: Literal["side", "3d"]
+    geoms: list[dict[str, Any]]
+    moving: list[int]
+    frames: list[list[list[float]]]
+    frame_times_s: list[float]
+
+
+class CourseWalkPublic(BaseModel):
+    job_id: int
+    course: dict[str, Any] = Field(..., description="the course's document, as checked (stepstone.course/1)")
+    result: CourseResult
+    motion: CourseMotion
 
 
 # --- the path document (stepstone.path/2, `continuation.path_document`), for the OpenAPI schema of

@@ -14,6 +14,7 @@ from stepstone import perturb
 from stepstone.completion import WALK_ON_FOOTFALLS
 from stepstone.methods import PAPER_METHODS
 from stepstone.tasks import TASK_NAMES, get_task
+from stepstone_service.reproduce import adaptation
 from stepstone_service.reproduce import robustness as robust
 from stepstone_service.reproduce.common import character_folder, fmt, ordered_methods, ordered_tasks
 from stepstone_service.reproduce.figures import figures, plotly_js
@@ -375,6 +376,86 @@ def robustness_section(summaries: dict[str, dict], doc: dict | None, *, root: Pa
     return lines
 
 
+def _survival(r: dict | None) -> str:
+    """A robustness report as 'all (small / large)' percentages."""
+    if not r:
+        return "–"
+    mags = r.get("by_magnitude") or {}
+    return (f"{_pct(r.get('share'))} ({_pct((mags.get('small') or {}).get('share'))} / "
+            f"{_pct((mags.get('large') or {}).get('share'))})")
+
+
+def _kinds(r: dict | None) -> str:
+    if not r:
+        return " | ".join("–" for _ in perturb.KINDS)
+    by = r.get("by_kind") or {}
+    return " | ".join(_pct(((by.get(k) or {}).get("both") or {}).get("share")) for k in perturb.KINDS)
+
+
+def _courses_cell(courses: dict | None) -> str:
+    if not courses:
+        return "–"
+    out = []
+    for name, c in courses.items():
+        if not c.get("walked"):
+            out.append(f"{name}: not covered")
+        elif c["done"]:
+            out.append(f"{name}: **done** ({c['footfalls']} footfalls)")
+        else:
+            out.append(f"{name}: {c['passed']} of {c['obstacles']} obstacles, then {c['reason']}")
+    return "; ".join(out)
+
+
+def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None) -> list[str]:
+    """Issue #14's robust adaptation (robust.json, `stepstone reproduce --robust-only`): per task and
+    method the robust run beside the non-robust one — γ reached, evaluations, simulations, wall time,
+    the final controller's survival per kind — and the courses each path walks."""
+    lines = ["## Robust adaptation", ""]
+    where = _rel(root / adaptation.FILE, out) if out is not None else adaptation.FILE
+    if not doc:
+        return lines + ["Not measured yet: `stepstone reproduce --robust-only` runs HYBRID and STOC2 with robust "
+                        f"evaluation on every planar task, walks the courses and writes `{where}` (hours).", ""]
+    o = doc["robust"]
+    lines += [f"HYBRID and STOC2 with robust evaluation on (`options.robust`: every candidate on K = {o['scenarios']} "
+              f"scenarios of the perturbation family, {o['magnitude']} magnitudes, the same {o['scenarios']} for "
+              "every candidate of a continuation step and redrawn per step; a candidate fails when more than "
+              f"{o['max_fail_share']:g} of its scenarios fail, else f is the survivors' mean plus "
+              f"{o['fail_penalty']:g} × the failed share; STOC re-scores its incumbent on each step's scenarios), "
+              f"seed {doc['seed']}, the reproduction's budgets, beside the non-robust runs of the same method and "
+              f"seed. *Survival*: the final controller under the {doc['report_runs']} perturbed runs of the "
+              "robustness report (the same scenarios as *Robustness per kind*), all (small / large), then per "
+              "kind over both magnitudes. *Evaluations* count points, *simulations* every scenario run. "
+              "*Courses*: the path used online (`stepstone course`), every built-in course of its task that its "
+              "γ covers. Wall times: two runs at once on this machine's two cores, as the reproduction's.", "",
+              f"Measured by `{doc['command']}`, {doc['wall_s'] / 60:.1f} minutes (runs and courses; runs stored "
+              f"earlier kept), stored in `{where}`.", "",
+              "| task | method | run | γ reached | stop | evaluations | simulations | wall min | survival | "
+              + " | ".join(perturb.KINDS) + " | courses |",
+              "|---|---|---|---|---|---|---|---|---|" + "---|" * len(perturb.KINDS) + "---|"]
+    met, missed = [], []
+    for e in doc["entries"].values():
+        task = get_task(e["task"])
+        for label, run, courses in (("robust", e["robust"], e["robust_courses"]),
+                                    ("non-robust", e["baseline"], e["baseline_courses"])):
+            if run is None:
+                continue
+            wall = run.get("wall_s")
+            lines.append(f"| {e['task']} | {e['method']} | {label} | {fmt(run['gamma_reached'])} {task.gamma_unit} | "
+                         f"{run['stop_reason'] or '–'} | {run['evaluations']} | {run['simulations']} | "
+                         f"{fmt(wall / 60 if wall else None)} | {_survival(run['robustness'])} | "
+                         f"{_kinds(run['robustness'])} | {_courses_cell(courses)} |")
+        r = e["robust"]
+        share = (r.get("robustness") or {}).get("share")
+        reached = r["gamma_reached"] is not None and task.advance(r["gamma_reached"]) >= task.advance(
+            task.gamma_target) - 1e-9
+        (met if share is not None and share >= robust.GOAL and reached else missed).append(
+            f"{e['task']} {e['method']} ({_pct(share)} %, γ {fmt(r['gamma_reached'])} of {task.gamma_target:g})")
+    lines.append("")
+    lines += [f"The goal (≥ {100 * robust.GOAL:.0f} % survival at the paper's γT, task done): met by "
+              f"{'; '.join(met) if met else 'none'}; not met by {'; '.join(missed) if missed else 'none'}.", ""]
+    return lines
+
+
 def report(summaries: dict[str, dict], *, root: Path, out: Path) -> str:
     """REPRODUCTION.md from each character's summary ({"tasks", "wall_s", "command"}), with
     the figures redrawn beside each character's paths."""
@@ -390,6 +471,7 @@ def report(summaries: dict[str, dict], *, root: Path, out: Path) -> str:
     clips = (manifest or {}).get("clips", {})
     lines += targets_section(summaries)
     lines += robustness_section(summaries, robust.load(root), root=root, out=out)
+    lines += adaptation_section(adaptation.load(root), root=root, out=out)
     lines += videos_section(manifest, root=root, out=out)
     planar = summaries.get("planar")
     if planar:

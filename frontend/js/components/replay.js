@@ -60,37 +60,30 @@ export function drawFrame(canvas, motion, k, view = null) {
   for (const s of (legacy ? frameShapes(motion, k) : frameShapes3(motion, k, v))) drawShape(ctx, s, cam);
 }
 
-export function mountReplay(el, { api, job, points }) {
+/** A motion document played on a canvas, the one renderer of the replay and of a course's run: a
+ * Play/Pause button, camera buttons (side, front, 3D) and dragging to orbit. The canvas carries
+ * data-frame, data-drawn and data-view for the tests. Nothing is drawn until `setMotion`. */
+export function createPlayer({ id = "replay-canvas", character = "planar" } = {}) {
   let motion = null;
   let frame = 0;
   let playing = true;
   let raf = 0;
   let last = 0;
-  let request = 0;
   let stopped = false;
-
-  const gammas = points.map((p) => p.gamma);
-  const lo = Math.min(...gammas);
-  const hi = Math.max(...gammas);
-  const end = points[points.length - 1].gamma;
-  const canvas = h("canvas", { class: "replay-canvas", id: "replay-canvas", width: 640, height: 360,
+  const canvas = h("canvas", { class: "replay-canvas", id, width: 640, height: 360,
     dataset: { frame: "0", drawn: "0" } });
-  const slider = h("input", { type: "range", id: "replay-gamma", min: String(lo), max: String(hi),
-    step: String((hi - lo) / 200 || 1), value: String(end), "aria-label": "gamma" });
-  const gammaLabel = h("output", { for: "replay-gamma", id: "replay-gamma-label" });
-  const status = h("p", { class: "replay-status", id: "replay-status", role: "status" });
-  const checks = h("table", { class: "replay-checks", id: "replay-checks", "aria-label": "completion checks" });
   const play = h("button", { type: "button", onclick: () => { playing = !playing; play.textContent = playing ? "Pause" : "Play"; } }, "Pause");
-  const unit = job.gamma_unit || "";
-  let view = job.character === "3d" ? { ...VIEWS.turned } : null;
+  let view = character === "3d" ? { ...VIEWS.turned } : null;
   const viewButtons = Object.keys(VIEWS).map((name) => h("button", {
     type: "button", class: "replay-view", dataset: { view: name },
     onclick: () => { view = { ...VIEWS[name] }; canvas.dataset.view = name; },
   }, name === "turned" ? "3D" : name[0].toUpperCase() + name.slice(1)));
+  const views = h("span", { class: "replay-views", role: "group", "aria-label": "camera" }, ...viewButtons);
   canvas.dataset.view = view ? "turned" : "side";
   let drag = null;
+  const release = () => { drag = null; };
   canvas.addEventListener("pointerdown", (e) => { drag = { x: e.clientX, y: e.clientY, v: { ...(view || VIEWS.side) } }; });
-  window.addEventListener("pointerup", () => { drag = null; });
+  window.addEventListener("pointerup", release);
   canvas.addEventListener("pointermove", (e) => {
     if (!drag) return;
     const el2 = Math.max(-0.2, Math.min(1.4, drag.v.elevation + (e.clientY - drag.y) * 0.01));
@@ -120,6 +113,38 @@ export function mountReplay(el, { api, job, points }) {
     canvas.dataset.frame = String(frame);
     canvas.dataset.drawn = String(Number(canvas.dataset.drawn) + 1);
   }
+  raf = requestAnimationFrame(tick);
+
+  return {
+    canvas,
+    play,
+    views,
+    /** Play `m` (a motion document: geoms, moving, frames, fps, view) from its first frame. */
+    setMotion: (m) => { motion = m; frame = 0; },
+    destroy: () => {
+      stopped = true;
+      cancelAnimationFrame(raf);
+      window.removeEventListener("pointerup", release);
+    },
+  };
+}
+
+export function mountReplay(el, { api, job, points }) {
+  let request = 0;
+  let stopped = false;
+
+  const gammas = points.map((p) => p.gamma);
+  const lo = Math.min(...gammas);
+  const hi = Math.max(...gammas);
+  const end = points[points.length - 1].gamma;
+  const player = createPlayer({ id: "replay-canvas", character: job.character });
+  const canvas = player.canvas;
+  const slider = h("input", { type: "range", id: "replay-gamma", min: String(lo), max: String(hi),
+    step: String((hi - lo) / 200 || 1), value: String(end), "aria-label": "gamma" });
+  const gammaLabel = h("output", { for: "replay-gamma", id: "replay-gamma-label" });
+  const status = h("p", { class: "replay-status", id: "replay-status", role: "status" });
+  const checks = h("table", { class: "replay-checks", id: "replay-checks", "aria-label": "completion checks" });
+  const unit = job.gamma_unit || "";
 
   // The server simulates a bounded number of motions at once and answers 503 when all are busy
   // (STEPSTONE_MOTION_WORKERS, shared with video renders, which take tens of seconds): wait a
@@ -145,8 +170,7 @@ export function mountReplay(el, { api, job, points }) {
     try {
       const m = await motionWhenFree(gamma, mine);
       if (stopped || mine !== request) return;
-      motion = m;
-      frame = 0;
+      player.setMotion(m);
       canvas.dataset.gamma = String(m.gamma);
       const r = m.result || {};
       status.className = `replay-status ${r.failed ? "failed" : "ok"}`;
@@ -168,15 +192,14 @@ export function mountReplay(el, { api, job, points }) {
     h("h3", {}, "Video"));
   clear(el).append(h("div", { class: "replay-layout" },
     h("div", { class: "replay" }, canvas,
-      h("div", { class: "replay-controls" }, play, h("label", { class: "slider" }, "γ", slider), gammaLabel,
-        h("span", { class: "replay-views", role: "group", "aria-label": "camera" }, ...viewButtons)), status, checks),
+      h("div", { class: "replay-controls" }, player.play, h("label", { class: "slider" }, "γ", slider), gammaLabel,
+        player.views), status, checks),
     videoEl));
   const videoPanel = mountVideo(videoEl, { api, job, gamma: end });
-  raf = requestAnimationFrame(tick);
   load(end);
   const destroy = () => {
     stopped = true;
-    cancelAnimationFrame(raf);
+    player.destroy();
     videoPanel.destroy();
   };
   /** A running job's path grew: widen the slider (the replayed gamma stays). */

@@ -3,7 +3,7 @@ from typing import Annotated
 from fastapi import APIRouter, Query
 
 from stepstone.errors import InvalidInput
-from stepstone_service import catalogue
+from stepstone_service import catalogue, courses
 from stepstone_service.api.convert import invalid
 from stepstone_service.api.errors import responses
 from stepstone_service.storage import NotFound
@@ -45,3 +45,10 @@ def list_characters() -> list[dict]:
 @router.get("/methods", responses=responses())
 def list_methods() -> list[dict]:
     return catalogue.methods_public()
+
+
+@router.get("/courses", responses=responses())
+def list_courses() -> list[dict]:
+    """The built-in courses (stepstone.course/1 documents: name, task, title, footfalls, segments), each
+    walkable by a finished job of its task with POST /api/jobs/{id}/course."""
+    return courses.courses_public()

@@ -6,10 +6,11 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, Response
+from pydantic_core import to_json
 from sse_starlette.sse import EventSourceResponse
 
 from stepstone.runspec import InvalidRun
-from stepstone_service import motion, paths, videos
+from stepstone_service import courses, motion, paths, videos
 from stepstone_service.api.cache import cached
 from stepstone_service.api.convert import invalid, invalid_run, job_public, point_public
 from stepstone_service.api.deps import (
@@ -26,6 +27,8 @@ from stepstone_service.api.errors import EVENTS, ApiError, busy, responses
 from stepstone_service.api.events import stream
 from stepstone_service.api.schemas import (
     ControllerPublic,
+    CourseRequest,
+    CourseWalkPublic,
     JobCreate,
     JobPublic,
     JobsPublic,
@@ -194,6 +197,38 @@ async def job_motion(job_id: JobId, gamma: Gamma, request: Request, storage: Sto
     except motion.Busy:
         raise busy(f"{settings.motion_workers} motion simulation(s) or video render(s) are running, the server's "
                    "cap (STEPSTONE_MOTION_WORKERS)", settings.retry_after_s) from None
+
+
+def _busy(settings) -> ApiError:
+    return busy(f"{settings.motion_workers} motion simulation(s) or video render(s) are running, the server's "
+                "cap (STEPSTONE_MOTION_WORKERS)", settings.retry_after_s)
+
+
+@router.post("/{job_id}/course", dependencies=[Guard], response_model=CourseWalkPublic,
+             responses=responses(401, 404, 415, 422, 503))
+async def job_course(job_id: JobId, body: CourseRequest, request: Request, storage: StorageDep,
+                     settings: SettingsDep) -> Response:
+    """Walk a course (a built-in one by name, GET /api/courses, or a course document) with the job's
+    path: one simulation over several obstacles, the controller at each footfall θ(γ) of what lies
+    ahead, interpolated on the path. Answers the verdict (done, or the first broken rule), each
+    obstacle's and the run as a replay. A course the walker fails is a 200 with `result.done` false.
+    A bad document is a 422 naming each field; another task's course, or one asking for a γ beyond the
+    path, a 422 with the reason. Cached; a new one takes one of the STEPSTONE_MOTION_WORKERS slots (a
+    503 with Retry-After when all are busy). Needs the token when the server has one."""
+    job, pts = await run_in_threadpool(_path_points, storage, job_id)
+
+    def walk() -> bytes:  # the simulation and the encoding (a thousand frames) off the event loop
+        return to_json(courses.course_walk(job, pts, body.course, slots=request.app.state.motion_slots))
+
+    try:
+        content = await run_in_threadpool(walk)
+    except courses.CourseRefused as err:
+        raise invalid(*((("body", "course", *loc), msg) for loc, msg in err.items)) from None
+    except courses.NoPoints as err:
+        raise invalid((("path", "job_id"), str(err))) from None
+    except courses.Busy:
+        raise _busy(settings) from None
+    return Response(content, media_type="application/json")
 
 
 Camera = Annotated[Literal[videos.CAMERAS], Query(description="the camera: side-on, from the front, or "

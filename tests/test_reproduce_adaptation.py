@@ -1,0 +1,68 @@
+"""The reproduction's robust adaptation step (`stepstone reproduce --robust-only`): what it keeps,
+what robust.json holds, and what the report says of it."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+from stepstone.runspec import RunSpec
+from stepstone_service.reproduce import adaptation, report
+
+ROOT = Path(__file__).resolve().parents[1]
+REPRO = ROOT / "docs" / "reproduction"
+
+
+def test_the_robust_runs_spec():
+    spec = adaptation.spec_for("HILL", "STOC2")
+    assert spec.options.robust is not None and spec.options.robust.scenarios == 8
+    assert spec.options.robust.max_fail_share == 0.0 and spec.options.robust.magnitude == "mixed"
+    assert spec.options.robustness_report_runs == 40 and spec.budget == 2500 and spec.seed == 0
+    assert RunSpec.model_validate(spec.model_dump(mode="json")) == spec
+
+
+def test_a_stored_path_counts_only_if_this_spec_made_it(tmp_path):
+    f = tmp_path / "hill-stoc2-seed0.json"
+    assert not adaptation.current(f, adaptation.spec_for("HILL", "STOC2"))
+    doc = json.loads((REPRO / "paths" / "hill-stoc2-seed0.json").read_text())  # a non-robust run
+    f.write_text(json.dumps(doc))
+    assert not adaptation.current(f, adaptation.spec_for("HILL", "STOC2"))
+    doc["spec"] = adaptation.spec_for("HILL", "STOC2").model_dump(mode="json")
+    f.write_text(json.dumps(doc))
+    assert adaptation.current(f, adaptation.spec_for("HILL", "STOC2"))
+    assert not adaptation.current(f, adaptation.spec_for("HILL", "HYBRID"))
+
+
+def test_robust_json_and_its_report_section(tmp_path):
+    """measure() without running: a stored robust path (here a copy of the non-robust HILL STOC2
+    path under the robust spec) beside its non-robust counterpart, both walking HILL's course."""
+    root = tmp_path / "reproduction"
+    shutil.copytree(REPRO / "paths", root / "paths", ignore=shutil.ignore_patterns("stepup*", "stepover*", "push*"))
+    shutil.copy(REPRO / "summary.json", root / "summary.json")
+    doc = json.loads((REPRO / "paths" / "hill-stoc2-seed0.json").read_text())
+    doc["spec"] = adaptation.spec_for("HILL", "STOC2").model_dump(mode="json")
+    (root / "robust" / "paths").mkdir(parents=True)
+    (root / "robust" / "paths" / "hill-stoc2-seed0.json").write_text(json.dumps(doc))
+    out = adaptation.measure(root, run_missing=False, command="test")
+    assert list(out["entries"]) == ["HILL/STOC2"]
+    e = out["entries"]["HILL/STOC2"]
+    assert e["robust"]["gamma_reached"] == 30 and e["baseline"]["evaluations"] == doc["evaluations"]
+    assert e["robust_courses"]["changing-slope"]["done"] is True
+    assert e["baseline_courses"]["changing-slope"]["footfalls"] == 44
+    assert adaptation.load(root) == json.loads(json.dumps(out))
+    lines = report.adaptation_section(out, root=root, out=tmp_path / "REPRODUCTION.md")
+    text = "\n".join(lines)
+    assert "## Robust adaptation" in text and "| HILL | STOC2 | robust | 30 deg |" in text
+    assert "changing-slope: **done** (44 footfalls)" in text
+    # the goal line names who met it: this copy has no robustness report, so nobody
+    assert "met by none; not met by HILL STOC2" in text
+    assert report.adaptation_section(None, root=root)[2].startswith("Not measured yet")
+
+
+def test_walk_courses_says_when_a_path_does_not_cover_a_course():
+    doc = json.loads((REPRO / "paths" / "stepup-stoc2-seed0.json").read_text())  # reached 0.575 m
+    courses = adaptation.walk_courses(doc)
+    assert courses["staircase"]["walked"] is False and "beyond what the path reached" in courses["staircase"]["why"]
+    assert courses["low-staircase"]["walked"] is True
+    assert set(courses) == {"staircase", "low-staircase"}
