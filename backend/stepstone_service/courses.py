@@ -120,6 +120,9 @@ def _parse(spec: str | dict, character: str) -> course.Course:
             raise CourseRefused([((), f"course {spec!r}: {p}") for p in err.problems]) from None
         except InvalidInput as err:
             raise CourseRefused([((), str(err))]) from None
+    if not isinstance(spec, dict):
+        raise CourseRefused([((), f"must be a course's name (GET /api/courses) or a course document (a JSON object), "
+                                 f"got {type(spec).__name__ if spec is not None else 'null'}")])
     try:
         return course.parse(spec, character)
     except course.InvalidCourse as err:

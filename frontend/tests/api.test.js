@@ -104,3 +104,16 @@ test("file names from Content-Disposition", () => {
   assert.equal(filenameFrom(null, "fallback.mp4"), "fallback.mp4");
   assert.equal(filenameFrom("inline", "fallback.mp4"), "fallback.mp4");
 });
+
+test("courses: the list, and a walk POSTs the course by name or as a document", async () => {
+  const calls = [];
+  const api = createApi({ storage: null, fetchImpl: async (url, init) => { calls.push([url, init]); return respond(200, {})(); } });
+  await api.courses();
+  await api.walkCourse(5, "changing-slope");
+  await api.walkCourse(5, { task: "HILL", segments: [] });
+  assert.deepEqual(calls.map(([url, init]) => [url, init.method, init.body]), [
+    ["/api/courses", "GET", undefined],
+    ["/api/jobs/5/course", "POST", '{"course":"changing-slope"}'],
+    ["/api/jobs/5/course", "POST", '{"course":{"task":"HILL","segments":[]}}'],
+  ]);
+});

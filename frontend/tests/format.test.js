@@ -64,3 +64,31 @@ test("the final report's robustness per kind becomes one row per kind and a tota
   assert.deepEqual(rows[2].both, { text: "11/16", share: 11 / 16 });
   assert.deepEqual(rows[2].small, { text: "7/8", share: 7 / 8 });
 });
+
+test("a course run's verdict, obstacles and the task's courses", async () => {
+  const { courseObstacleRows, courseOptions, courseVerdict } = await import("../js/format.js");
+  const courses = [
+    { name: "staircase", task: "STEPUP", footfalls: 43, title: "a staircase" },
+    { name: "changing-slope", task: "HILL", footfalls: 44, title: "a hill whose slope changes" },
+  ];
+  assert.deepEqual(courseOptions(courses, "HILL"),
+    [{ value: "changing-slope", label: "changing-slope · 44 footfalls: a hill whose slope changes" }]);
+  assert.deepEqual(courseOptions(courses, "PUSH"), []);
+  assert.deepEqual(courseOptions(null, "HILL"), []);
+  assert.deepEqual(courseVerdict({ done: true, footfalls: 44 }, { footfalls: 44 }),
+    { text: "Course done: 44 of 44 footfalls", ok: true });
+  assert.deepEqual(courseVerdict({ done: false, reason: "fell after 31 of 43 footfalls", footfalls: 31 }),
+    { text: "Not done: fell after 31 of 43 footfalls", ok: false });
+  assert.deepEqual(courseVerdict(null), { text: "", ok: null });
+  const rows = courseObstacleRows({ obstacles: [
+    { gamma: 0.15, reached: true, passed: true, reason: null },
+    { gamma: 0.6, reached: true, passed: false, reason: "did not get onto the step within two footfalls" },
+    { gamma: null, reached: false, passed: false, reason: null, footfalls: 0 },
+  ] }, "m");
+  assert.deepEqual(rows, [
+    { n: "1", gamma: "0.15 m", footfalls: "–", verdict: "passed", ok: true },
+    { n: "2", gamma: "0.6 m", footfalls: "–", verdict: "did not get onto the step within two footfalls", ok: false },
+    { n: "3", gamma: "plain ground", footfalls: "0", verdict: "not reached", ok: false },
+  ]);
+  assert.deepEqual(courseObstacleRows(null), []);
+});

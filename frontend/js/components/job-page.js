@@ -1,6 +1,7 @@
 // The job page: progress and actions (cancel, resume, download), the path as
 // a table and as plots (gamma against evaluations, parameters against gamma),
-// and the motion replay. Live from the job's event stream while it runs.
+// the motion replay, and a course walked with the path's controllers (components/course.js).
+// Live from the job's event stream while it runs.
 
 import { pointsAfter } from "../api.js";
 import { parseNumber } from "../forms.js";
@@ -13,6 +14,7 @@ import { clear, empty, errorBox, h, loading, stateBadge } from "../dom.js";
 import { jobCard } from "./run-cards.js";
 import { mountPlot } from "./plot.js";
 import { mountReplay } from "./replay.js";
+import { mountCourse } from "./course.js";
 
 function pointRow(p) {
   return h("tr", { dataset: { seq: p.seq, kind: p.kind } },
@@ -26,6 +28,8 @@ export function mountJobPage(el, { api, id, catalogue }) {
   let close = null;  // the event stream, while one is open
   let runs = null;
   let replay = null;
+  let course = null;  // the course panel, once mounted (only for a task with courses)
+  let courses = [];  // GET /api/courses
   let shownRows = -1;
   let lastEvent = 0;
   clear(el).append(loading(`Loading job #${id}…`));
@@ -37,6 +41,7 @@ export function mountJobPage(el, { api, id, catalogue }) {
   const gammaEl = h("div", { class: "plot", id: "job-gamma-plot", dataset: { points: "0" } });
   const paramEl = h("div", { class: "plot", id: "param-plot" });
   const replayEl = h("div", { id: "replay" });
+  const courseEl = h("section", { class: "course-panel", id: "course-panel", "aria-label": "course" });
   const tbody = h("tbody");
   const pathSection = h("section", { class: "figure" });
   const gammaPlot = mountPlot(gammaEl);
@@ -117,6 +122,7 @@ export function mountJobPage(el, { api, id, catalogue }) {
         h("h2", {}, "γ reached against evaluations"), gammaEl,
         h("h2", {}, "Parameters against γ"), paramEl,
         h("h2", {}, "Replay"), replayEl,
+        ...(courses.some((c) => c.task === j.task) ? [h("h2", {}, "Course"), courseEl] : []),
         h("h2", {}, "Path"), h("div", { class: "table-wrap path-table" }, h("table", { id: "path-table" },
           h("thead", {}, h("tr", {}, ["seq", "kind", "γ", "f", "evaluations", "simulations", "wall s"].map((c) => h("th", {}, c)))),
           tbody)));
@@ -129,6 +135,7 @@ export function mountJobPage(el, { api, id, catalogue }) {
     renderTable();
     if (!replay) replay = mountReplay(replayEl, { api, job: j, points: pts });
     else replay.setPoints(pts);
+    if (!course && pathSection.contains(courseEl)) course = mountCourse(courseEl, { api, job: j, courses });
   });
 
   async function readPoints(after) {
@@ -165,8 +172,9 @@ export function mountJobPage(el, { api, id, catalogue }) {
   async function start() {
     try {
       const j = await api.job(id);
-      const pts = await pointsAfter(api, id);
+      const [pts, listed] = await Promise.all([pointsAfter(api, id), api.courses().catch(() => [])]);
       runs = addPoints(initialRuns([j]), id, pts);
+      courses = Array.isArray(listed) ? listed : [];
     } catch (err) {
       if (!stopped) clear(el).append(errorBox(err, () => { clear(el).append(loading()); start(); }));
       return;
@@ -182,6 +190,7 @@ export function mountJobPage(el, { api, id, catalogue }) {
     stopped = true;
     close?.();
     replay?.destroy();
+    course?.destroy();
     gammaPlot.destroy();
     paramPlot.destroy();
   };
