@@ -52,7 +52,7 @@ LAYERS = (
           must_not_import=("stepstone",)),
     Layer("simulation",
           ("stepstone/characters/*", "stepstone/tasks/*",
-           *(f"stepstone/{m}.py" for m in ("gait", "simulation", "completion", "evaluation", "perturb", "replay",
+           *(f"stepstone/{m}.py" for m in ("gait", "simulation", "completion", "evaluation", "perturb", "course", "replay",
                                             "bench", "export", "render"))),
           may_import=("shared",),
           must_not_reach=("ray", "sqlalchemy", "alembic", *HTTP, "httpx", "stepstone_service", "stepstone.methods")),

@@ -79,7 +79,7 @@ def document_schema() -> dict:
     segment = {"type": "object", "additionalProperties": False, "properties": {
         "gamma": {"type": ["number", "null"], "description": "the obstacle's γ in the task's unit (a step's rise, "
                                                               "a slope, a friction); null: plain ground (HILL, ICE)"},
-        "footfalls": {"type": "integer", "minimum": 1, "maximum": course.MAX_FOOTFALLS,
+        "footfalls": {"type": "integer", "minimum": 1, "maximum": int(course.MAX_FOOTFALLS),
                       "description": "STEPUP: footfalls from this step's invoking footfall to the next one's"},
         "length_m": {"type": "number", "minimum": 0.2, "maximum": 100.0,
                      "description": "HILL, ICE: the stretch's length along the ground"}}}
@@ -92,7 +92,7 @@ def document_schema() -> dict:
                 "name": {"type": "string", "minLength": 1, "maxLength": 80},
                 "title": {"type": "string"},
                 "task": {"type": "string", "enum": list(course.TASKS)},
-                "footfalls": {"type": "integer", "minimum": 4, "maximum": course.MAX_FOOTFALLS,
+                "footfalls": {"type": "integer", "minimum": 4, "maximum": int(course.MAX_FOOTFALLS),
                               "description": "HILL, ICE: the footfalls the walker makes in all (STEPUP: leave it out, "
                                              "it follows from lead_footfalls and the segments)"},
                 "segments": {"type": "array", "minItems": 1, "maxItems": course.MAX_SEGMENTS, "items": segment},
@@ -121,8 +121,10 @@ def _parse(spec: str | dict, character: str) -> course.Course:
         except InvalidInput as err:
             raise CourseRefused([((), str(err))]) from None
     if not isinstance(spec, dict):
+        got = ("null" if spec is None else "a boolean" if isinstance(spec, bool) else "a number"
+               if isinstance(spec, (int, float)) else "an array" if isinstance(spec, list) else type(spec).__name__)
         raise CourseRefused([((), f"must be a course's name (GET /api/courses) or a course document (a JSON object), "
-                                 f"got {type(spec).__name__ if spec is not None else 'null'}")])
+                                 f"got {got}")])
     try:
         return course.parse(spec, character)
     except course.InvalidCourse as err:
