@@ -44,7 +44,7 @@ def test_robust_json_and_its_report_section(tmp_path):
     doc["spec"] = adaptation.spec_for("HILL", "STOC2").model_dump(mode="json")
     (root / "robust" / "paths").mkdir(parents=True)
     (root / "robust" / "paths" / "hill-stoc2-seed0.json").write_text(json.dumps(doc))
-    out = adaptation.measure(root, run_missing=False, command="test")
+    out = adaptation.measure(root, run_missing=False, videos=False, command="test")
     assert list(out["entries"]) == ["HILL/STOC2"]
     e = out["entries"]["HILL/STOC2"]
     assert e["robust"]["gamma_reached"] == 30 and e["baseline"]["evaluations"] == doc["evaluations"]

@@ -136,11 +136,40 @@ def walk_courses(doc: dict) -> dict:
     return out
 
 
+def render_courses(root: Path, entries: dict, *, log: Callable[[str], None] = lambda _: None) -> dict:
+    """A video of each course that a robust path walked to its end (the first such path, in the
+    entries' order; else the one that got farthest), in `<root>/videos/course-<name>.mp4`."""
+    from stepstone import render
+
+    render.check_available()
+    best: dict[str, tuple] = {}
+    for e in entries.values():
+        for name, c in (e.get("robust_courses") or {}).items():
+            if not c.get("walked"):
+                continue
+            score = (c["done"], c["passed"], c["footfalls"])
+            if name not in best or score > best[name][0]:
+                best[name] = (score, e)
+    out = {}
+    for name, (_, e) in best.items():
+        f = path_file(root, e["task"], e["method"], robust=True)
+        path = SolutionPath.from_json(json.loads(f.read_text()))
+        walk = continuation.walk_course(path, course.named(name, CHARACTER), character=CHARACTER, record=True)
+        video = root / "videos" / f"course-{name}.mp4"
+        video.parent.mkdir(parents=True, exist_ok=True)
+        info = render.render_course(walk, video)
+        out[name] = {"video": str(video.relative_to(root)), "task": e["task"], "method": e["method"],
+                     "path": str(f.relative_to(root)), "done": walk.done, "reason": walk.reason,
+                     "seconds": info.seconds, "bytes": info.bytes}
+        log(f"{video.name}: {e['method']} {'done' if walk.done else walk.reason} ({info.seconds:.1f} s)")
+    return out
+
+
 def measure(root: Path, *, tasks: Sequence[str] = TASKS, methods: Sequence[str] = METHODS, jobs: int = 2,
-            command: str = "stepstone reproduce --robust-only", run_missing: bool = True,
+            command: str = "stepstone reproduce --robust-only", run_missing: bool = True, videos: bool = True,
             log: Callable[[str], None] = lambda _: None) -> dict:
     """Run what is missing (unless not `run_missing`: then only the stored runs count), walk the
-    courses, and write robust.json."""
+    courses, render each course's best robust walk (`videos`), and write robust.json."""
     t0 = time.perf_counter()
     if run_missing:
         run_all(root, tasks=tasks, methods=methods, jobs=jobs, log=log)
@@ -165,9 +194,10 @@ def measure(root: Path, *, tasks: Sequence[str] = TASKS, methods: Sequence[str] 
             entries[f"{task}/{method}"] = entry
             log(f"{task} {method}: robust γ {entry['robust']['gamma_reached']:g}, "
                 f"{_pct(entry['robust']['robustness'])} survived")
+    course_videos = render_courses(root, entries, log=log) if videos else {}
     doc = {"schema": SCHEMA, "command": command, "robust": ROBUST, "report_runs": REPORT_RUNS, "seed": SEED,
            "character": CHARACTER, "wall_s": time.perf_counter() - t0, "versions": continuation.versions(),
-           "entries": entries}
+           "entries": entries, "course_videos": course_videos}
     file_path(root).write_text(json.dumps(doc, indent=1, ensure_ascii=False) + "\n")
     return doc
 

@@ -453,6 +453,11 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
     lines.append("")
     lines += [f"The goal (≥ {100 * robust.GOAL:.0f} % survival at the paper's γT, task done): met by "
               f"{'; '.join(met) if met else 'none'}; not met by {'; '.join(missed) if missed else 'none'}.", ""]
+    for name, v in (doc.get("course_videos") or {}).items():
+        verdict = "done" if v["done"] else f"not done: {v['reason']}"
+        lines += [f"Course video: [{Path(v['video']).name}]({_link(root / v['video'], out) if out else v['video']}) "
+                  f"({v['seconds']:.1f} s, {v['bytes'] / 1024:.0f} KB): `{name}` walked by the robust {v['task']} "
+                  f"{v['method']} path (`{v['path']}`), {verdict}.", ""]
     return lines
 
 
