@@ -1,6 +1,7 @@
 """The dashboard in a real browser (Chromium or Chrome via Playwright) against a
 real server this module starts: submit an experiment from the form, watch its
-curves grow live, replay a job, download its path, cancel a running job.
+curves grow live, replay a job, download its path, cancel a running job, start a
+robust-evaluation job from the form.
 
 Screenshots go to tests/artifacts/; the live experiment page also to
 docs/img/experiment.png (linked from the README)."""
@@ -369,3 +370,70 @@ def test_a_3d_job_from_the_form_replays_in_3d(page, server):
     assert canvas.get_attribute("data-view") == "turned"  # dragging orbits the camera
     page.wait_for_timeout(200)
     assert canvas_colours(page) > 5, "the turned replay canvas looks blank"
+
+
+def test_a_robust_job_from_the_form(page, server):
+    """Robust evaluation from the form: off by default, its fields checked against the server's bounds
+    (from /openapi.json) before sending, the server's 422 on the field too, and the job it starts
+    stored with options.robust as filled in; the job page says it is robust."""
+    sel = {k: f"#f-options\\.robust\\.{k}" for k in ("scenarios", "magnitude", "max_fail_share", "fail_penalty")}
+    posts = []
+    page.on("request", lambda r: posts.append(r.url) if r.method == "POST" and "/api/jobs" in r.url else None)
+    # without the OpenAPI document the form has no bounds of its own: the server's 422 names the field
+    page.route("**/openapi.json", lambda route: route.abort())
+    page.goto(f"{server}/#/new")
+    page.locator("#f-methods input").first.wait_for()
+    assert page.locator("#robust-fields").is_hidden() and not page.is_checked("#f-options\\.robust")
+    page.check("#f-options\\.robust")
+    assert [page.input_value(s) for s in sel.values()] == ["8", "mixed", "0", "1"]
+    page.select_option("#f-task", "HILL")
+    for box in page.locator("#f-methods input").all():
+        box.set_checked(box.get_attribute("value") == "STOC2")
+    page.fill("#f-budget", "3")
+    page.locator("details.advanced summary").click()
+    page.fill("#f-options\\.robustness_runs", "0")
+    page.fill(sel["scenarios"], "40")
+    page.click("button[type=submit]")
+    page.locator("#err-options\\.robust\\.scenarios").filter(has_text="less than or equal to 32").wait_for()
+    assert "invalid" in page.locator(".field[data-field='options.robust.scenarios']").get_attribute("class")
+    assert len(posts) == 1 and "#/new" in page.url
+    page.unroute("**/openapi.json")
+
+    # with the document: the same bound, checked in the page (nothing is sent)
+    page.reload()
+    page.locator("#f-methods input").first.wait_for()
+    page.select_option("#f-task", "HILL")
+    for box in page.locator("#f-methods input").all():
+        box.set_checked(box.get_attribute("value") == "STOC2")
+    page.fill("#f-budget", "3")
+    page.locator("details.advanced summary").click()
+    page.fill("#f-options\\.robustness_runs", "0")
+    page.check("#f-options\\.robust")
+    page.fill(sel["scenarios"], "40")
+    page.fill(sel["max_fail_share"], "1")
+    page.click("button[type=submit]")
+    page.locator("#err-options\\.robust\\.scenarios").filter(has_text="less than or equal to 32").wait_for()
+    assert page.inner_text("#err-options\\.robust\\.max_fail_share") == "Input should be less than 1"
+    assert len(posts) == 1
+    shot(page, "form-robust-validation")
+    page.set_viewport_size(PHONE)
+    page.wait_for_timeout(300)
+    assert page.evaluate("document.documentElement.scrollWidth") <= PHONE["width"] + 1
+    page.set_viewport_size(LAPTOP)
+
+    page.fill(sel["scenarios"], "2")
+    page.select_option(sel["magnitude"], "small")
+    page.fill(sel["max_fail_share"], "0.5")
+    page.fill(sel["fail_penalty"], "2")
+    page.click("button[type=submit]")
+    page.wait_for_url(re.compile(r".*#/jobs/\d+$"))
+    job_id = int(page.url.rsplit("/", 1)[1])
+    stored = _get(f"{server}/api/jobs/{job_id}")
+    assert (stored["task"], stored["method"], stored["budget"]) == ("HILL", "STOC2", 3)
+    assert stored["options"]["robust"] == {"scenarios": 2, "magnitude": "small", "max_fail_share": 0.5,
+                                           "fail_penalty": 2.0, "kinds": None}
+    page.locator("#job-options").filter(has_text="robust: K 2, small, fails past 50 % failed, penalty 2").wait_for()
+    job = wait_job(server, job_id)
+    assert job["state"] == "finished", job.get("failure_reason")
+    assert job["simulations"] >= 2 * job["evaluations"] > 0  # K simulations per evaluation
+    shot(page, "job-robust")

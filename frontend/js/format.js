@@ -117,3 +117,17 @@ export function courseObstacleRows(result, unit = "") {
     ok: Boolean(o.passed),
   }));
 }
+
+/** A job's robust evaluation (`options.robust`) in one line, e.g. "robust: K 8, mixed, fails past
+ * 0 % failed, penalty 1" (a candidate fails when more than that share of its K scenarios fail);
+ * null when the job runs without it. */
+export function robustSummary(options) {
+  const r = options?.robust;
+  if (!r || typeof r !== "object") return null;
+  const parts = [`K ${r.scenarios ?? "–"}`];
+  if (r.magnitude) parts.push(r.magnitude);
+  if (Number.isFinite(r.max_fail_share)) parts.push(`fails past ${fmt(100 * r.max_fail_share)} % failed`);
+  if (Number.isFinite(r.fail_penalty)) parts.push(`penalty ${fmt(r.fail_penalty)}`);
+  if (Array.isArray(r.kinds) && r.kinds.length) parts.push(`kinds ${r.kinds.join(" + ")}`);
+  return `robust: ${parts.join(", ")}`;
+}

@@ -1,5 +1,6 @@
 // Pure logic of the new-run form: defaults from the task, the request to send,
-// and the API's 422 details mapped to the form's fields.
+// the robust-evaluation group's checks (the server's bounds, read from its OpenAPI
+// schema) and the API's 422 details mapped to the form's fields.
 
 export const OPTION_FIELDS = [
   { key: "delta_gamma", label: "Δγ, continuation step", fromTask: "delta_gamma" },
@@ -42,9 +43,100 @@ export function parseNumber(text) {
   return Number.isFinite(n) ? n : s;
 }
 
+// Robust evaluation (`options.robust`, the server's RobustOptions): off unless the box is
+// ticked; the form's own defaults (K 8, mixed magnitudes, no failed scenario tolerated,
+// penalty 1) are sent explicitly, so the server's defaults never apply from the form.
+export const ROBUST_FIELDS = [
+  { key: "scenarios", label: "K, scenarios per candidate", initial: "8" },
+  { key: "magnitude", label: "perturbation magnitude", initial: "mixed", choices: ["small", "large", "mixed"] },
+  { key: "max_fail_share", label: "failure share tolerated (a candidate fails past it)", initial: "0" },
+  { key: "fail_penalty", label: "penalty per unit failed share", initial: "1" },
+];
+
+/** The robust group's initial inputs: {on: false, scenarios: "8", …}. */
+export function robustDefaults() {
+  return { on: false, ...Object.fromEntries(ROBUST_FIELDS.map((f) => [f.key, f.initial])) };
+}
+
 /**
- * values = {task, character?, methods: [...], budget, seed, options: {key: text}}.
- * One method makes a job, several an experiment.
+ * The rule of each robust field, from the OpenAPI document's RobustOptions schema (the server's
+ * pydantic bounds: type, minimum, maximum, exclusiveMinimum, exclusiveMaximum, enum). Without the
+ * document there are no client-side checks (the server still answers 422 with the field); the
+ * magnitude select then offers the form's own list.
+ */
+export function robustRules(openapi) {
+  const props = openapi?.components?.schemas?.RobustOptions?.properties;
+  const out = {};
+  for (const f of ROBUST_FIELDS) {
+    const p = props?.[f.key];
+    const rule = {};
+    if (p) {
+      for (const k of ["type", "minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum", "enum"]) {
+        if (p[k] !== undefined) rule[k] = p[k];
+      }
+    }
+    rule.choices = rule.enum || f.choices || null;
+    rule.checked = Boolean(p);
+    out[f.key] = rule;
+  }
+  return out;
+}
+
+const quoted = (xs) => xs.map((x) => `'${x}'`);
+
+/** Why `value` breaks `rule` (pydantic's wording, so client and server read alike), or null. */
+export function ruleProblem(value, rule) {
+  if (!rule || !rule.checked) return null;
+  if (rule.enum) {
+    if (rule.enum.includes(value)) return null;
+    const q = quoted(rule.enum);
+    return `Input should be ${q.length > 1 ? `${q.slice(0, -1).join(", ")} or ${q.at(-1)}` : q[0]}`;
+  }
+  if (rule.type === "integer" || rule.type === "number") {
+    if (typeof value !== "number") return `Input should be a valid ${rule.type === "integer" ? "integer" : "number"}`;
+    if (rule.type === "integer" && !Number.isInteger(value)) return "Input should be a valid integer";
+    if (rule.minimum !== undefined && value < rule.minimum) return `Input should be greater than or equal to ${rule.minimum}`;
+    if (rule.exclusiveMinimum !== undefined && value <= rule.exclusiveMinimum) return `Input should be greater than ${rule.exclusiveMinimum}`;
+    if (rule.maximum !== undefined && value > rule.maximum) return `Input should be less than or equal to ${rule.maximum}`;
+    if (rule.exclusiveMaximum !== undefined && value >= rule.exclusiveMaximum) return `Input should be less than ${rule.exclusiveMaximum}`;
+  }
+  return null;
+}
+
+/** `options.robust` from the group's inputs ({on, scenarios, …} as text), or null when off;
+ * an empty number is left out (the server's default), text that is no number sent as is. */
+export function buildRobust(robust) {
+  if (!robust?.on) return null;
+  const out = {};
+  for (const f of ROBUST_FIELDS) {
+    const v = f.choices ? String(robust[f.key] ?? "").trim() || null : parseNumber(robust[f.key]);
+    if (v !== null) out[f.key] = v;
+  }
+  return out;
+}
+
+/** Client-side problems of a request body, in fieldErrors' shape: the robust fields against the
+ * server's rules (robustRules); everything else is left to the server. */
+export function checkRun(body, rules = robustRules(null)) {
+  const out = { fields: {}, other: [] };
+  const robust = body?.options?.robust;
+  if (!robust) return out;
+  for (const f of ROBUST_FIELDS) {
+    if (!(f.key in robust)) continue;
+    const why = ruleProblem(robust[f.key], rules[f.key]);
+    if (why) out.fields[`options.robust.${f.key}`] = [why];
+  }
+  return out;
+}
+
+export function hasErrors(errs) {
+  return Object.keys(errs.fields).length > 0 || errs.other.length > 0;
+}
+
+/**
+ * values = {task, character?, methods: [...], budget, seed, options: {key: text},
+ * robust?: {on, scenarios, magnitude, max_fail_share, fail_penalty}}.
+ * One method makes a job, several an experiment; both carry `options.robust` when it is on.
  */
 export function buildRun(values) {
   const options = {};
@@ -52,6 +144,8 @@ export function buildRun(values) {
     const v = parseNumber(values.options?.[f.key]);
     if (v !== null) options[f.key] = v;
   }
+  const robust = buildRobust(values.robust);
+  if (robust) options.robust = robust;
   const base = { task: values.task, budget: parseNumber(values.budget), seed: parseNumber(values.seed), options };
   if (values.character) base.character = values.character;
   for (const k of ["budget", "seed"]) if (base[k] === null) delete base[k];
@@ -60,13 +154,18 @@ export function buildRun(values) {
   return { kind: "experiment", url: "/api/experiments", body: { ...base, methods } };
 }
 
-/** The form field a 422 `loc` names: "budget", "options.c0", "methods", or null. */
+/** The form field a 422 `loc` names: "budget", "options.c0", "options.robust.scenarios",
+ * "options.robust" (the group as a whole), "methods", or null. */
 export function fieldOf(loc) {
   if (!Array.isArray(loc)) return null;
   const parts = loc[0] === "body" || loc[0] === "query" ? loc.slice(1) : loc;
   if (parts.length === 0) return null;
   if (parts[0] === "method" || parts[0] === "methods") return "methods";
-  if (parts[0] === "options") return parts.length > 1 ? `options.${parts[1]}` : "options";
+  if (parts[0] === "options") {
+    if (parts.length === 1) return "options";
+    if (parts[1] === "robust" && parts.length > 2) return `options.robust.${parts[2]}`;
+    return `options.${parts[1]}`;
+  }
   return String(parts[0]);
 }
 

@@ -1,7 +1,7 @@
 // The dashboard: loads the catalogue once, then mounts the page the hash names.
 
 import { createApi } from "./api.js";
-import { schemaDefaults } from "./forms.js";
+import { robustRules, schemaDefaults } from "./forms.js";
 import { registerMethods } from "./figures.js";
 import { parseRoute } from "./router.js";
 import { clear, empty, errorBox, h, loading } from "./dom.js";
@@ -37,7 +37,7 @@ async function loadCatalogue() {
   const tasksByCharacter = Object.fromEntries(characters.map((c, i) => [c.name, lists[i]]));
   registerMethods(methods);
   return { tasks: tasksByCharacter.planar || lists[0], tasksByCharacter, characters, methods,
-    defaults: schemaDefaults(openapi) };
+    defaults: schemaDefaults(openapi), robustRules: robustRules(openapi) };
 }
 
 const PAGES = {

@@ -1,6 +1,6 @@
 import { test } from "node:test";
 import assert from "node:assert/strict";
-import { ageOf, evalFraction, fmt, formatAge, gammaFraction, progressTexts, videoSummary } from "../js/format.js";
+import { ageOf, evalFraction, fmt, formatAge, gammaFraction, progressTexts, robustSummary, videoSummary } from "../js/format.js";
 
 test("gamma progress runs from gamma0 to the target, in either direction", () => {
   assert.equal(gammaFraction({ gamma0: 0, gamma_target: 30, gamma_reached: 15 }), 0.5);
@@ -91,4 +91,16 @@ test("a course run's verdict, obstacles and the task's courses", async () => {
     { n: "3", gamma: "plain ground", footfalls: "0", verdict: "not reached", ok: false },
   ]);
   assert.deepEqual(courseObstacleRows(null), []);
+});
+
+test("a robust job's options in one line; none without robust evaluation", () => {
+  const robust = { scenarios: 8, max_fail_share: 0, fail_penalty: 1, magnitude: "mixed", kinds: null };
+  assert.equal(robustSummary({ batch_size: 16, robust }), "robust: K 8, mixed, fails past 0 % failed, penalty 1");
+  assert.equal(robustSummary({ robust: { ...robust, scenarios: 4, max_fail_share: 0.25, magnitude: "small",
+    fail_penalty: 2.5, kinds: ["push", "mass"] } }), "robust: K 4, small, fails past 25 % failed, penalty 2.5, kinds push + mass");
+  assert.equal(robustSummary({ robust: { ...robust, max_fail_share: 0.125 } }),
+    "robust: K 8, mixed, fails past 12.5 % failed, penalty 1");
+  assert.equal(robustSummary({ robust: null }), null);
+  assert.equal(robustSummary({}), null);
+  assert.equal(robustSummary(undefined), null);
 });

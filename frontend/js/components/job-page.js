@@ -6,7 +6,7 @@
 import { pointsAfter } from "../api.js";
 import { parseNumber } from "../forms.js";
 import { gammaFigure, parameterFigure, plottedPoints } from "../figures.js";
-import { fmt, isActive, robustnessRows } from "../format.js";
+import { fmt, isActive, robustnessRows, robustSummary } from "../format.js";
 import { addPoints, applyEvent, initialRuns, lastSeq } from "../series.js";
 import { coalesce, LIVE_TEXT, subscribe } from "../live.js";
 import { experimentHref } from "../router.js";
@@ -48,6 +48,7 @@ export function mountJobPage(el, { api, id, catalogue }) {
   const paramPlot = mountPlot(paramEl);
   const liveNote = h("span", { class: "live-note" });
   const robustEl = h("section", { class: "figure", id: "robustness-kinds", hidden: true });
+  const optionsEl = h("p", { class: "job-options muted", id: "job-options", hidden: true });  // the options worth a line
 
   const job = () => runs.jobs[id];
   const points = () => runs.points[id];
@@ -110,6 +111,9 @@ export function mountJobPage(el, { api, id, catalogue }) {
     clear(head).append(h("h1", {}, `Job #${j.id}: ${j.task} · ${j.method}${j.character && j.character !== "planar" ? ` · ${j.character}` : ""}`), stateBadge(j.state), liveNote);
     if (j.experiment_id) head.append(h("a", { class: "muted", href: experimentHref(j.experiment_id) }, `experiment #${j.experiment_id}`));
     clear(card).append(jobCard(j, { link: false }));
+    const robust = robustSummary(j.options);
+    optionsEl.textContent = robust || "";
+    optionsEl.hidden = !robust;
     renderActions(j);
     renderRobustness(j);
     if (!pts.length) {
@@ -180,7 +184,7 @@ export function mountJobPage(el, { api, id, catalogue }) {
       return;
     }
     if (stopped) return;
-    clear(el).append(head, card, actions, message, robustEl, pathSection);
+    clear(el).append(head, card, optionsEl, actions, message, robustEl, pathSection);
     render();
     if (isActive(job().state)) follow();
   }

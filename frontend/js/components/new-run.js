@@ -1,12 +1,16 @@
 // The new-run form: one method makes a job, several an experiment. Advanced
-// options are prefilled with the task's defaults; the API's validation
-// messages appear next to the fields they name.
+// options are prefilled with the task's defaults; robust evaluation is its own
+// group, off by default. The robust fields are checked against the server's
+// bounds before sending; the API's validation messages, and those checks',
+// appear next to the fields they name.
 
-import { buildRun, fieldErrors, OPTION_FIELDS, optionDefaults } from "../forms.js";
+import { buildRun, checkRun, fieldErrors, hasErrors, OPTION_FIELDS, optionDefaults, ROBUST_FIELDS, robustDefaults,
+  robustRules } from "../forms.js";
 import { experimentHref, jobHref } from "../router.js";
 import { clear, h } from "../dom.js";
 
-const FIELDS = ["task", "character", "methods", "budget", "seed", ...OPTION_FIELDS.map((f) => `options.${f.key}`)];
+const FIELDS = ["task", "character", "methods", "budget", "seed", ...OPTION_FIELDS.map((f) => `options.${f.key}`),
+  "options.robust", ...ROBUST_FIELDS.map((f) => `options.robust.${f.key}`)];
 
 function field(name, label, input, hint = null) {
   return h("div", { class: "field", dataset: { field: name } },
@@ -45,6 +49,31 @@ export function mountNewRun(el, { api, catalogue, params, navigate }) {
       optionLabels[f.key] = node.querySelector("label");
       return node;
     })));
+  const rules = catalogue.robustRules || robustRules(null);
+  const robustStart = robustDefaults();
+  const robustInputs = Object.fromEntries(ROBUST_FIELDS.map((f) => {
+    const name = `options.robust.${f.key}`;
+    const input = f.choices
+      ? h("select", { id: `f-${name}`, name, "aria-describedby": `err-${name}` },
+        (rules[f.key]?.choices || f.choices).map((c) => h("option", { value: c, selected: c === robustStart[f.key] }, c)))
+      : numberInput(name, robustStart[f.key]);
+    return [f.key, input];
+  }));
+  const robustOn = h("input", { type: "checkbox", id: "f-options.robust", name: "options.robust",
+    checked: robustStart.on, "aria-describedby": "err-options.robust" });
+  const robustFields = h("div", { class: "grid robust-fields", id: "robust-fields" },
+    ROBUST_FIELDS.map((f) => field(`options.robust.${f.key}`, f.label, robustInputs[f.key])));
+  const robustGroup = h("fieldset", { class: "robust", id: "robust-group" },
+    h("legend", {}, "Robust evaluation"),
+    h("div", { class: "field", dataset: { field: "options.robust" } },
+      h("label", { class: "check" }, robustOn, " Judge every candidate on K perturbed scenarios"),
+      h("small", { class: "hint" }, "Each evaluation then costs K simulations; off: one, in the nominal condition."),
+      h("div", { class: "field-error", id: "err-options.robust", role: "alert" })),
+    robustFields);
+  function updateRobust() {
+    robustFields.hidden = !robustOn.checked;
+    for (const input of Object.values(robustInputs)) input.disabled = !robustOn.checked;
+  }
   const submit = h("button", { type: "submit", class: "primary" }, "Start");
   const general = h("div", { class: "form-error", role: "alert" });
 
@@ -71,7 +100,7 @@ export function mountNewRun(el, { api, catalogue, params, navigate }) {
       const box = form.querySelector(`#err-${CSS.escape(name)}`);
       box.textContent = msgs.join("; ");
       box.closest(".field").classList.add("invalid");
-      if (name.startsWith("options.")) advanced.open = true;
+      if (name.startsWith("options.") && name !== "options.robust" && !name.startsWith("options.robust.")) advanced.open = true;
     }
     general.textContent = errs.other.join("; ");
   }
@@ -79,10 +108,13 @@ export function mountNewRun(el, { api, catalogue, params, navigate }) {
   async function onSubmit(e) {
     e.preventDefault();
     const values = { task: taskSelect.value, character: characterSelect.value, methods: selectedMethods(), budget: form.budget.value, seed: form.seed.value,
-      options: Object.fromEntries(OPTION_FIELDS.map((f) => [f.key, optionInputs[f.key].value])) };
+      options: Object.fromEntries(OPTION_FIELDS.map((f) => [f.key, optionInputs[f.key].value])),
+      robust: { on: robustOn.checked, ...Object.fromEntries(ROBUST_FIELDS.map((f) => [f.key, robustInputs[f.key].value])) } };
     const run = buildRun(values);
+    const own = checkRun(run.body, rules);
+    showErrors(own);
+    if (hasErrors(own)) return;
     submit.disabled = true;
-    showErrors({ fields: {}, other: [] });
     try {
       const made = run.kind === "job" ? await api.createJob(run.body) : await api.createExperiment(run.body);
       navigate(run.kind === "job" ? jobHref(made.id) : experimentHref(made.id));
@@ -100,11 +132,13 @@ export function mountNewRun(el, { api, catalogue, params, navigate }) {
       field("budget", "Budget (evaluations per method)", numberInput("budget", params.budget || "200")),
       field("seed", "Seed", numberInput("seed", params.seed || "0"))),
     field("methods", "Methods (several make an experiment, one of the paper's figures)", methodBoxes),
-    advanced, general, h("div", { class: "actions" }, submit));
+    advanced, robustGroup, general, h("div", { class: "actions" }, submit));
   taskSelect.addEventListener("change", fillDefaults);
   characterSelect.addEventListener("change", () => { tasks = tasksOf(); fillDefaults(); });
   methodBoxes.addEventListener("change", updateSubmit);
+  robustOn.addEventListener("change", updateRobust);
   fillDefaults();
+  updateRobust();
   updateSubmit();
   clear(el).append(h("div", { class: "page-head" }, h("h1", {}, "New run")), form);
   return () => {};
