@@ -36,6 +36,7 @@ FOLDER = "robust"
 METHODS = ("HYBRID", "STOC2")
 TASKS = ("STEPUP", "STEPOVER", "PUSH", "HILL", "ICE")
 RUN_ORDER = ("ICE", "HILL", "PUSH", "STEPUP", "STEPOVER")  # the quickest first: partial results early
+METHOD_ORDER = ("STOC2", "HYBRID")  # STOC2's runs take a fraction of HYBRID's
 CHARACTER = "planar"
 SEED = 0
 ROBUST = {"scenarios": 8, "magnitude": "mixed", "max_fail_share": 0.0, "fail_penalty": 1.0}
@@ -90,7 +91,7 @@ def run_all(root: Path, *, tasks: Sequence[str] = TASKS, methods: Sequence[str] 
     """Every robust run not stored yet, `jobs` at once (each in its own process, one core)."""
     todo, files = [], []
     for task in sorted(tasks, key=lambda t: RUN_ORDER.index(t) if t in RUN_ORDER else len(RUN_ORDER)):
-        for method in methods:
+        for method in sorted(methods, key=lambda m: METHOD_ORDER.index(m) if m in METHOD_ORDER else len(METHOD_ORDER)):
             f = path_file(root, task, method, robust=True)
             files.append(f)
             if current(f, spec_for(task, method)):
