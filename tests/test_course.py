@@ -101,7 +101,7 @@ def test_a_course_run_is_deterministic():
     b = continuation.walk_course(path, course.named("ice-patches"))
     assert a.public() == b.public()
     # θ(µ) on each patch, the nominal controller on the dry floor between them (γ None)
-    assert [s["gamma"] for s in a.controllers] == [0.15, None, 0.11, None, 0.08]
+    assert [s["gamma"] for s in a.controllers] == [0.15, None, 0.11, None, 0.08, None, 0.1, None]
 
 
 def test_the_changing_slope_course_with_the_stored_hill_path():

@@ -206,11 +206,15 @@ COURSES = {
                        "segments": [{"gamma": 5.0, "length_m": 2.5}, {"gamma": 15.0, "length_m": 2.5},
                                     {"gamma": 25.0, "length_m": 20.0}]},
     "ice-patches": {"name": "ice-patches", "task": "ICE",
-                    "title": "ice patches of friction 0.15, 0.11 and 0.08 with dry floor between",
+                    "title": "ice patches of friction 0.15, 0.11, 0.08 and 0.1, each 2.5 m, with dry floor between",
                     "footfalls": 44,
                     "segments": [{"gamma": 0.15, "length_m": 2.5}, {"gamma": None, "length_m": 1.5},
                                  {"gamma": 0.11, "length_m": 2.5}, {"gamma": None, "length_m": 1.5},
-                                 {"gamma": 0.08, "length_m": 20.0}]},
+                                 {"gamma": 0.08, "length_m": 2.5}, {"gamma": None, "length_m": 1.5},
+                                 {"gamma": 0.1, "length_m": 2.5}, {"gamma": None, "length_m": 20.0}]},
+    "ice-sheet": {"name": "ice-sheet", "task": "ICE",
+                  "title": "a sheet of ice of friction 0.08, 30 m long: the whole course on the target's ice",
+                  "footfalls": 44, "segments": [{"gamma": 0.08, "length_m": 30.0}]},
 }
 
 
