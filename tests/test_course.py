@@ -137,3 +137,16 @@ def test_cli_course(tmp_path, capsys):
     assert main(["course", "--path", failing, "--course", "staircase", "--json"]) == 1  # not done: exit 1
     report = json.loads(capsys.readouterr().out)
     assert report["done"] is False and report["obstacles"][3]["passed"] is False
+
+
+ROBUST_PATHS = ROOT / "docs" / "reproduction" / "robust" / "paths"
+
+
+def test_the_stored_robust_hill_path_walks_the_changing_slope():
+    """The robust HILL STOC2 path (`stepstone reproduce --robust-only`, 30 deg) walks the changing
+    slope; its video is docs/reproduction/videos/course-changing-slope.mp4."""
+    path = Path.from_json(json.loads((ROBUST_PATHS / "hill-stoc2-seed0.json").read_text()))
+    assert path.meta["spec"]["options"]["robust"]["scenarios"] == 8
+    run = continuation.walk_course(path, course.named("changing-slope"))
+    assert run.done, run.reason
+    assert [o["passed"] for o in run.obstacles] == [True, True, True]
