@@ -37,8 +37,12 @@ def test_bad_course_documents_name_each_field():
     assert "segments[2].slope: unknown field for a STEPUP course" in problems
     assert any(p.startswith("jitter_m:") for p in problems)
     assert "colour: unknown field" in problems
-    with pytest.raises(course.InvalidCourse, match="task: must be one of STEPUP, HILL, ICE"):
-        course.parse({"task": "PUSH", "segments": []})
+    with pytest.raises(course.InvalidCourse, match="task: must be one of STEPUP, PUSH, HILL, ICE"):
+        course.parse({"task": "STEPOVER", "segments": []})
+    with pytest.raises(course.InvalidCourse) as err:
+        course.parse({"task": "PUSH", "segments": [{"footfalls": 12}, {"gamma": 6, "footfalls": 10}]})
+    assert err.value.problems == ["segments[0].gamma: required (the box's density, kg/m^3)",
+                                  "segments[1].footfalls: 10 is outside [11, 60]"]
     with pytest.raises(course.InvalidCourse, match="segments: must be a non-empty list"):
         course.parse({"task": "HILL", "footfalls": 40, "segments": []})
     with pytest.raises(course.InvalidCourse, match="footfalls: must be an integer"):
@@ -115,6 +119,29 @@ def test_the_changing_slope_course_with_the_stored_hill_path():
     assert run.footfall_z[-1] > 1.5  # metres climbed
     # the controller changed as the ground ahead did: nominal, then 5, 15 and 25 degrees
     assert [s["gamma"] for s in run.controllers] == [None, 5.0, 15.0, 25.0]
+
+
+def test_the_boxes_course_pushes_every_box_with_the_hands():
+    """STOC2 (reached 28 kg/m^3) pushes four boxes of 3 to 9 kg/m^3 one after another: each box
+    placed 0.3 m ahead of its footfall, moved at least 1.5 m by the hands, let go of two
+    footfalls before the next; the nominal controller everywhere does not."""
+    c = course.named("light-boxes")
+    run = continuation.walk_course(_path("push-stoc2-seed0.json"), c)
+    assert run.done, run.reason
+    assert run.footfalls == c.footfalls == 51
+    task = get_task("PUSH")
+    assert [o["gamma"] for o in run.obstacles] == [3.0, 6.0, 9.0, 6.0]
+    assert all(o["passed"] and o["travel_m"] >= task.goal.prop_travel_m for o in run.obstacles), run.obstacles
+    masses = [o["mass_kg"] for o in run.obstacles]
+    assert masses[0] < masses[1] < masses[2] and masses[3] == masses[1]  # each box its own density
+    # θ(γ) for each box from its footfall (the hands invoke it), nominal from letting go
+    invoke = [c.lead_footfalls + sum(s.footfalls for s in c.segments[:i]) for i in range(4)]
+    gap = course.BOX_GAP_FOOTFALLS
+    expected = [(invoke[0], 3.0)] + [x for i in range(1, 4) for x in ((invoke[i] - gap, None),
+                                                                      (invoke[i], c.segments[i].gamma))]
+    assert [(s["footfall"], s["gamma"]) for s in run.controllers][:7] == expected
+    nominal = course.run(c, lambda gamma: task.theta0())
+    assert not nominal.done
 
 
 def test_cli_course(tmp_path, capsys):

@@ -60,9 +60,10 @@ def test_the_built_in_courses_are_listed(client):
     listed = client.get("/api/courses")
     assert listed.status_code == 200
     by_name = {c["name"]: c for c in listed.json()}
-    assert list(by_name) == ["staircase", "low-staircase", "changing-slope", "ice-patches"]
     assert {n: c["task"] for n, c in by_name.items()} == {
-        "staircase": "STEPUP", "low-staircase": "STEPUP", "changing-slope": "HILL", "ice-patches": "ICE"}
+        "staircase": "STEPUP", "low-staircase": "STEPUP", "changing-slope": "HILL", "ice-patches": "ICE",
+        "boxes": "PUSH", "light-boxes": "PUSH", "ice-sheet": "ICE"}
+    assert [s["gamma"] for s in by_name["boxes"]["segments"]] == [7.0, 14.0, 21.0, 28.0]
     hill = by_name["changing-slope"]
     assert hill["schema"] == "stepstone.course/1" and hill["footfalls"] == 44
     assert [s["gamma"] for s in hill["segments"]] == [5.0, 15.0, 25.0]

@@ -70,7 +70,7 @@ def cmd_reproduce(args) -> int:
     methods = [get_method(m).name for m in args.methods] if args.methods else list(PAPER_METHODS)
     if args.with_cma and "CMA" not in methods:
         methods.append("CMA")
-    if "HYBRID" not in methods:
+    if "HYBRID" not in methods and not args.robust_only:
         raise UsageError("the comparison needs HYBRID among the methods")
     root = Path(args.out_dir)
     _writable(args.report, "--report")  # before any run: a bad --report must not cost the runs
@@ -103,8 +103,11 @@ def cmd_reproduce(args) -> int:
     if args.robust_only:  # issue #14's robust runs (those not stored yet), their courses, then the report
         from stepstone_service.reproduce import adaptation
 
-        doc = adaptation.measure(root, tasks=[t for t in adaptation.TASKS if t in tasks], jobs=args.jobs,
-                                 command=command,
+        robust_methods = [m for m in adaptation.METHODS if not args.methods or m in methods]
+        if not robust_methods:
+            raise UsageError(f"--robust-only runs {' and '.join(adaptation.METHODS)}; --methods names neither")
+        doc = adaptation.measure(root, tasks=[t for t in adaptation.TASKS if t in tasks], methods=robust_methods,
+                                 jobs=args.jobs, command=command,
                                  log=(lambda _: None) if args.quiet else (lambda line: print(line, file=sys.stderr)))
         report.report(common.load_summaries(root), root=root, out=Path(args.report))
         _emit({"report": args.report, "robust": str(adaptation.file_path(root)), "wall_s": doc["wall_s"]},

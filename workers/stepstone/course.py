@@ -1,13 +1,14 @@
 """Courses: a path's family of controllers used online, over several obstacles in one run.
 
 A course is a scene with several obstacles of different sizes (a staircase of rising steps, a
-hill whose slope changes in stages, ice patches of different friction). The walker starts on
+hill whose slope changes in stages, ice patches of different friction, boxes of different
+density pushed one after another). The walker starts on
 flat ground at a nominal footfall, as every evaluation does, and *before each footfall* the
 controller reads the γ of what lies ahead and runs θ(γ) from the path (interpolated between
 its points: `theta_at`), the nominal controller on plain ground. One simulation, one MjData,
 stepped by `simulation.run_stepped`; the honest-body checks of the kernel hold throughout.
 
-Two kinds of course, by task:
+Three kinds of course, by task:
 
 * **obstacles placed at footfalls** (STEPUP): each step's edge is put `obstacles.EDGE_AHEAD_M`
   (plus a seeded jitter of up to `jitter_m`) ahead of the walker's footfall that ends the
@@ -17,6 +18,15 @@ Two kinds of course, by task:
   (ahead of the walker, never under it). The controllers have no step-length adjustment, so a
   step at an arbitrary distance would test something they were never adapted for; the
   jitter (default 2 cm, the robustness report's small placement) says how exact it must be.
+* **boxes placed at footfalls** (PUSH): one box, its density the segment's γ, is put at rest
+  `push.BOX_AHEAD_M` ahead of the footfall that starts the segment, as the task puts it; the
+  controller θ(γ) takes over when the hands touch it (the task's invocation), and the kernel's
+  rule holds: hands off the box for `push.LOSE_CONTACT_S` loses it. `BOX_GAP_FOOTFALLS` before
+  the next segment the walker lets go — the box is taken away (parked far behind the start) and
+  the nominal controller walks on — and the next box, with its own density (the body's mass and
+  inertia set before it is placed), waits at the next segment's footfall. Each box must move the
+  task's `prop_travel_m`, pushed by the hands (the other bodies' share of the horizontal impulse
+  on it at most the task's).
 * **terrain laid out in metres** (HILL, ICE): stretches of ground, each a slope (HILL, in
   degrees) or a friction coefficient (ICE) over a length along the ground, from where the task
   puts its own incline or ice; between and after them plain ground. At each footfall the
@@ -27,7 +37,8 @@ A course is done when the walker makes the course's footfalls with nothing faili
 status (no fall, stall, overload, bracing beyond the task's bound per obstacle), no sinking past
 `completion.MAX_PENETRATION_M`, walking (every stride at least a quarter of the nominal, the
 mean speed at least a quarter of the nominal walk's), and per kind: every footfall after a step
-on its top (within `completion.Z_TOL_M`, none on the riser), each footfall on an incline
+on its top (within `completion.Z_TOL_M`, none on the riser), every box pushed its distance by the
+hands, each footfall on an incline
 `completion.RISE_MIN_M` farther up the ground than the last, no stance foot slipping farther
 than ICE's `MAX_SLIP_M`, ICE's minimum speed; and the walker reaches the last stretch.
 
@@ -48,10 +59,10 @@ from stepstone import completion, gait, simulation
 from stepstone.characters import get_character
 from stepstone.characters import kernel as kn
 from stepstone.errors import InvalidInput
-from stepstone.tasks import get_task, hill, ice, obstacles
+from stepstone.tasks import get_task, hill, ice, obstacles, push
 
 SCHEMA = "stepstone.course/1"
-FOOTFALL_TASKS = ("STEPUP",)  # obstacles placed at the walker's footfalls
+FOOTFALL_TASKS = ("STEPUP", "PUSH")  # obstacles placed at the walker's footfalls
 TERRAIN_TASKS = ("HILL", "ICE")  # ground laid out in metres
 TASKS = FOOTFALL_TASKS + TERRAIN_TASKS
 MAX_FOOTFALLS = kn.MAX_STEPS - 4  # the kernel records this many footfalls, with room to settle
@@ -61,6 +72,14 @@ _PARK_BELOW_M = 1.0  # a step waits this far below the floor until its footfall 
 _STEP_LENGTH_M = 40.0
 _SECONDS_PER_FOOTFALL = 1.5  # the course's time limit: generous, a stall is caught earlier
 _STEP_RGBA = [0.55, 0.6, 0.7, 1]
+BOX_GAP_FOOTFALLS = 2  # PUSH: nominal footfalls between letting one box go and the next box
+_BOX_PARK_X = -30.0  # where a box waits, at rest on the floor, far behind the walker
+
+
+def _min_footfalls(task) -> int:
+    """A footfall-placed segment's least footfalls: STEPUP's active footfalls and two on the top;
+    PUSH's scored footfalls, the gap and one."""
+    return task.goal.n_region + BOX_GAP_FOOTFALLS + 1 if task.name == "PUSH" else task.n_active + 2
 
 
 class InvalidCourse(InvalidInput):
@@ -155,15 +174,16 @@ def parse(doc, character: str = "planar") -> Course:
         problems += [f"{where}.{k}: unknown field for a {task.name} course" for k in s if k not in allowed]
         gamma = s.get("gamma")
         if gamma is None and footfall_kind:
-            problems.append(f"{where}.gamma: required (the step's rise, {task.gamma_unit})")
+            what = "the box's density" if task.name == "PUSH" else "the step's rise"
+            problems.append(f"{where}.gamma: required ({what}, {task.gamma_unit})")
             continue
         if gamma is not None:
             gamma = _number(problems, f"{where}.gamma", gamma, lo=lo, hi=hi)
             if gamma is None:
                 continue
         if footfall_kind:
-            n = _number(problems, f"{where}.footfalls", s.get("footfalls"), lo=task.n_active + 2, hi=MAX_FOOTFALLS,
-                        integer=True)
+            n = _number(problems, f"{where}.footfalls", s.get("footfalls"), lo=_min_footfalls(task),
+                        hi=MAX_FOOTFALLS, integer=True)
             if n is not None:
                 segments.append(Segment(gamma=float(gamma), footfalls=int(n)))
         else:
@@ -177,7 +197,7 @@ def parse(doc, character: str = "planar") -> Course:
         total = (lead or 0) + sum(s.footfalls for s in segments)
         if "footfalls" in doc and doc["footfalls"] != total:
             problems.append(f"footfalls: {doc['footfalls']!r}, but the lead and the segments make {total} "
-                            "(a STEPUP course's footfalls follow from them; leave it out)")
+                            f"(a {task.name} course's footfalls follow from them; leave it out)")
     else:
         total = _number(problems, "footfalls", doc.get("footfalls"), lo=4, hi=MAX_FOOTFALLS, integer=True)
     if footfall_kind and total > MAX_FOOTFALLS:
@@ -212,6 +232,16 @@ COURSES = {
                                  {"gamma": 0.11, "length_m": 2.5}, {"gamma": None, "length_m": 1.5},
                                  {"gamma": 0.08, "length_m": 2.5}, {"gamma": None, "length_m": 1.5},
                                  {"gamma": 0.1, "length_m": 2.5}, {"gamma": None, "length_m": 20.0}]},
+    "boxes": {"name": "boxes", "task": "PUSH",
+              "title": "four boxes pushed one after another, of density 7, 14, 21 and 28 kg/m^3",
+              "lead_footfalls": 3, "jitter_m": 0.02,
+              "segments": [{"gamma": 7.0, "footfalls": 12}, {"gamma": 14.0, "footfalls": 12},
+                           {"gamma": 21.0, "footfalls": 12}, {"gamma": 28.0, "footfalls": 12}]},
+    "light-boxes": {"name": "light-boxes", "task": "PUSH",
+                    "title": "four boxes pushed one after another, of density 3, 6, 9 and 6 kg/m^3",
+                    "lead_footfalls": 3, "jitter_m": 0.02,
+                    "segments": [{"gamma": 3.0, "footfalls": 12}, {"gamma": 6.0, "footfalls": 12},
+                                 {"gamma": 9.0, "footfalls": 12}, {"gamma": 6.0, "footfalls": 12}]},
     "ice-sheet": {"name": "ice-sheet", "task": "ICE",
                   "title": "a sheet of ice of friction 0.08, 30 m long: the whole course on the target's ice",
                   "footfalls": 44, "segments": [{"gamma": 0.08, "length_m": 30.0}]},
@@ -278,6 +308,8 @@ def _build(course: Course, task, character: str) -> tuple[mujoco.MjSpec, list[_S
             body.add_geom(name=f"step{i}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[_STEP_LENGTH_M / 2, 2.0, half_z],
                           pos=[0, 0, top - half_z], friction=gait.surface(gait.FLOOR_FRICTION), contype=1,
                           conaffinity=2, rgba=_STEP_RGBA)
+    elif task.name == "PUSH":
+        push.add_scene(spec, course.segments[0].gamma, _BOX_PARK_X)
     elif task.name == "HILL":
         gait.add_floor(spec)
         stretches = _terrain(course, task, character)
@@ -356,6 +388,12 @@ def run(course: Course, theta_at: Callable[[float], Sequence[float]], *, charact
     params[0, kn.P_ALONG_SLOPE] = 1.0 if task.name == "HILL" else 0.0
     n_obstacles = max(1, len([g for g in course.gammas if g != task.gamma0]))
     params[0, kn.P_MAX_BODY_IMPULSE] = task.max_body_impulse_ns * n_obstacles
+    boxes: list[dict] = []  # PUSH: each box's placement and letting go
+    if task.name == "PUSH":  # the hands invoke θ(γ) on the box, and may not leave it for long
+        params[0, kn.P_INVOKE_ON_HAND] = 1.0
+        params[0, kn.P_LOSE_CONTACT_S] = push.LOSE_CONTACT_S
+        params[0, kn.P_HANDS_FREE] = 1.0
+        box = _Box(model)
     inputs = simulation.EpisodeInputs(character=char, models=[model], nominal=nominal,
                                       modified=nominal[None].copy(), params=params, speed_scale=np.ones(1))
     walk = simulation.nominal_walk(character)
@@ -388,7 +426,22 @@ def run(course: Course, theta_at: Callable[[float], Sequence[float]], *, charact
 
     def on_footfall(n: int, ctl, data) -> bool:
         x = float(ctl.rec[0, n - 1, kn.R_LAND_X])
-        if task.name in FOOTFALL_TASKS:
+        if task.name == "PUSH":
+            if boxes and boxes[-1]["let_go_at"] == n:  # let the box go: it is taken away
+                boxes[-1].update(box.leave(data, ctl), invoked=bool(ctl.ist[0, kn.I_INVOKED] >= 0))
+                ctl.ist[0, kn.I_INVOKED] = -1
+                use(ctl, None, n)
+            if n in invoke_at:  # the next box, at rest ahead of this footfall; the hands invoke θ(γ)
+                i = invoke_at.index(n)
+                gamma = course.segments[i].gamma
+                face = x + push.BOX_AHEAD_M + float(jitters[i])
+                boxes.append({"gamma": gamma, "placed_at": n, "near_face_x": face,
+                              "let_go_at": n + course.segments[i].footfalls - BOX_GAP_FOOTFALLS,
+                              **box.place(data, ctl, gamma, face)})
+                ctl.modified[0][...] = table(gamma)
+                ctl.ist[0, kn.I_INVOKED] = -1
+                controllers.append({"footfall": n, "gamma": gamma})
+        elif task.name in FOOTFALL_TASKS:
             if n in invoke_at:
                 i = invoke_at.index(n)
                 edge = x + obstacles.EDGE_AHEAD_M + float(jitters[i])
@@ -414,7 +467,7 @@ def run(course: Course, theta_at: Callable[[float], Sequence[float]], *, charact
         placed.append(data.mocap_pos.copy())
 
     episodes = simulation.run_stepped(inputs, on_footfall, record=record, teardown=on_end)
-    out = _judge(course, task, character, episodes, stretches, edges, invoke_at, controllers)
+    out = _judge(course, task, character, episodes, stretches, edges, invoke_at, controllers, boxes)
     if record:
         out.model = model
         out.qpos = episodes.frames[0]
@@ -422,7 +475,56 @@ def run(course: Course, theta_at: Callable[[float], Sequence[float]], *, charact
     return out
 
 
-def _judge(course, task, character, ep, stretches, edges, invoke_at, controllers) -> CourseRun:
+class _Box:
+    """PUSH's one box, placed for each segment with that segment's density and taken away after."""
+
+    def __init__(self, model: mujoco.MjModel):
+        self.model = model
+        self.body = model.body("box").id
+        self.mass0, self.inertia0 = float(model.body_mass[self.body]), model.body_inertia[self.body].copy()
+        jx, jz = model.joint("box_x"), model.joint("box_z")
+        self.qx, self.qz = int(jx.qposadr[0]), int(jz.qposadr[0])
+        self.vx, self.vz = int(jx.dofadr[0]), int(jz.dofadr[0])
+
+    def _put(self, data, x: float) -> None:
+        # the slide joints move the body from where the scene put it (at _BOX_PARK_X)
+        cx, cz = push.box_centre(x)
+        x0, _ = push.box_centre(_BOX_PARK_X)
+        data.qpos[self.qx], data.qpos[self.qz] = cx - x0, 0.0
+        data.qvel[self.vx] = data.qvel[self.vz] = 0.0
+
+    def place(self, data, ctl, gamma: float, near_face_x: float) -> dict:
+        mass = push.box_mass_kg(gamma)
+        self.model.body_mass[self.body] = mass
+        self.model.body_inertia[self.body] = self.inertia0 * (mass / self.mass0)
+        self._put(data, near_face_x)
+        return {"mass_kg": mass, "x0": float(data.qpos[self.qx]), "obstacle_x0": float(ctl.summ[0, kn.S_OBSTACLE_X]),
+                "hands_x0": float(ctl.summ[0, kn.S_PROP_HANDS_X])}
+
+    def leave(self, data, ctl) -> dict:
+        out = {"x1": float(data.qpos[self.qx]), "obstacle_x1": float(ctl.summ[0, kn.S_OBSTACLE_X]),
+               "hands_x1": float(ctl.summ[0, kn.S_PROP_HANDS_X])}
+        self._put(data, _BOX_PARK_X)
+        return out
+
+
+def _box_verdict(b: dict, task) -> str | None:
+    """Why a box was not pushed as the task asks (None: it was)."""
+    if "x1" not in b:
+        return f"let go of at footfall {b['let_go_at']}, not reached"
+    if not b["invoked"]:
+        return "the hands never touched it"
+    travel = b["x1"] - b["x0"]
+    if travel < task.goal.prop_travel_m:
+        return f"moved only {travel:.2f} m (at least {task.goal.prop_travel_m:g})"
+    total, hands = b["obstacle_x1"] - b["obstacle_x0"], b["hands_x1"] - b["hands_x0"]
+    other = max(0.0, 1.0 - hands / total) if total > 0 else 0.0
+    if other > task.goal.max_prop_other_share:
+        return f"{100 * other:.0f} % of the push came from bodies other than the hands"
+    return None
+
+
+def _judge(course, task, character, ep, stretches, edges, invoke_at, controllers, boxes) -> CourseRun:
     walk = simulation.nominal_walk(character)
     foot_half = get_character(character).foot_half_length_m
     n = int(ep.steps[0])
@@ -451,7 +553,16 @@ def _judge(course, task, character, ep, stretches, edges, invoke_at, controllers
         reason = f"too slow: {speed:.2f} m/s (at least {completion.MIN_SPEED_SHARE * walk.speed_m_s:.2f})"
     obstacles_out = []
     flat_z = walk.land_z_m
-    if task.name in FOOTFALL_TASKS:
+    if task.name == "PUSH":
+        for i, s in enumerate(course.segments):
+            b = boxes[i] if i < len(boxes) else None
+            item = {"gamma": s.gamma, "reached": b is not None, "passed": False, "reason": "not reached"}
+            if b is not None:
+                item.update(near_face_x=b["near_face_x"], mass_kg=b["mass_kg"],
+                            travel_m=b["x1"] - b["x0"] if "x1" in b else None, reason=_box_verdict(b, task))
+                item["passed"] = item["reason"] is None
+            obstacles_out.append(item)
+    elif task.name in FOOTFALL_TASKS:
         level = 0.0
         for i, s in enumerate(course.segments):
             lo = invoke_at[i]  # footfall counts: the invoking footfall is record lo - 1

@@ -451,6 +451,9 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
         (met if share is not None and share >= robust.GOAL and reached else missed).append(
             f"{e['task']} {e['method']} ({_pct(share)} %, γ {fmt(r['gamma_reached'])} of {task.gamma_target:g})")
     lines.append("")
+    absent = [f"{t} {m}" for t in adaptation.TASKS for m in adaptation.METHODS if f"{t}/{m}" not in doc["entries"]]
+    if absent:
+        lines += [f"Not run (no stored robust path): {', '.join(absent)}.", ""]
     lines += [f"The goal (≥ {100 * robust.GOAL:.0f} % survival at the paper's γT, task done): met by "
               f"{'; '.join(met) if met else 'none'}; not met by {'; '.join(missed) if missed else 'none'}.", ""]
     for name, v in (doc.get("course_videos") or {}).items():

@@ -16,9 +16,9 @@ from stepstone.tasks.base import Layout, Task, add_obstacle_sensors, state_param
 _BOX_HALF_M = (0.25, 0.6, 0.6)  # 0.5 x 1.2 x 1.2 m = 0.72 m^3
 _BOX_VOLUME_M3 = 8 * _BOX_HALF_M[0] * _BOX_HALF_M[1] * _BOX_HALF_M[2]
 _BOX_SHELL_KG = 1.0  # a bare box: at gamma = 0 it still has mass
-_BOX_AHEAD_M = 0.3  # the box's near face, ahead of the first footfall
+BOX_AHEAD_M = 0.3  # the box's near face, ahead of the footfall before the push (the first)
 _FRICTION = 0.8
-_LOSE_CONTACT_S = 1.5  # hands off the box this long after the push began: lost it
+LOSE_CONTACT_S = 1.5  # hands off the box this long after the push began: lost it
 _L_HAT_M = 0.2
 _FIELDS = ("stance_ankle", "swing_ankle", "stance_knee", "swing_knee", "swing_hip", "waist",
            "dwell", "elbow")  # both characters: STEPUP's minus cd and lateral hip, plus the elbow
@@ -28,10 +28,16 @@ def box_mass_kg(gamma: float) -> float:
     return _BOX_SHELL_KG + gamma * _BOX_VOLUME_M3
 
 
-def _build(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
+def box_centre(near_face_x: float) -> tuple[float, float]:
+    """Where the box's centre (its slide joints' origin) stands, x and z, its near face at x."""
+    return near_face_x + _BOX_HALF_M[0], _BOX_HALF_M[2] + 0.001
+
+
+def add_scene(spec: mujoco.MjSpec, gamma: float, near_face_x: float) -> None:
+    """The floor and the box (its near face at `near_face_x`) with the kernel's sensors on it."""
     gait.add_floor(spec, friction=_FRICTION)
-    near_face = layout.footfalls_x[0] + _BOX_AHEAD_M
-    body = spec.worldbody.add_body(name="box", pos=[near_face + _BOX_HALF_M[0], 0, _BOX_HALF_M[2] + 0.001])
+    x, z = box_centre(near_face_x)
+    body = spec.worldbody.add_body(name="box", pos=[x, 0, z])
     body.add_joint(name="box_x", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[1, 0, 0])
     body.add_joint(name="box_z", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1])
     body.add_geom(name="box", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(_BOX_HALF_M),
@@ -40,8 +46,12 @@ def _build(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
     add_obstacle_sensors(spec, "box", hands=True)
 
 
+def _build(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
+    add_scene(spec, gamma, layout.footfalls_x[0] + BOX_AHEAD_M)
+
+
 def _row(gamma: float, layout: Layout) -> dict:
-    return {kn.P_LOSE_CONTACT_S: _LOSE_CONTACT_S}
+    return {kn.P_LOSE_CONTACT_S: LOSE_CONTACT_S}
 
 
 # The box moves 1.5 m, pushed by the hands: other bodies deliver at most 10 % of the horizontal
