@@ -224,7 +224,9 @@ def score(task: Task, candidates: Sequence[Candidate], episodes: simulation.Epis
             terms = {}
         else:
             d = np.asarray(c.theta, dtype=float) - theta0
-            terms["delta_theta"] = float(task.w_theta * d @ d)
+            # an exactly rounded sum, not BLAS's dot (whose kernels, and last bits, differ by CPU):
+            # the same candidate scores the same on every machine
+            terms["delta_theta"] = task.w_theta * math.fsum(d * d)
             f = float(sum(terms.values()))
         out.append(Result(f=f, terms=terms, failed=failed, reason=reason, steps=steps,
                           sim_time_s=float(episodes.end_time_s[i]),

@@ -18,6 +18,8 @@ theta, in a window that widens from one to four windows as draws fail.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from stepstone.methods.base import Method, keyed_rng
@@ -62,7 +64,7 @@ def descend(method: Method, gamma: float, theta: np.ndarray, outcome: Outcome | 
         du = np.array([(points[k][1][k] - points[n + k][1][k]) for k in range(n)]) / p.window
         df = np.array([res[k].f - res[n + k].f for k in range(n)])
         grad = np.divide(df, du, out=np.zeros(n), where=du > 0)
-        norm = float(np.linalg.norm(grad))
+        norm = math.sqrt(math.fsum(grad * grad))  # exactly rounded: the same on every CPU (BLAS's is not)
         if norm == 0.0:
             break
         direction = -grad / norm
