@@ -426,7 +426,8 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
               "robustness report (the same scenarios as *Robustness per kind*), all (small / large), then per "
               "kind over both magnitudes. *Evaluations* count points, *simulations* every scenario run. "
               "*Courses*: the path used online (`stepstone course`), every built-in course of its task that its "
-              "γ covers. Wall times: two runs at once on this machine's two cores, as the reproduction's.", "",
+              "γ covers. Wall times: to the last path point, as the reproduction's, two runs at once on this "
+              "machine's two cores.", "",
               f"Measured by `{doc['command']}`, {doc['wall_s'] / 60:.1f} minutes (runs and courses; runs stored "
               f"earlier kept), stored in `{where}`.", "",
               "| task | method | run | γ reached | stop | evaluations | simulations | wall min | survival | "
@@ -453,7 +454,9 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
     lines.append("")
     absent = [f"{t} {m}" for t in adaptation.TASKS for m in adaptation.METHODS if f"{t}/{m}" not in doc["entries"]]
     if absent:
-        lines += [f"Not run (no stored robust path): {', '.join(absent)}.", ""]
+        lines += [f"Not run (no stored robust path): {', '.join(absent)}. A robust run simulates each candidate "
+                  f"K times; at STEPUP's and STEPOVER's budgets (8000 and 12000 evaluations) that is up to 64000 "
+                  "and 96000 simulations, hours on this machine's two cores, not afforded yet.", ""]
     lines += [f"The goal (≥ {100 * robust.GOAL:.0f} % survival at the paper's γT, task done): met by "
               f"{'; '.join(met) if met else 'none'}; not met by {'; '.join(missed) if missed else 'none'}.", ""]
     for name, v in (doc.get("course_videos") or {}).items():
