@@ -9,6 +9,7 @@ simulated step, closed loop against open loop, on one thread.
 
 from __future__ import annotations
 
+import dataclasses
 import platform
 import time
 
@@ -106,4 +107,120 @@ def table(result: dict) -> str:
         f"{r['speedup_over_serial_1t']:.2f}× |"
         for r in result["tasks"]
     ]
+    return head + "\n".join(lines) + "\n"
+
+
+# --- the model's own cost: what each change to its options does (issue #15, item 2)
+
+# Each variant is a change to the compiled model's `opt` (mjOption), applied to copies of the
+# models a batch runs; the base is the model as the characters build it (Newton, 100 iterations,
+# pyramidal cones, Euler, 1 ms).
+_S, _I, _C = mujoco.mjtSolver, mujoco.mjtIntegrator, mujoco.mjtCone
+MODEL_OPTIONS: dict[str, dict] = {
+    "base": {},
+    "iterations 20, line search 10": {"iterations": 20, "ls_iterations": 10},
+    "iterations 5, line search 5": {"iterations": 5, "ls_iterations": 5},
+    "tolerance 1e-6": {"tolerance": 1e-6},
+    "elliptic cones": {"cone": _C.mjCONE_ELLIPTIC},
+    "CG solver": {"solver": _S.mjSOL_CG},
+    "PGS solver": {"solver": _S.mjSOL_PGS},
+    "no warm start": {"disableflags": mujoco.mjtDisableBit.mjDSBL_WARMSTART.value},
+    "implicitfast integrator": {"integrator": _I.mjINT_IMPLICITFAST},
+    "time step 1.5 ms": {"timestep": 0.0015},
+    "time step 2 ms, implicitfast": {"timestep": 0.002, "integrator": _I.mjINT_IMPLICITFAST},
+}
+
+
+def _with_options(models, options: dict) -> list:
+    import copy
+
+    out = []
+    for m in models:
+        m = copy.deepcopy(m)
+        for key, value in options.items():
+            setattr(m.opt, key, value)
+        out.append(m)
+    return out
+
+
+def _flat_walk(character_name: str, options: dict, steps: int = 30) -> dict:
+    """The nominal controller on flat ground under the options: does it still walk, and how."""
+    from stepstone import gait
+    from stepstone.characters import get_character
+    from stepstone.characters import kernel as kn
+
+    character = get_character(character_name)
+    params = kn.open_ended_params(1, t_max_s=60.0)
+    params[0, kn.P_N_WARM], params[0, kn.P_N_TASK], params[0, kn.P_N_ACTIVE] = 1, steps - 2, 0
+    nominal = character.nominal_table()
+    inputs = simulation.EpisodeInputs(character=character, models=_with_options([gait.flat_model(character)], options),
+                                      nominal=nominal, modified=nominal[None].copy(), params=params,
+                                      speed_scale=np.ones(1))
+    ep = simulation.run_episodes(inputs, nthread=1)
+    n, rec = int(ep.steps[0]), ep.records[0]
+    lengths = rec[2:n, kn.R_LEN]
+    t = float(ep.end_time_s[0])
+    return {"status": kn.Status(int(ep.status[0])).name.lower(), "footfalls": n,
+            "step_m": float(np.mean(lengths)) if lengths.size else None,
+            "speed_m_s": float(ep.distance_m[0] / t) if t > 0 else None}
+
+
+def model_options(*, character: str = "3d", tasks: list[str] | None = None, batch: int = 16,
+                  repeats: int = 3, variants: list[str] | None = None) -> dict:
+    """Every variant of `MODEL_OPTIONS` against the base, in one run: µs per simulated step of a
+    typical batch (one thread, best of `repeats`, variants interleaved per repeat so a noisy
+    machine slows them alike), how many of the batch's verdicts (done or failed, and why) change,
+    and the nominal walk on flat ground."""
+    names = variants or list(MODEL_OPTIONS)
+    if "base" not in names:
+        names = ["base", *names]
+    rows = {name: {"variant": name, "options": {k: (v.name if hasattr(v, "name") else v)
+                                                for k, v in MODEL_OPTIONS[name].items()}, "tasks": {}}
+            for name in names}
+    for task_name in tasks or TASK_NAMES:
+        task = get_task(task_name, character)
+        cands = _candidates(task, batch, seed=1)
+        base_inputs = evaluation.episode_inputs(task, cands)
+        runs = {}
+        for name in names:
+            inputs = dataclasses.replace(base_inputs, models=_with_options(base_inputs.models, MODEL_OPTIONS[name]))
+            episodes = simulation.run_episodes(inputs, nthread=1)  # warm, and the verdicts
+            verdicts = [(r.failed, (r.reason or "").split(" (")[0]) for r in evaluation.score(task, cands, episodes)]
+            runs[name] = (inputs, episodes.sim_steps, verdicts)
+        best = {name: float("inf") for name in names}
+        for _ in range(repeats):
+            for name in names:
+                inputs = runs[name][0]
+                t0 = time.perf_counter()
+                simulation.run_episodes(inputs, nthread=1)
+                best[name] = min(best[name], time.perf_counter() - t0)
+        base_us = best["base"] / runs["base"][1] * 1e6
+        for name in names:
+            _, steps, verdicts = runs[name]
+            # per simulated second, so a longer time step counts as the saving it is
+            us_per_ms = best[name] / steps * 1e6 * (0.001 / runs[name][0].models[0].opt.timestep)
+            rows[name]["tasks"][task.name] = {
+                "us_per_sim_ms": us_per_ms, "speedup": base_us / us_per_ms,
+                "failed": sum(f for f, _ in verdicts),
+                "verdicts_changed": sum(a != b for a, b in zip(verdicts, runs["base"][2], strict=True)),
+                "batch": batch}
+    for name in names:
+        rows[name]["walk"] = _flat_walk(character, MODEL_OPTIONS[name])
+    return {"machine": {"platform": platform.platform(), "python": platform.python_version(),
+                        "mujoco": mujoco.__version__, "cpus": __import__("os").cpu_count()},
+            "character": character, "batch": batch, "repeats": repeats, "variants": list(rows.values())}
+
+
+def options_table(result: dict) -> str:
+    tasks = list(result["variants"][0]["tasks"])
+    head = ("| variant | " + " | ".join(f"{t} speed-up (verdicts changed)" for t in tasks)
+            + " | nominal walk |\n|---|" + "---|" * len(tasks) + "---|\n")
+    lines = []
+    for v in result["variants"]:
+        w = v["walk"]
+        walk = f"{w['status']}, {w['footfalls']} footfalls"
+        if w["step_m"] is not None:
+            walk += f", {w['step_m']:.2f} m steps at {w['speed_m_s']:.2f} m/s"
+        cells = [f"{c['speedup']:.2f}× ({c['verdicts_changed']} of {c['batch']})" for c in v["tasks"].values()]
+        lines.append(f"| {v['variant']} | " + " | ".join(cells) + f" | {walk} |")
     return head + "\n".join(lines) + "\n"

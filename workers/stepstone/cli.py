@@ -511,6 +511,22 @@ def cmd_bench(args) -> int:
             raise UsageError(f"--out {args.out}: cannot make its directory ({err.strerror or err})") from None
         _writable(args.out)
         _writable(str(out.with_suffix(".md")))
+    if args.model_options:  # the model's options, each against the base (issue #15)
+        character = (args.character or ["3d"])[0]
+        result = bench.model_options(character=character, tasks=tasks, batch=args.batch, repeats=args.repeats)
+        if args.out:
+            out.write_text(json.dumps(result, indent=2) + "\n")
+            out.with_suffix(".md").write_text(
+                f"# The {character} model's options\n\nMade by `" + " ".join(["stepstone", *sys.argv[1:]]) + "`.\n\n"
+                + bench.options_table(result) +
+                "\nSpeed-up: µs per simulated millisecond of the base over the variant's, a batch of "
+                f"{result['batch']} typical candidates (θ within STOC's window of θ0, γ within half a step of γ0), "
+                "one thread, best of "
+                f"{result['repeats']}, the variants interleaved. Verdicts changed: candidates whose verdict (done, or "
+                "failed and why) differs from the base's. Nominal walk: the nominal controller on flat ground, 30 "
+                f"footfalls.\nMachine: {result['machine']}\n")
+        _emit(result, args.json, bench.options_table(result))
+        return 0
     result = bench.run(tasks=tasks, batch=args.batch, repeats=args.repeats, characters=args.character)
     if args.out:
         out.write_text(json.dumps(result, indent=2) + "\n")
@@ -858,6 +874,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--character", type=_character, action="append",
                    help="limit to a character (repeatable; default: every character)")
     p.add_argument("--out", help="write JSON here and a Markdown table beside it (default: print only)")
+    p.add_argument("--model-options", action="store_true",
+                   help="instead: each change to the model's solver, cone, integrator and time step against the "
+                        "base, speed and verdicts (the first --character, default 3d)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(fn=cmd_bench)
     return parser
