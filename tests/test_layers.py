@@ -62,7 +62,7 @@ LAYERS = (
                           "stepstone_service")),
     Layer("runs",
           tuple(f"stepstone/{m}.py" for m in ("continuation", "runspec", "robust", "distributed", "cli", "__main__",
-                                               "bench_ray", "client")),
+                                               "bench_ray", "client", "region")),
           may_import=("algorithms", "simulation", "shared"),
           must_not_reach=("sqlalchemy", "alembic", *HTTP, "stepstone_service")),
     Layer("service", ("stepstone_service/*",),

@@ -416,6 +416,63 @@ def cmd_export(args) -> int:
     return 0
 
 
+def cmd_region(args) -> int:
+    from tqdm import tqdm
+
+    from stepstone import region
+    from stepstone.evaluation import BatchedEvaluator
+
+    out = _writable(args.out)  # before any simulation
+    spec = region.RegionSpec.build(
+        task=args.task, character=args.character, method=args.method, axis=args.axis,
+        axis_range=tuple(args.range), gamma_target=args.gamma_target, strategy=args.strategy,
+        rib_spacing=args.rib_spacing, spine_budget=args.spine_budget, rib_budget=args.rib_budget,
+        batch_size=args.batch_size, seed=args.seed).check()
+    evaluator = BatchedEvaluator(character=spec.character)
+    checkpoint = None
+    if args.checkpoint:
+        ck = Path(args.checkpoint)
+        if ck.exists():
+            checkpoint = _read_json(args.checkpoint)
+        else:
+            _writable(args.checkpoint, "--checkpoint")
+    run = region.Region(spec, evaluator, checkpoint=checkpoint)
+    with tqdm(total=run.budget(), initial=run.evaluations(), unit="eval", disable=args.quiet,
+              dynamic_ncols=True, desc=f"{spec.task} {spec.method} {spec.strategy}") as bar:
+        def on_step(r):
+            bar.total = r.budget()
+            bar.update(r.evaluations() - bar.n)
+            bar.set_postfix_str(f"{sum(s.path is not None for s in r.subruns)}/{len(r.subruns)} paths")
+            if args.checkpoint:
+                tmp = Path(args.checkpoint + ".tmp")
+                tmp.write_text(json.dumps(r.checkpoint()))
+                tmp.replace(args.checkpoint)  # never a half-written checkpoint
+
+        run.run(on_step=on_step)
+    check = None if args.no_check else region.dense_check(run.family(), spec, evaluator)
+    doc = run.document(check=check)
+    out.write_text(json.dumps(doc, indent=1) + "\n")
+    summary = {"task": spec.task, "axis": spec.axis, "strategy": spec.strategy, "evaluations": doc["evaluations"],
+               "lines": len(doc["lines"]), "reached": doc["reached"], "out": str(out),
+               "check": None if check is None else {k: v for k, v in check.items() if k != "cells"}}
+    text = (f"{spec.task} over {doc['axes'][0]['name']} x {spec.axis} ({spec.strategy}, {spec.method}): "
+            f"{len(doc['lines'])} lines, {doc['evaluations']} evaluations; region written to {out}")
+    if check is not None:
+        text += (f"\ninterpolated controllers do the task at {check['done']} of {check['centres']} cell centres "
+                 f"({check['reached']} reached)")
+    _emit(summary, args.json, text)
+    return 0
+
+
+def cmd_region_controller(args) -> int:
+    from stepstone import region
+
+    doc = _read_json(args.region)
+    out = region.theta_document(doc, args.gamma, args.value)
+    _emit(out, args.json, "\n".join(f"{k} = {v:.6g}" for k, v in out["theta"].items()))
+    return 0
+
+
 def cmd_course(args) -> int:
     from stepstone import continuation, course
     from stepstone.methods.path import Path as SolutionPath
@@ -782,6 +839,39 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--list", action="store_true", help="list the built-in courses")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(fn=cmd_course)
+
+    p = sub.add_parser("region", help="multidimensional continuation: controllers over a box of gamma x a further "
+                                      "axis of the task, written as JSON (stepstone.region/1)")
+    p.add_argument("--task", required=True, help="a task with a further axis (STEPUP, STEPOVER, HILL, PUSH)")
+    p.add_argument("--axis", required=True, help="the task's further axis (`stepstone tasks --json` lists them)")
+    p.add_argument("--range", type=_gamma, nargs=2, required=True, metavar=("LOW", "HIGH"),
+                   help="the box along the axis, around its value0")
+    p.add_argument("--gamma-target", type=_gamma, help="the box along gamma: gamma0 to this (default: the task's)")
+    p.add_argument("--strategy", choices=("ribs", "lines"), default="ribs",
+                   help="ribs: a spine along gamma, then ribs along the axis from its points; lines: separate "
+                        "1-D paths along gamma, one per axis step (default: ribs)")
+    p.add_argument("--rib-spacing", type=_gamma, help="gamma between ribs (default: 5 of the task's steps)")
+    p.add_argument("--method", default="STOC2", help=f"one of {methods} (default STOC2)")
+    p.add_argument("--spine-budget", type=_positive_int, default=2000,
+                   help="evaluations of the spine (ribs) or of each line (lines)")
+    p.add_argument("--rib-budget", type=_positive_int, default=300, help="evaluations of each rib")
+    p.add_argument("--batch-size", type=_positive_int, default=16, help="STOC draws per batch")
+    p.add_argument("--seed", type=int, default=0, help="the random seed")
+    p.add_argument("--out", required=True, help="where to write the region JSON (checked before the run)")
+    p.add_argument("--checkpoint", help="a checkpoint file, written after every step; if it exists, the run "
+                                        "carries on from it")
+    p.add_argument("--no-check", action="store_true", help="skip the dense check at the cell centres")
+    p.add_argument("--character", type=_character, default="planar", help=_CHARACTER_HELP)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
+    p.set_defaults(fn=cmd_region)
+
+    p = sub.add_parser("region-controller", help="the controller at (gamma, axis value) of a region file")
+    p.add_argument("--region", required=True, help="a region file (stepstone region --out)")
+    p.add_argument("--gamma", type=_gamma, required=True, help="gamma (the region's first axis)")
+    p.add_argument("--value", type=_gamma, required=True, help="the value on the region's further axis")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(fn=cmd_region_controller)
 
     p = sub.add_parser("continue", help="run one continuation method here and write its path as JSON")
     p.add_argument("--task", required=True, help="a task (any case)")

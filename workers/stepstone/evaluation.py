@@ -36,6 +36,9 @@ class Candidate:
     speed_scale: float = 1.0  # start velocity multiplier (robustness checks)
     obstacle_shift_m: float = 0.0  # moves the task's obstacle along x (robustness checks)
     extra_footfalls: int = 0  # footfalls walked past the scored window ("walks on")
+    # every scene surface's friction scaled (a task axis of multidimensional continuation, stepstone.region);
+    # a perturbation's friction multiplies it
+    friction_scale: float = 1.0
     # a drawn scenario of the perturbation family (stepstone.perturb), on top of the fields above;
     # None runs exactly as a candidate without it
     perturbation: perturb.Perturbation | None = None
@@ -106,6 +109,9 @@ def candidate_model(task_name: str, character_name: str, c: Candidate) -> mujoco
     """The compiled scene a candidate runs in: one cached model per distinct scenario (a
     candidate whose perturbation leaves the model alone shares the unperturbed one)."""
     key = c.perturbation.model_key if c.perturbation is not None else ()
+    if float(c.friction_scale) != 1.0:  # the candidate's own friction, a perturbation's on top
+        friction, masses = (key[0], key[1]) if key else (1.0, ())
+        key = (float(c.friction_scale) * friction, masses)
     return scene_model(task_name, character_name, float(c.gamma), c.shift_m, *key)
 
 

@@ -39,6 +39,53 @@ class Parameter:
                 "upper": self.upper, "window": self.window}
 
 
+AXIS_ACTS_ON = ("placement", "friction")
+
+
+@dataclasses.dataclass(frozen=True)
+class Axis:
+    """A second continuation parameter of a task (multidimensional continuation, stepstone.region):
+    what it changes in the scene, where it starts, its step and how far it may go. `placement`
+    moves the task's obstacle along x (metres; STEPUP: the step edge's distance from the footfall
+    that invokes the controller), `friction` sets every scene surface's sliding friction
+    coefficient (the floor's is gait.FLOOR_FRICTION at value0)."""
+
+    name: str
+    title: str
+    unit: str
+    acts_on: str  # one of AXIS_ACTS_ON
+    value0: float  # where the task's own continuation runs (theta0 does the task there)
+    delta: float  # continuation step along the axis (positive; a rib runs either way)
+    lower: float
+    upper: float
+    c0: float  # STOC's reward per unit of the axis advanced (as Task.c0)
+
+    def __post_init__(self):
+        if self.acts_on not in AXIS_ACTS_ON:
+            raise ValueError(f"axis {self.name}: acts_on must be one of {AXIS_ACTS_ON}")
+        if not (self.lower <= self.value0 <= self.upper and self.delta > 0):
+            raise ValueError(f"axis {self.name}: value0 must lie in [lower, upper] and delta be positive")
+
+    def candidate_fields(self, value: float) -> dict:
+        """The `evaluation.Candidate` fields that put a run at `value` on this axis."""
+        from stepstone import gait
+
+        if self.acts_on == "placement":
+            return {"obstacle_shift_m": float(value) - self.value0}
+        return {"friction_scale": float(value) / gait.FLOOR_FRICTION}
+
+    def check(self, value: float, field: str) -> float:
+        if not math.isfinite(value) or not self.lower - 1e-12 <= value <= self.upper + 1e-12:
+            raise InvalidInput(f"{field}: {value!r} is outside axis {self.name}'s range "
+                               f"[{self.lower:g}, {self.upper:g}] {self.unit}")
+        return float(value)
+
+    def public(self) -> dict:
+        return {"name": self.name, "title": self.title, "unit": self.unit, "acts_on": self.acts_on,
+                "value0": self.value0, "delta": self.delta, "lower": self.lower, "upper": self.upper,
+                "c0": self.c0}
+
+
 @dataclasses.dataclass(frozen=True)
 class Layout:
     """Where the nominal gait puts its feet: x of footfalls 0, 1, ... from the start."""
@@ -75,6 +122,10 @@ class Task:
     # non-foot contact with the scene past this impulse fails the run (bracing a thigh on the
     # step): about 1.5 % of the body-weight impulse of one nominal step
     max_body_impulse_ns: float = 10.0
+    # what gamma measures, as a region's first axis is named (height, slope, density, friction)
+    gamma_name: str = "gamma"
+    # further continuation parameters (stepstone.region): gamma is always the first axis
+    axes: tuple[Axis, ...] = ()
 
     # --- gamma
     @property
@@ -159,7 +210,16 @@ class Task:
             "n_parameters": len(self.parameters), "goal": self.goal.public(),
             "max_body_impulse_ns": self.max_body_impulse_ns,
             "parameters": [p.public() for p in self.parameters],
+            "gamma_name": self.gamma_name, "axes": [a.public() for a in self.axes],
         }
+
+    def axis(self, name: str) -> Axis:
+        """A further axis by name (any case), or InvalidInput naming the ones there are."""
+        for a in self.axes:
+            if a.name == str(name).lower():
+                return a
+        known = ", ".join(a.name for a in self.axes) or "none"
+        raise InvalidInput(f"{self.name} has no axis {name!r}; its axes besides {self.gamma_name}: {known}")
 
 
 # --- parameter-space helpers shared by the tasks

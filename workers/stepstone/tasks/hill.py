@@ -10,7 +10,7 @@ import numpy as np
 from stepstone import gait
 from stepstone.characters import kernel as kn
 from stepstone.completion import Goal
-from stepstone.tasks.base import Layout, Task, state_parameters
+from stepstone.tasks.base import Axis, Layout, Task, state_parameters
 
 _N_WARM = 1
 _FOOT_AHEAD_M = 0.25  # the incline's foot, ahead of the second footfall
@@ -63,6 +63,13 @@ def _style(records: np.ndarray, k0: int, gamma: float) -> dict[str, float]:
     return {"step_length": float(np.sum((_L_HAT_M - lengths) ** 2))}
 
 
+def friction_axis(c0: float) -> Axis:
+    """Every surface's friction coefficient, from the floor's (c0: the axis's 0.4 down earns what
+    the task's whole range does)."""
+    return Axis(name="friction", title="every surface's sliding friction coefficient", unit="",
+                acts_on="friction", value0=gait.FLOOR_FRICTION, delta=0.05, lower=0.3, upper=1.2, c0=c0)
+
+
 def make(character: str = "planar") -> Task:
     from stepstone.characters import get_character
 
@@ -74,5 +81,6 @@ def make(character: str = "planar") -> Task:
         n_warm=_N_WARM, n_task=8, n_active=10**6, invoke_on_hand=False, horizon_s=16.0,
         build_scene=_build, scene_row=_row, style=_style, goal=_GOAL, region_x=_region_x,
         slope_rad=lambda gamma: math.radians(gamma),
+        gamma_name="slope", axes=(friction_axis(0.75),),
     )
 

@@ -91,6 +91,6 @@ def make(character: str = "planar") -> Task:
         parameters=state_parameters(nominal, _FIELDS, [(0,), (1,), (2,), (3,)], character),
         n_warm=_N_WARM, n_task=8, n_active=10**6, invoke_on_hand=False, horizon_s=16.0,
         build_scene=_build, scene_row=_row, style=_style, goal=_GOAL,
-        region_x=_region_x,
+        region_x=_region_x, gamma_name="friction",
     )
 

@@ -8,7 +8,7 @@ import numpy as np
 from stepstone import gait
 from stepstone.characters import kernel as kn
 from stepstone.completion import Goal
-from stepstone.tasks.base import Layout, Task, add_obstacle_sensors, state_parameters
+from stepstone.tasks.base import Axis, Layout, Task, add_obstacle_sensors, state_parameters
 
 EDGE_AHEAD_M = 0.2  # the obstacle's near edge, ahead of the footfall that invokes
 _SILL_WIDTH_M = 0.04
@@ -76,6 +76,12 @@ def _style(records: np.ndarray, k0: int, gamma: float) -> dict[str, float]:
     }
 
 
+def _edge_axis(c0: float) -> Axis:
+    # c0 per metre of edge offset: the axis's 0.1 m each way earns what the task's whole height does
+    return Axis(name="edge", title="the obstacle's distance from the footfall before it, from the nominal",
+                unit="m", acts_on="placement", value0=0.0, delta=0.02, lower=-0.15, upper=0.15, c0=c0)
+
+
 def _make(name: str, title: str, target: float, build, character: str, *, c0: float,
           window_scale: float, goal: Goal) -> Task:
     from stepstone.characters import get_character
@@ -89,6 +95,7 @@ def _make(name: str, title: str, target: float, build, character: str, *, c0: fl
                                     window_scale),
         n_warm=_N_WARM, n_task=_N_ON, n_active=2, invoke_on_hand=False, horizon_s=10.0,
         build_scene=build, scene_row=_row, style=_style, goal=goal, region_x=_region_x,
+        gamma_name="height", axes=(_edge_axis(round(c0 * target / 0.1, 3)),),
     )
 
 

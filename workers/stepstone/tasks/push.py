@@ -11,6 +11,7 @@ import numpy as np
 from stepstone import gait
 from stepstone.characters import kernel as kn
 from stepstone.completion import Goal
+from stepstone.tasks import hill
 from stepstone.tasks.base import Layout, Task, add_obstacle_sensors, state_parameters
 
 _BOX_HALF_M = (0.25, 0.6, 0.6)  # 0.5 x 1.2 x 1.2 m = 0.72 m^3
@@ -78,6 +79,6 @@ def make(character: str = "planar") -> Task:
         parameters=state_parameters(nominal, _FIELDS, [(0, 2), (1, 3)], character),
         n_warm=10**6, n_task=8, n_active=10**6, invoke_on_hand=True, horizon_s=16.0,
         build_scene=_build, scene_row=_row, style=_style, arm_pose=arm_pose,
-        goal=_GOAL,
+        goal=_GOAL, gamma_name="density", axes=(hill.friction_axis(0.21),),
     )
 

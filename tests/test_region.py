@@ -1,0 +1,142 @@
+"""Multidimensional continuation (stepstone.region): a small STEPUP region over height x the step
+edge's distance, run for real in MuJoCo. Deterministic, resumable bit for bit, theta(gamma,
+value) equal to the stored controller on its lines, every stored controller doing the task,
+and bad input refused with its field."""
+
+import json
+
+import numpy as np
+import pytest
+
+from stepstone import region
+from stepstone.errors import InvalidInput
+from stepstone.evaluation import BatchedEvaluator, Candidate, SerialEvaluator
+
+SMALL = dict(task="STEPUP", axis="edge", axis_range=(-0.02, 0.04), gamma_target=0.06, rib_spacing=0.03,
+             spine_budget=60, rib_budget=25, seed=3)
+
+
+def _facts(doc: dict) -> list:
+    """What a path family is, wall times aside."""
+    return [(ln["at"], [[(p["gamma"], p["theta"], p["f"], p["kind"], p["evaluations"]) for p in path["points"]]
+                        for path in ln["paths"]]) for ln in doc["lines"]]
+
+
+@pytest.fixture(scope="module")
+def whole():
+    spec = region.RegionSpec.build(**SMALL).check()
+    r = region.Region(spec, BatchedEvaluator(character="planar"))
+    r.run()
+    return spec, r
+
+
+def test_a_region_is_covered_by_ribs_from_the_spine(whole):
+    spec, r = whole
+    doc = r.document()
+    assert doc["schema"] == region.SCHEMA and doc["strategy"] == "ribs"
+    assert [a["name"] for a in doc["axes"]] == ["height", "edge"]
+    spine = doc["spine"]
+    assert spine["gamma_reached"] == pytest.approx(0.06)
+    # ribs at spine points about 0.03 apart, each running both ways from value0 to the box's ends
+    ats = [ln["at"] for ln in doc["lines"]]
+    assert ats[0] == 0.0 and ats[-1] == spine["gamma_reached"] and len(ats) >= 3
+    spine_gammas = {p["gamma"] for p in spine["points"]}
+    assert set(ats) <= spine_gammas
+    for ln in doc["lines"]:
+        ends = sorted(p["gamma_reached"] for p in ln["paths"])
+        assert len(ln["paths"]) == 2 and ends[0] < 0 < ends[1]
+    assert doc["evaluations"] == spine["evaluations"] + sum(p["evaluations"] for ln in doc["lines"]
+                                                            for p in ln["paths"])
+
+
+def test_every_stored_controller_does_the_task_where_it_was_stored(whole):
+    spec, r = whole
+    fam = r.family()
+    axis = r.axis
+    points = fam.points()
+    results = BatchedEvaluator(character="planar").evaluate(r.task, [
+        Candidate(g, tuple(q.vector(r.task.parameter_names)), **axis.candidate_fields(v)) for g, v, q in points])
+    assert [x.reason for x in results if x.failed] == []
+    # and the edge really moves: at the box's far edge the ribs' controllers are not the spine's
+    far = [q for g, v, q in points if v == pytest.approx(0.04) and g > 0]
+    assert far and all(q.kind != "start" for q in far)
+
+
+def test_theta_on_a_line_is_the_stored_controller_and_between_lines_a_blend(whole):
+    spec, r = whole
+    fam = r.family()
+    names = r.task.parameter_names
+    for g, v, q in fam.points():
+        assert np.array_equal(fam.theta_at(g, v), q.vector(names)), (g, v)
+    a, b = fam.lines[1], fam.lines[2]
+    g = 0.5 * (a.at + b.at)
+    expected = 0.5 * a.theta(0.01) + 0.5 * b.theta(0.01)
+    assert np.allclose(fam.theta_at(g, 0.01), expected, rtol=0, atol=1e-12)
+    with pytest.raises(InvalidInput, match="outside the region"):
+        fam.theta_at(0.2, 0.0)
+    with pytest.raises(InvalidInput, match="outside the region"):
+        fam.theta_at(0.03, 0.09)
+
+
+def test_a_region_resumes_bit_for_bit_on_another_evaluator(whole):
+    spec, r = whole
+    cut = region.Region(spec, BatchedEvaluator(character="planar"))
+    for _ in range(7):  # into the spine's end or its first ribs
+        cut.step()
+    saved = json.loads(json.dumps(cut.checkpoint()))
+    resumed = region.Region(spec, SerialEvaluator(character="planar"), checkpoint=saved)
+    resumed.run()
+    assert _facts(resumed.document()) == _facts(r.document())
+    assert resumed.evaluations() == r.evaluations()
+    with pytest.raises(InvalidInput, match="another region spec"):
+        region.Region(spec.model_copy(update={"seed": 4}), SerialEvaluator(character="planar"), checkpoint=saved)
+
+
+def test_the_dense_check_counts_unreached_centres_as_not_done(whole):
+    spec, r = whole
+    check = region.dense_check(r.family(), spec, BatchedEvaluator(character="planar"))
+    # 2 height cells x 3 edge cells, all reached by this family
+    assert check["centres"] == 6 and check["reached"] == 6
+    assert 0 <= check["done"] <= 6 and check["share_done"] == check["done"] / 6
+    bigger = spec.model_copy(update={"gamma_target": 0.09})  # a box beyond what the family reached
+    wider = region.dense_check(r.family(), bigger, BatchedEvaluator(character="planar"))
+    assert wider["centres"] == 9 and wider["reached"] == 6
+    assert sum(c["reason"] == "not reached" for c in wider["cells"]) == 3
+
+
+@pytest.mark.parametrize("fields,where,needle", [
+    (dict(axis="height"), "axis", "no axis 'height'"),
+    (dict(task="ICE", axis="edge"), "axis", "ICE has no axis"),
+    (dict(axis_range=(0.02, 0.04)), "axis_range", "value0"),
+    (dict(axis_range=(-0.5, 0.04)), "axis_range", "[-0.15, 0.15]"),
+    (dict(gamma_target=-0.1), "gamma_target", "beyond gamma0"),
+    (dict(method="nope"), "method", "unknown method"),
+    (dict(rib_spacing=0.0005), "rib_spacing", "at most 64"),
+])
+def test_bad_region_specs_name_their_field(fields, where, needle):
+    with pytest.raises(region.InvalidRun) as err:
+        region.RegionSpec.build(**{**SMALL, **fields}).check()
+    locs = [loc for loc, _ in err.value.problems]
+    assert (where,) in locs and needle in str(err.value)
+
+
+def test_region_cli_refuses_bad_input_in_one_line(run_cli, tmp_path):
+    out = run_cli("region", "--task", "HILL", "--axis", "friction", "--range", "0.9", "1.0", "--out",
+                  str(tmp_path / "r.json"))
+    assert out.returncode == 2 and "Traceback" not in out.stderr and "axis_range" in out.stderr
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"schema": "stepstone.path/2"}))
+    out = run_cli("region-controller", "--region", str(bad), "--gamma", "0.1", "--value", "0")
+    assert out.returncode == 2 and "not a Stepstone region" in out.stderr
+
+
+def test_region_controller_from_a_written_file(run_cli, tmp_path, whole):
+    spec, r = whole
+    path = tmp_path / "region.json"
+    path.write_text(json.dumps(r.document()))
+    g, v, q = r.family().points()[-1]
+    out = run_cli("region-controller", "--region", str(path), "--gamma", repr(g), "--value", repr(v), "--json")
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)["theta"] == q.theta
+    out = run_cli("region-controller", "--region", str(path), "--gamma", "0.5", "--value", "0")
+    assert out.returncode == 2 and "outside the region" in out.stderr

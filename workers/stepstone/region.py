@@ -1,0 +1,476 @@
+"""Multidimensional continuation: one skill over a region of task space (the paper's first item
+of future work).
+
+A region is a box over two axes of a task: its gamma (the first axis: STEPUP's height, HILL's
+slope) and one of its further axes (`Task.axes`: STEPUP's step edge, HILL's friction). It is
+covered by a *family of 1-D continuation paths*, each along one axis at a fixed value of the
+other (its *line*), run by the ordinary methods (STOC2, HYBRID, CMA, ...) on an ordinary
+`Problem`:
+
+* `ribs` (the default): a spine, the task's own continuation along gamma at the axis's value0,
+  then, at spine points about `rib_spacing` apart, a rib along the axis from value0 to each end
+  of the box, warm-started from that spine point's controller (which does the task there). A
+  rib's later points warm-start from its earlier ones, as any continuation does.
+* `lines`: separate 1-D paths along gamma from theta0, one per axis value on a grid of the
+  axis's delta: what running separate 1-D jobs for the same coverage costs.
+
+theta(gamma, value) is linear between the two lines around the point, each line's own path
+interpolated as a 1-D path is (`Path.theta_at`); it is defined where both lines reach the
+point, and on a line it is that line's controller (at a path point, the stored one).
+
+A region runs one sub-run at a time, one continuation step per `step()`, each step's batch one
+evaluator call (so Ray spreads it). Its checkpoint holds the finished sub-runs' paths and the
+running one's method checkpoint; `Region(spec, evaluator, checkpoint=)` carries on bit for bit.
+Seeds: sub-run k runs with `sub_seed(seed, k)`, so no sub-run's draws depend on another's.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import time
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from stepstone.errors import InvalidInput
+from stepstone.methods import METHODS, Outcome, Path, PathPoint, Problem, get_method
+from stepstone.runspec import MAX_BUDGET, MAX_SEED, InvalidRun
+
+SCHEMA = "stepstone.region/1"
+CHECKPOINT_SCHEMA = "stepstone.region-checkpoint/1"
+STRATEGIES = ("ribs", "lines")
+MAX_LINES = 64  # ribs or lines in one region
+_FROZEN = ConfigDict(extra="forbid", frozen=True)
+
+
+class RegionSpec(BaseModel):
+    """A 2-D continuation run: the box [gamma0, gamma_target] x axis_range of a task, covered by
+    one method's 1-D paths."""
+
+    model_config = _FROZEN
+    task: str = Field(..., min_length=1, max_length=32, examples=["STEPUP"])
+    character: str = Field("planar", min_length=1, max_length=32)
+    method: str = Field("STOC2", min_length=1, max_length=16)
+    axis: str = Field(..., min_length=1, max_length=32, description="the task's further axis (Task.axes)",
+                      examples=["edge"])
+    axis_range: tuple[float, float] = Field(..., description="the box along the axis: [low, high], around its value0")
+    gamma_target: float | None = Field(None, strict=True, allow_inf_nan=False,
+                                       description="the box along gamma: gamma0 to this (default: the task's target)")
+    strategy: Literal["ribs", "lines"] = Field("ribs", description="how the region is covered (see stepstone.region)")
+    rib_spacing: float | None = Field(None, gt=0, strict=True, allow_inf_nan=False,
+                                      description="ribs: gamma between ribs (default: 5 of the task's steps)")
+    spine_budget: int = Field(2000, ge=1, le=MAX_BUDGET, strict=True,
+                              description="evaluations of the spine (ribs) or of each line (lines)")
+    rib_budget: int = Field(300, ge=1, le=MAX_BUDGET, strict=True, description="evaluations of each rib")
+    batch_size: int = Field(16, ge=1, le=256, strict=True)
+    seed: int = Field(0, ge=0, le=MAX_SEED, strict=True)
+
+    @classmethod
+    def build(cls, **fields) -> RegionSpec:
+        try:
+            return cls(**fields)
+        except ValidationError as err:
+            raise InvalidRun([(tuple(e["loc"]), e["msg"]) for e in err.errors()]) from None
+
+    def check(self) -> RegionSpec:
+        """The spec with canonical names and defaults resolved, or InvalidRun naming every field."""
+        from stepstone.characters import character_names
+        from stepstone.tasks import get_task
+
+        problems: list[tuple[tuple, str]] = []
+        fixed: dict = {}
+        character = self.character.lower()
+        if character not in character_names():
+            problems.append((("character",), f"unknown character {self.character!r}; known: "
+                                             f"{', '.join(character_names())}"))
+            character = "planar"
+        fixed["character"] = character
+        method = self.method.upper()
+        if method not in METHODS:
+            problems.append((("method",), f"unknown method {self.method!r}; known: {', '.join(METHODS)}"))
+        fixed["method"] = method
+        try:
+            task = get_task(self.task, character)
+        except InvalidInput as err:
+            raise InvalidRun([*problems, (("task",), str(err))]) from None
+        fixed["task"] = task.name
+        try:
+            axis = task.axis(self.axis)
+            fixed["axis"] = axis.name
+        except InvalidInput as err:
+            raise InvalidRun([*problems, (("axis",), str(err))]) from None
+        lo, hi = self.axis_range
+        if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
+            problems.append((("axis_range",), "must be two finite numbers, low <= high"))
+        elif not (axis.lower <= lo <= axis.value0 <= hi <= axis.upper) or lo == hi:
+            problems.append((("axis_range",), f"must hold {axis.name}'s value0 {axis.value0:g} and lie in "
+                                              f"[{axis.lower:g}, {axis.upper:g}] {axis.unit}, low < high"))
+        target = task.gamma_target if self.gamma_target is None else self.gamma_target
+        if task.advance(target) <= 0 or not min(task.gamma0, task.gamma_limit) <= target <= max(
+                task.gamma0, task.gamma_limit):
+            problems.append((("gamma_target",), f"must lie beyond gamma0 = {task.gamma0:g}, within "
+                                                f"{task.gamma_limit:g} {task.gamma_unit}"))
+        fixed["gamma_target"] = float(target)
+        spacing = 5 * abs(task.delta_gamma) if self.rib_spacing is None else self.rib_spacing
+        fixed["rib_spacing"] = float(spacing)
+        n_lines = (abs(target - task.gamma0) / spacing if self.strategy == "ribs"
+                   else (hi - lo) / axis.delta) if not problems else 0
+        if n_lines + 1 > MAX_LINES:
+            field = "rib_spacing" if self.strategy == "ribs" else "axis_range"
+            problems.append(((field,), f"asks for {math.floor(n_lines) + 1} lines; at most {MAX_LINES}"))
+        if problems:
+            raise InvalidRun(problems)
+        return self.model_copy(update=fixed)
+
+    def task_for(self):
+        from stepstone.tasks import get_task
+
+        return get_task(self.task, self.character)
+
+
+def sub_seed(seed: int, k: int) -> int:
+    """Sub-run k's seed: the spec's for the first, a distinct one for every other."""
+    return int(seed) if k == 0 else (int(seed) * 1_000_003 + 7_919 * k) % MAX_SEED
+
+
+@dataclasses.dataclass
+class SubRun:
+    """One 1-D path of the family: along `along` ("gamma" or the axis) at `at` on the other,
+    from `start` with theta0 `theta0`, towards `target`."""
+
+    role: str  # spine, rib, line
+    along: str  # "gamma" or the axis's name
+    at: float  # the fixed coordinate (the axis's value for a line, gamma for a rib)
+    start: float
+    target: float
+    theta0: list[float]
+    budget: int
+    seed: int
+    path: dict | None = None  # the finished path (stepstone.path/2, without the final report)
+    checkpoint: dict | None = None  # the running method's
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+class Region:
+    """A 2-D continuation run in progress (see the module's doc)."""
+
+    def __init__(self, spec: RegionSpec, evaluator, *, checkpoint: dict | None = None):
+        self.spec = spec.check()
+        self.task = self.spec.task_for()
+        self.axis = self.task.axis(self.spec.axis)
+        self.evaluator = evaluator
+        self._method = None  # (index, Method) of the running sub-run
+        self._t0, self._wall0 = time.perf_counter(), 0.0
+        if checkpoint is None:
+            self.subruns: list[SubRun] = self._first_subruns()
+            self.planned = self.spec.strategy == "lines"
+        else:
+            if checkpoint.get("schema") != CHECKPOINT_SCHEMA:
+                raise InvalidInput(f"not a region checkpoint (schema {checkpoint.get('schema')!r})")
+            if RegionSpec.model_validate(checkpoint["spec"]).check() != self.spec:
+                raise InvalidInput("the checkpoint belongs to another region spec")
+            self.subruns = [SubRun(**s) for s in checkpoint["subruns"]]
+            self.planned = bool(checkpoint["planned"])
+            self._wall0 = float(checkpoint["wall_s"])
+
+    # --- the family
+
+    def _first_subruns(self) -> list[SubRun]:
+        s, t, a = self.spec, self.task, self.axis
+        theta0 = [float(x) for x in t.theta0()]
+        if s.strategy == "ribs":
+            return [SubRun("spine", "gamma", a.value0, t.gamma0, s.gamma_target, theta0, s.spine_budget, s.seed)]
+        lo, hi = s.axis_range
+        n = int(math.floor((hi - lo) / a.delta + 1e-9))
+        values = sorted({round(lo + i * a.delta, 12) for i in range(n + 1)} | {float(hi), a.value0})
+        return [SubRun("line", "gamma", v, t.gamma0, s.gamma_target, theta0, s.spine_budget, sub_seed(s.seed, k))
+                for k, v in enumerate(values)]
+
+    def _plan_ribs(self, spine: Path) -> None:
+        """Ribs at the spine points nearest every rib_spacing (and its last point), each way."""
+        s, t, a = self.spec, self.task, self.axis
+        gammas = [p.gamma for p in spine.points]
+        chosen: list[int] = []
+        n = int(math.floor(t.advance(spine.gamma_reached) / s.rib_spacing + 1e-9))
+        for k in range(n + 1):
+            u = t.gamma0 + math.copysign(k * s.rib_spacing, t.delta_gamma)
+            # the last point at the nearest gamma (a refined point replaces the one before it)
+            i = min(range(len(gammas)), key=lambda j: (abs(gammas[j] - u), -j))
+            if i not in chosen:
+                chosen.append(i)
+        if len(gammas) - 1 not in chosen:
+            chosen.append(len(gammas) - 1)
+        lo, hi = s.axis_range
+        for i in sorted(chosen):
+            p = spine.points[i]
+            theta = [float(x) for x in p.vector(spine.parameter_names)]
+            for end in (hi, lo):
+                if end != a.value0:
+                    k = len(self.subruns)
+                    self.subruns.append(SubRun("rib", a.name, p.gamma, a.value0, end, theta, s.rib_budget,
+                                               sub_seed(s.seed, k)))
+        self.planned = True
+
+    def problem(self, sub: SubRun) -> Problem:
+        """The 1-D problem a sub-run's method sees: the task's bounds and windows, its own axis."""
+        from stepstone.evaluation import Candidate
+
+        t, a, ev = self.task, self.axis, self.evaluator
+        if sub.along == "gamma":
+            fields = a.candidate_fields(sub.at)
+
+            def batch_fn(points, step):
+                return _outcomes(ev.evaluate(t, [Candidate(g, tuple(th), **fields) for g, th in points]))
+
+            delta, c0 = t.delta_gamma, t.c0
+        else:
+            def batch_fn(points, step):
+                return _outcomes(ev.evaluate(t, [Candidate(sub.at, tuple(th), **a.candidate_fields(v))
+                                                 for v, th in points]))
+
+            delta, c0 = math.copysign(a.delta, sub.target - sub.start), a.c0
+        return Problem(name=t.name, gamma0=sub.start, delta_gamma=delta, gamma_target=sub.target,
+                       theta0=np.asarray(sub.theta0, dtype=float), lower=t.lower(), upper=t.upper(),
+                       window=t.window(), c0=c0, parameter_names=t.parameter_names, batch_fn=batch_fn)
+
+    # --- running
+
+    @property
+    def done(self) -> bool:
+        return self.planned and all(s.path is not None for s in self.subruns)
+
+    def _current(self):
+        index = next(i for i, s in enumerate(self.subruns) if s.path is None)
+        if self._method is None or self._method[0] != index:
+            sub = self.subruns[index]
+            cls, problem = get_method(self.spec.method), self.problem(sub)
+            method = (cls.restore(problem, sub.checkpoint) if sub.checkpoint is not None
+                      else cls(problem, seed=sub.seed, budget=sub.budget, batch_size=self.spec.batch_size))
+            self._method = (index, method)
+        return self._method
+
+    def step(self) -> None:
+        """One continuation step of the running sub-run (planning the ribs when the spine ends)."""
+        if self.done:
+            return
+        index, method = self._current()
+        sub = self.subruns[index]
+        method.step()
+        sub.checkpoint = method.checkpoint()
+        if method.done:
+            path = method.path()
+            path.meta["parameters"] = [p.public() for p in self.task.parameters]
+            sub.path, sub.checkpoint, self._method = path.to_json(), None, None
+            if sub.role == "spine":
+                if path.points:
+                    self._plan_ribs(path)
+                else:
+                    self.planned = True
+
+    def run(self, on_step=None) -> None:
+        while not self.done:
+            self.step()
+            if on_step is not None:
+                on_step(self)
+
+    def _count(self, key: str) -> int:
+        return sum(int(s.path[key]) if s.path is not None else
+                   int(s.checkpoint["state"][key]) if s.checkpoint is not None else 0 for s in self.subruns)
+
+    def evaluations(self) -> int:
+        return self._count("evaluations")
+
+    def simulations(self) -> int:
+        return self._count("simulations")
+
+    def budget(self) -> int:
+        """Evaluations the family may spend as far as it is planned (the ribs are planned when
+        the spine ends)."""
+        s = self.spec
+        if self.planned:
+            return sum(r.budget for r in self.subruns)
+        return s.spine_budget + 2 * (int(abs(s.gamma_target - self.task.gamma0) / s.rib_spacing) + 2) * s.rib_budget
+
+    def wall_s(self) -> float:
+        return self._wall0 + time.perf_counter() - self._t0
+
+    def checkpoint(self) -> dict:
+        return {"schema": CHECKPOINT_SCHEMA, "spec": self.spec.model_dump(mode="json"), "planned": self.planned,
+                "wall_s": self.wall_s(), "subruns": [s.to_json() for s in self.subruns]}
+
+    def family(self) -> Family:
+        return Family.from_subruns(self.spec, [s for s in self.subruns if s.path is not None and s.role != "spine"],
+                                   self.axis)
+
+    def document(self, *, check: dict | None = None) -> dict:
+        from stepstone import continuation
+
+        s, t, a = self.spec, self.task, self.axis
+        spine = next((x.path for x in self.subruns if x.role == "spine"), None)
+        fam = self.family()
+        return {
+            "schema": SCHEMA, "spec": s.model_dump(mode="json"), "task": t.name, "character": s.character,
+            "method": s.method, "strategy": s.strategy,
+            "axes": [{"name": t.gamma_name, "unit": t.gamma_unit, "field": "gamma", "from": t.gamma0,
+                      "to": s.gamma_target, "delta": t.delta_gamma},
+                     {**a.public(), "field": "axis", "from": s.axis_range[0], "to": s.axis_range[1]}],
+            "parameters": [p.public() for p in t.parameters],
+            "lines_along": fam.along, "lines": [{"at": ln.at, "paths": [p.to_json() for p in ln.paths]}
+                                                for ln in fam.lines],
+            "spine": spine, "evaluations": self.evaluations(), "simulations": self.simulations(),
+            "wall_s": self.wall_s(), "reached": fam.reached_summary(), "check": check,
+            "versions": continuation.versions(),
+        }
+
+
+def _outcomes(results) -> list[Outcome]:
+    return [Outcome(f=r.f, failed=r.failed, terms=r.terms, reason=r.reason) for r in results]
+
+
+# --- the covering set and theta(gamma, value)
+
+@dataclasses.dataclass(frozen=True)
+class Line:
+    at: float  # its fixed coordinate
+    paths: tuple[Path, ...]  # along the other coordinate, from one start (ribs: one each way)
+
+    def covers(self, p: float) -> bool:
+        return any(_on(path, p) for path in self.paths)
+
+    def theta(self, p: float) -> np.ndarray:
+        for path in self.paths:
+            if _on(path, p):
+                return path.theta_at(p)
+        raise InvalidInput(f"{p:g} is beyond the line at {self.at:g}")
+
+
+def _on(path: Path, p: float) -> bool:
+    if not path.points:
+        return False
+    g = [q.gamma for q in path.points]
+    return min(g) - 1e-12 <= p <= max(g) + 1e-12
+
+
+@dataclasses.dataclass(frozen=True)
+class Family:
+    """The covering set: lines at fixed `at` values, each with paths along `along`."""
+
+    along: str  # "gamma" (lines) or the axis (ribs)
+    lines: tuple[Line, ...]  # sorted by at
+
+    @classmethod
+    def from_subruns(cls, spec: RegionSpec, subs: list[SubRun], axis) -> Family:
+        groups: dict[float, list[Path]] = {}
+        for s in subs:
+            groups.setdefault(s.at, []).append(Path.from_json(s.path))
+        along = axis.name if spec.strategy == "ribs" else "gamma"
+        return cls(along, tuple(Line(at, tuple(ps)) for at, ps in sorted(groups.items())))
+
+    @classmethod
+    def from_document(cls, doc: dict) -> Family:
+        if doc.get("schema") != SCHEMA:
+            raise InvalidInput(f"not a Stepstone region (schema {doc.get('schema')!r}, expected {SCHEMA!r})")
+        try:
+            return cls(doc["lines_along"], tuple(Line(float(ln["at"]), tuple(Path.from_json(p) for p in ln["paths"]))
+                                                 for ln in doc["lines"]))
+        except (KeyError, TypeError, ValueError) as err:
+            raise InvalidInput(f"malformed region file: {err}") from None
+
+    def _coords(self, gamma: float, value: float) -> tuple[float, float]:
+        """(the lines' coordinate, the paths' coordinate) of a point."""
+        return (value, gamma) if self.along == "gamma" else (gamma, value)
+
+    def _bracket(self, u: float) -> tuple[Line, Line, float] | None:
+        ats = [ln.at for ln in self.lines]
+        for i, at in enumerate(ats):
+            if u == at:
+                return self.lines[i], self.lines[i], 0.0
+        j = int(np.searchsorted(ats, u))
+        if j == 0 or j == len(ats):
+            return None
+        a, b = self.lines[j - 1], self.lines[j]
+        return a, b, (u - a.at) / (b.at - a.at)
+
+    def covers(self, gamma: float, value: float) -> bool:
+        u, p = self._coords(gamma, value)
+        br = self._bracket(u)
+        return br is not None and br[0].covers(p) and br[1].covers(p)
+
+    def theta_at(self, gamma: float, value: float) -> np.ndarray:
+        """theta(gamma, value): linear between the lines around the point, each line's path
+        interpolated along it; InvalidInput where the family does not reach."""
+        if not (math.isfinite(gamma) and math.isfinite(value)):
+            raise InvalidInput("gamma and the axis value must be finite numbers")
+        u, p = self._coords(gamma, value)
+        br = self._bracket(u)
+        if br is None or not (br[0].covers(p) and br[1].covers(p)):
+            raise InvalidInput(f"({gamma:g}, {value:g}) is outside the region this family reached")
+        a, b, w = br
+        if w == 0.0:
+            return a.theta(p)
+        return (1 - w) * a.theta(p) + w * b.theta(p)
+
+    def points(self) -> list[tuple[float, float, PathPoint]]:
+        """Every stored controller as (gamma, value, point)."""
+        out = []
+        for ln in self.lines:
+            for path in ln.paths:
+                for q in path.points:
+                    g, v = (q.gamma, ln.at) if self.along == "gamma" else (ln.at, q.gamma)
+                    out.append((g, v, q))
+        return out
+
+    def reached_summary(self) -> list[dict]:
+        """Per line, how far each of its paths got."""
+        return [{"at": ln.at, "reached": [p.gamma_reached if p.points else None for p in ln.paths],
+                 "stop_reasons": [p.stop_reason for p in ln.paths]} for ln in self.lines]
+
+
+def check_grid(spec: RegionSpec, task, axis) -> tuple[list[float], list[float]]:
+    """The box's cell edges, the same for either strategy: gamma every rib_spacing, the axis
+    every delta (both ends included)."""
+    def edges(a, b, d):
+        n = max(1, int(math.ceil(abs(b - a) / d - 1e-9)))
+        return [a + (b - a) * i / n for i in range(n + 1)]
+
+    lo, hi = spec.axis_range
+    return edges(task.gamma0, spec.gamma_target, spec.rib_spacing), edges(lo, hi, axis.delta)
+
+
+def dense_check(family: Family, spec: RegionSpec, evaluator) -> dict:
+    """Does theta(gamma, value) do the task at every cell centre of the box? One batch. The share
+    is over every centre (one the family does not reach counts as not done) and over the
+    reached ones."""
+    from stepstone.evaluation import Candidate
+
+    spec = spec.check()
+    task = spec.task_for()
+    axis = task.axis(spec.axis)
+    gs, vs = check_grid(spec, task, axis)
+    centres = [((g0 + g1) / 2, (v0 + v1) / 2) for g0, g1 in itertools.pairwise(gs) for v0, v1 in itertools.pairwise(vs)]
+    reached = [c for c in centres if family.covers(*c)]
+    results = evaluator.evaluate(task, [Candidate(g, tuple(family.theta_at(g, v)), **axis.candidate_fields(v))
+                                        for g, v in reached])
+    done = [not r.failed for r in results]
+    cells = [{"gamma": g, "value": v, "done": d, "reason": r.reason}
+             for (g, v), d, r in zip(reached, done, results, strict=True)]
+    cells += [{"gamma": g, "value": v, "done": False, "reason": "not reached"} for g, v in centres
+              if not family.covers(g, v)]
+    return {"centres": len(centres), "reached": len(reached), "done": int(sum(done)),
+            "share_done": sum(done) / len(centres) if centres else 0.0,
+            "share_done_of_reached": sum(done) / len(reached) if reached else 0.0,
+            "cells": sorted(cells, key=lambda c: (c["gamma"], c["value"]))}
+
+
+def theta_document(doc: dict, gamma: float, value: float) -> dict:
+    """The controller at (gamma, value) of a region document, by parameter name."""
+    fam = Family.from_document(doc)
+    names = [p["name"] for p in doc["parameters"]]
+    theta = fam.theta_at(float(gamma), float(value))
+    return {"task": doc["task"], "gamma": float(gamma), "axis": doc["axes"][1]["name"], "value": float(value),
+            "theta": dict(zip(names, (float(x) for x in theta), strict=True))}
