@@ -77,7 +77,8 @@ def cmd_reproduce(args) -> int:
     if root.exists() and not root.is_dir():
         raise UsageError(f"--out-dir {args.out_dir} is not a directory")
     only = [f for f, on in (("--report-only", args.report_only), ("--videos-only", args.videos_only),
-                            ("--robustness-only", args.robustness_only), ("--robust-only", args.robust_only)) if on]
+                            ("--robustness-only", args.robustness_only), ("--robust-only", args.robust_only),
+                            ("--regions-only", args.regions_only)) if on]
     if len(only) > 1:
         raise UsageError(f"{' and '.join(only)}: pick one (--videos-only and --robustness-only rebuild the report "
                          "too)")
@@ -113,6 +114,20 @@ def cmd_reproduce(args) -> int:
         _emit({"report": args.report, "robust": str(adaptation.file_path(root)), "wall_s": doc["wall_s"]},
               args.json, f"measured {len(doc['entries'])} robust runs into {adaptation.file_path(root)} "
               f"({doc['wall_s'] / 60:.1f} min) and wrote {args.report}")
+        return 0
+    if args.regions_only:  # issue #16's two regions, ribs and lines (those not stored yet), then the report
+        from stepstone_service.reproduce import regions
+
+        names = [n for n, r in regions.REGIONS.items() if not args.task or r["task"] in tasks]
+        if not names:
+            raise UsageError(f"--regions-only covers {', '.join(r['task'] for r in regions.REGIONS.values())}; "
+                             "--task names neither")
+        doc = regions.measure(root, names=names, command=command,
+                              log=(lambda _: None) if args.quiet else (lambda line: print(line, file=sys.stderr)))
+        report.report(common.load_summaries(root), root=root, out=Path(args.report))
+        _emit({"report": args.report, "regions": str(root / regions.FILE), "wall_s": doc["wall_s"]}, args.json,
+              f"measured {len(doc['entries'])} regions into {root / regions.FILE} ({doc['wall_s'] / 60:.1f} min) "
+              f"and wrote {args.report}")
         return 0
     if args.videos:
         from stepstone import render
@@ -196,6 +211,10 @@ def add_commands(sub) -> None:
                    help="issue #14's robust adaptation: HYBRID and STOC2 with robust evaluation on every planar task "
                         "(runs not stored in <out-dir>/robust/paths yet; long), the courses of every robust and "
                         "non-robust path (<out-dir>/robust.json), then the report")
+    p.add_argument("--regions-only", action="store_true",
+                   help="issue #16's multidimensional continuation: the STEPUP and HILL regions, each by ribs and "
+                        "by separate lines (those not stored in <out-dir>/regions yet; tens of minutes), "
+                        "<out-dir>/regions.json, then the report")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(fn=cmd_reproduce)

@@ -415,6 +415,14 @@ class Family:
             return a.theta(p)
         return (1 - w) * a.theta(p) + w * b.theta(p)
 
+    def nearest_line_theta(self, gamma: float, value: float) -> np.ndarray:
+        """The nearer of the two lines' own controller (ties: the lower line), for comparison."""
+        if not self.covers(gamma, value):
+            raise InvalidInput(f"({gamma:g}, {value:g}) is outside the region this family reached")
+        u, p = self._coords(gamma, value)
+        a, b, w = self._bracket(u)
+        return (a if w <= 0.5 else b).theta(p)
+
     def points(self) -> list[tuple[float, float, PathPoint]]:
         """Every stored controller as (gamma, value, point)."""
         out = []
@@ -442,10 +450,17 @@ def check_grid(spec: RegionSpec, task, axis) -> tuple[list[float], list[float]]:
     return edges(task.gamma0, spec.gamma_target, spec.rib_spacing), edges(lo, hi, axis.delta)
 
 
-def dense_check(family: Family, spec: RegionSpec, evaluator) -> dict:
+INTERPOLATIONS = ("linear", "nearest-line")
+
+
+def dense_check(family: Family, spec: RegionSpec, evaluator, *, interpolation: str = "linear") -> dict:
     """Does theta(gamma, value) do the task at every cell centre of the box? One batch. The share
     is over every centre (one the family does not reach counts as not done) and over the
-    reached ones."""
+    reached ones. `nearest-line` instead takes the nearer line's own controller (no blend
+    between lines): the alternative the blend is measured against."""
+    if interpolation not in INTERPOLATIONS:
+        raise InvalidInput(f"interpolation must be one of {', '.join(INTERPOLATIONS)}")
+    theta_at = family.theta_at if interpolation == "linear" else family.nearest_line_theta
     from stepstone.evaluation import Candidate
 
     spec = spec.check()
@@ -454,7 +469,7 @@ def dense_check(family: Family, spec: RegionSpec, evaluator) -> dict:
     gs, vs = check_grid(spec, task, axis)
     centres = [((g0 + g1) / 2, (v0 + v1) / 2) for g0, g1 in itertools.pairwise(gs) for v0, v1 in itertools.pairwise(vs)]
     reached = [c for c in centres if family.covers(*c)]
-    results = evaluator.evaluate(task, [Candidate(g, tuple(family.theta_at(g, v)), **axis.candidate_fields(v))
+    results = evaluator.evaluate(task, [Candidate(g, tuple(theta_at(g, v)), **axis.candidate_fields(v))
                                         for g, v in reached])
     done = [not r.failed for r in results]
     cells = [{"gamma": g, "value": v, "done": d, "reason": r.reason}

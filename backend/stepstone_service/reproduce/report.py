@@ -14,7 +14,7 @@ from stepstone import perturb
 from stepstone.completion import WALK_ON_FOOTFALLS
 from stepstone.methods import PAPER_METHODS
 from stepstone.tasks import TASK_NAMES, get_task
-from stepstone_service.reproduce import adaptation
+from stepstone_service.reproduce import adaptation, regions
 from stepstone_service.reproduce import robustness as robust
 from stepstone_service.reproduce.common import character_folder, fmt, ordered_methods, ordered_tasks
 from stepstone_service.reproduce.figures import figures, plotly_js
@@ -467,6 +467,52 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
     return lines
 
 
+def _region_cell(share: float, done: int, n: int) -> str:
+    return f"{done} of {n} ({100 * share:.0f} %)"
+
+
+def regions_section(doc: dict | None, *, root: Path, out: Path | None = None) -> list[str]:
+    """Issue #16's multidimensional continuation (regions.json, `stepstone reproduce --regions-only`):
+    per region, ribs beside separate lines — evaluations, how far the lines got, and the share of the
+    box's cell centres where theta(gamma, value) does the task."""
+    lines = ["## Multidimensional continuation", ""]
+    where = _rel(root / regions.FILE, out) if out is not None else regions.FILE
+    if not doc:
+        return lines + ["Not measured yet: `stepstone reproduce --regions-only` covers the STEPUP and HILL regions "
+                        f"by ribs and by separate lines and writes `{where}` (tens of minutes).", ""]
+    c = doc["common"]
+    lines += [f"One skill over a box of two task axes (`stepstone region`), {c['method']}, seed {c['seed']}, "
+              f"spine and lines {c['spine_budget']} evaluations each, ribs {c['rib_budget']}. *ribs*: a spine "
+              "along γ at the axis's nominal value, then at spine points about one cell apart a rib along the "
+              "axis each way, warm-started from the spine point's controller. *lines*: separate 1-D paths along "
+              "γ from θ0, one per axis step (the cost of separate 1-D jobs for the same coverage). *Cell "
+              "centres*: the box cut every rib spacing in γ and every axis step, each centre simulated once "
+              "with θ(γ, value) blended linearly between the two lines around it (*blend*) and, for "
+              "comparison, with the nearer line's own controller (*nearest line*); a centre the lines do not "
+              "reach counts as not done. Every stored controller of a family does the task where it is "
+              f"stored (tested). Goal: ≥ {100 * doc['goal']:.0f} % of the cell centres. Data: `{where}`, the "
+              "region documents in `regions/`.", "",
+              "| region | strategy | lines | evaluations | lines reaching the box's edge | cell centres done (blend) "
+              "| nearest line | most common failures |", "|---|---|---|---|---|---|---|---|"]
+    for _key, e in sorted(doc["entries"].items()):
+        s = e["spec"]
+        a0, a1 = e["axes"]
+        box = (f"{s['task']} {a0['name']} {a0['from']:g}–{a0['to']:g} {a0['unit']} × {a1['name']} "
+               f"{a1['from']:g}–{a1['to']:g} {a1['unit']}").replace("  ", " ")
+        full = sum(all(r == "reached target" for r in ln["stop_reasons"]) for ln in e["reached"])
+        ch, nl = e["check"], e["nearest_line"]
+        fails = ", ".join(f"{k} {v}" for k, v in list(e["reasons"].items())[:3]) or "–"
+        lines.append(f"| {box} | {s['strategy']} | {e['lines']} | {e['evaluations']} | {full} of {len(e['reached'])} "
+                     f"| {_region_cell(ch['share_done'], ch['done'], ch['centres'])} "
+                     f"| {_region_cell(nl['share_done'], nl['done'], nl['centres'])} | {fails} |")
+    lines.append("")
+    for key, e in sorted(doc["entries"].items()):
+        a0, a1 = e["axes"]
+        lines += [f"{key}: cell centres done (`#`) and not (`.`), one row per {a0['name']} (rising downwards), "
+                  f"{a1['name']} rising to the right:", "", "```", *e["map"], "```", ""]
+    return lines
+
+
 def report(summaries: dict[str, dict], *, root: Path, out: Path) -> str:
     """REPRODUCTION.md from each character's summary ({"tasks", "wall_s", "command"}), with
     the figures redrawn beside each character's paths."""
@@ -483,6 +529,7 @@ def report(summaries: dict[str, dict], *, root: Path, out: Path) -> str:
     lines += targets_section(summaries)
     lines += robustness_section(summaries, robust.load(root), root=root, out=out)
     lines += adaptation_section(adaptation.load(root), root=root, out=out)
+    lines += regions_section(regions.load(root), root=root, out=out)
     lines += videos_section(manifest, root=root, out=out)
     planar = summaries.get("planar")
     if planar:

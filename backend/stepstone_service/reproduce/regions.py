@@ -1,0 +1,118 @@
+"""The reproduction's multidimensional continuation step (`stepstone reproduce --regions-only`):
+issue #16's two regions, each covered two ways, measured.
+
+* `REGIONS`: STEPUP over heights 0-0.5 m x the step edge 0.1 m nearer or farther, and HILL over
+  0-25 deg x every surface's friction 0.4-1.0, STOC2, seed 0.
+* Each is covered by `ribs` (a spine along gamma, ribs along the axis from its points) and by
+  `lines` (separate 1-D paths along gamma, one per axis step: what separate 1-D jobs for the
+  same coverage cost). A region document goes to `<out-dir>/regions/<name>-<strategy>.json`; one
+  already there whose spec is this one is kept, and a run cut off resumes from its checkpoint
+  beside it.
+* `<out-dir>/regions.json`: per region and strategy, the evaluations, how far every line got,
+  and the dense check at the box's cell centres, with theta(gamma, value) blended between lines
+  and, for comparison, the nearer line's own controller. The report's "Multidimensional
+  continuation" section reads it.
+"""
+
+from __future__ import annotations
+
+import collections
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from stepstone import region
+from stepstone.evaluation import BatchedEvaluator
+
+SCHEMA = "stepstone.reproduction-regions/1"
+FILE = "regions.json"
+FOLDER = "regions"
+GOAL = 0.95  # the issue's share of cell centres where the interpolated controller does the task
+REGIONS = {
+    "stepup-edge": dict(task="STEPUP", axis="edge", axis_range=(-0.1, 0.1), gamma_target=0.5, rib_spacing=0.05),
+    "hill-friction": dict(task="HILL", axis="friction", axis_range=(0.4, 1.0), gamma_target=25.0, rib_spacing=5.0),
+}
+STRATEGIES = region.STRATEGIES
+COMMON = dict(method="STOC2", seed=0, spine_budget=4000, rib_budget=300)
+
+
+def spec_for(name: str, strategy: str) -> region.RegionSpec:
+    return region.RegionSpec.build(**REGIONS[name], **COMMON, strategy=strategy).check()
+
+
+def doc_file(root: Path, name: str, strategy: str) -> Path:
+    return root / FOLDER / f"{name}-{strategy}.json"
+
+
+def load(root: Path) -> dict | None:
+    f = root / FILE
+    return json.loads(f.read_text()) if f.exists() else None
+
+
+def run_one(root: Path, name: str, strategy: str, *, log: Callable[[str], None]) -> dict:
+    """The region document, run (or resumed) unless one with this spec is stored."""
+    spec, f = spec_for(name, strategy), doc_file(root, name, strategy)
+    if f.exists():
+        doc = json.loads(f.read_text())
+        if region.RegionSpec.model_validate(doc["spec"]).check() == spec and doc.get("check"):
+            return doc
+    f.parent.mkdir(parents=True, exist_ok=True)
+    ck = f.with_suffix(".checkpoint.json")
+    evaluator = BatchedEvaluator(character=spec.character)
+    run = region.Region(spec, evaluator, checkpoint=json.loads(ck.read_text()) if ck.exists() else None)
+    t0 = time.perf_counter()
+
+    def save(r):
+        tmp = ck.with_suffix(".tmp")
+        tmp.write_text(json.dumps(r.checkpoint()))
+        tmp.replace(ck)
+
+    log(f"{name} {strategy}: running ({run.evaluations()} evaluations already spent)")
+    run.run(on_step=save)
+    doc = run.document(check=region.dense_check(run.family(), spec, evaluator))
+    f.write_text(json.dumps(doc) + "\n")
+    ck.unlink(missing_ok=True)
+    log(f"{name} {strategy}: {doc['evaluations']} evaluations, {time.perf_counter() - t0:.0f} s")
+    return doc
+
+
+def _map(check: dict) -> list[str]:
+    """The dense check as rows of '#' (done) and '.' (not), one row per gamma, value rising."""
+    gs = sorted({c["gamma"] for c in check["cells"]})
+    vs = sorted({c["value"] for c in check["cells"]})
+    done = {(c["gamma"], c["value"]): c["done"] for c in check["cells"]}
+    return ["".join("#" if done[(g, v)] else "." for v in vs) for g in gs]
+
+
+def summary(doc: dict, alt: dict) -> dict:
+    check = doc["check"]
+    reasons = collections.Counter((c["reason"] or "").split(" (")[0].split(":")[0] for c in check["cells"]
+                                  if not c["done"])
+    spine = doc.get("spine")
+    return {"spec": doc["spec"], "evaluations": doc["evaluations"], "simulations": doc["simulations"],
+            "wall_s": doc["wall_s"], "lines": len(doc["lines"]), "lines_along": doc["lines_along"],
+            "spine": None if spine is None else {"gamma_reached": spine["gamma_reached"],
+                                                  "evaluations": spine["evaluations"]},
+            "reached": doc["reached"], "axes": doc["axes"],
+            "check": {k: v for k, v in check.items() if k != "cells"}, "map": _map(check),
+            "reasons": dict(reasons.most_common()),
+            "nearest_line": {k: v for k, v in alt.items() if k != "cells"}}
+
+
+def measure(root: Path, *, names=tuple(REGIONS), strategies=STRATEGIES, command: str = "stepstone reproduce",
+            log: Callable[[str], None] = lambda _: None) -> dict:
+    t0 = time.perf_counter()
+    out = {"schema": SCHEMA, "command": command, "goal": GOAL, "common": COMMON, "entries": {}}
+    old = load(root) or {}
+    out["entries"].update(old.get("entries", {}))
+    for name in names:
+        for strategy in strategies:
+            doc = run_one(root, name, strategy, log=log)
+            spec = region.RegionSpec.model_validate(doc["spec"]).check()
+            alt = region.dense_check(region.Family.from_document(doc), spec, BatchedEvaluator(character=spec.character),
+                                     interpolation="nearest-line")
+            out["entries"][f"{name}-{strategy}"] = summary(doc, alt)
+    out["wall_s"] = time.perf_counter() - t0
+    (root / FILE).write_text(json.dumps(out, indent=1) + "\n")
+    return out

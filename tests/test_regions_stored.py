@@ -1,0 +1,64 @@
+"""The stored regions of REPRODUCTION.md's "Multidimensional continuation" (docs/reproduction/regions/,
+`stepstone reproduce --regions-only`), re-simulated: every stored controller does the task where it
+was stored, the dense check's verdicts come out again, and the report says what regions.json holds."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from stepstone import region
+from stepstone.evaluation import BatchedEvaluator, Candidate
+from stepstone_service.reproduce import regions, report
+
+ROOT = Path(__file__).resolve().parents[1] / "docs" / "reproduction"
+
+
+def _doc(name: str) -> dict:
+    return json.loads((ROOT / regions.FOLDER / f"{name}.json").read_text())
+
+
+@pytest.mark.parametrize("name,every", [("hill-friction-ribs", 1), ("stepup-edge-ribs", 3)])
+def test_every_stored_controller_of_a_region_does_the_task(name, every):
+    doc = _doc(name)
+    spec = region.RegionSpec.model_validate(doc["spec"]).check()
+    task, fam = spec.task_for(), region.Family.from_document(doc)
+    axis = task.axis(spec.axis)
+    points = fam.points()[::every]
+    results = BatchedEvaluator(character=spec.character).evaluate(task, [
+        Candidate(g, tuple(q.vector(task.parameter_names)), **axis.candidate_fields(v)) for g, v, q in points])
+    assert [(g, v, r.reason) for (g, v, _), r in zip(points, results, strict=True) if r.failed] == []
+    # the region is a region: its lines span the box along both axes
+    gammas, values = {g for g, _, _ in points}, {v for _, v, _ in points}
+    assert min(gammas) == task.gamma0 and max(gammas) >= 0.9 * spec.gamma_target
+    assert min(values) <= spec.axis_range[0] + 0.1 * (spec.axis_range[1] - spec.axis_range[0])
+    assert max(values) >= spec.axis_range[1] - 0.1 * (spec.axis_range[1] - spec.axis_range[0])
+
+
+def test_the_dense_checks_verdicts_come_out_again():
+    doc = _doc("hill-friction-ribs")
+    spec = region.RegionSpec.model_validate(doc["spec"]).check()
+    task, fam = spec.task_for(), region.Family.from_document(doc)
+    axis = task.axis(spec.axis)
+    cells = [c for c in doc["check"]["cells"] if c["reason"] != "not reached"]
+    results = BatchedEvaluator(character=spec.character).evaluate(task, [
+        Candidate(c["gamma"], tuple(fam.theta_at(c["gamma"], c["value"])), **axis.candidate_fields(c["value"]))
+        for c in cells])
+    assert [not r.failed for r in results] == [c["done"] for c in cells]
+    assert [r.reason for r in results] == [c["reason"] for c in cells]
+
+
+def test_the_report_says_what_regions_json_holds():
+    doc = regions.load(ROOT)
+    assert doc is not None and set(doc["entries"]) == {f"{n}-{s}" for n in regions.REGIONS for s in regions.STRATEGIES}
+    text = "\n".join(report.regions_section(doc, root=ROOT, out=ROOT.parent.parent / "REPRODUCTION.md"))
+    for key, e in doc["entries"].items():
+        ch = e["check"]
+        assert f"| {e['spec']['strategy']} | {e['lines']} | {e['evaluations']} |" in text
+        assert f"{ch['done']} of {ch['centres']}" in text
+        assert "\n".join(e["map"]) in text and key in text
+    # the stored documents are the ones summarised
+    for key, e in doc["entries"].items():
+        stored = _doc(key)
+        assert stored["evaluations"] == e["evaluations"] and stored["check"]["done"] == e["check"]["done"]
+    assert "## Multidimensional continuation" in (ROOT.parent.parent / "REPRODUCTION.md").read_text()
