@@ -497,8 +497,8 @@ def regions_section(doc: dict | None, *, root: Path, out: Path | None = None) ->
     for _key, e in sorted(doc["entries"].items()):
         s = e["spec"]
         a0, a1 = e["axes"]
-        box = (f"{s['task']} {a0['name']} {a0['from']:g}–{a0['to']:g} {a0['unit']} × {a1['name']} "
-               f"{a1['from']:g}–{a1['to']:g} {a1['unit']}").replace("  ", " ")
+        box = " ".join(f"{s['task']} {a0['name']} {a0['from']:g}–{a0['to']:g} {a0['unit']} × {a1['name']} "
+                       f"{a1['from']:g}–{a1['to']:g} {a1['unit']}".split())
         full = sum(all(r == "reached target" for r in ln["stop_reasons"]) for ln in e["reached"])
         ch, nl = e["check"], e["nearest_line"]
         fails = ", ".join(f"{k} {v}" for k, v in list(e["reasons"].items())[:3]) or "–"
@@ -506,6 +506,21 @@ def regions_section(doc: dict | None, *, root: Path, out: Path | None = None) ->
                      f"| {_region_cell(ch['share_done'], ch['done'], ch['centres'])} "
                      f"| {_region_cell(nl['share_done'], nl['done'], nl['centres'])} | {fails} |")
     lines.append("")
+    for key, e in sorted(doc["entries"].items()):
+        a0, a1 = e["axes"]
+        short = []
+        for ln in e["reached"]:
+            ends = [f"{r:.3g}" for r, why in zip(ln["reached"], ln["stop_reasons"], strict=True)
+                    if why != "reached target"]
+            if ends:
+                at = a1["name"] if e["lines_along"] == "gamma" else a0["name"]
+                short.append(f"at {at} {ln['at']:.3g} to {', '.join(ends)}")
+        if short:
+            lines += [f"{key}: lines that stopped short of the box: {'; '.join(short)}.", ""]
+    lines += ["Steady walking up a slope needs an average friction ratio of tan(slope) at the feet (the "
+              "contact forces carry the weight; an average of forces in the friction cone stays in it): "
+              "tan 25° = 0.47, so the HILL box's corner of steep slopes and friction below about 0.47 cannot be "
+              "climbed at a steady pace for the 8 rising footfalls the task asks, whatever the controller.", ""]
     for key, e in sorted(doc["entries"].items()):
         a0, a1 = e["axes"]
         lines += [f"{key}: cell centres done (`#`) and not (`.`), one row per {a0['name']} (rising downwards), "
