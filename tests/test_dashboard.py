@@ -437,3 +437,57 @@ def test_a_robust_job_from_the_form(page, server):
     assert job["state"] == "finished", job.get("failure_reason")
     assert job["simulations"] >= 2 * job["evaluations"] > 0  # K simulations per evaluation
     shot(page, "job-robust")
+
+
+def test_a_region_job_draws_its_map_live_and_replays_a_picked_point(page, server):
+    """A 2-D continuation (POST /api/regions): its page draws the region as a map that grows while the
+    job runs, the dense check once it has finished, and replays the controller at a picked point."""
+    made = _post(f"{server}/api/regions", {"task": "STEPUP", "axis": "edge", "axis_range": [-0.02, 0.04],
+                                           "gamma_target": 0.06, "rib_spacing": 0.03, "spine_budget": 60,
+                                           "rib_budget": 25, "seed": 3})
+    assert made["kind"] == "region"
+    page.goto(f"{server}/#/jobs/{made['id']}")
+    mapped = page.locator("#region-map")
+    mapped.wait_for()
+    drawn = lambda: int(mapped.get_attribute("data-points"))  # noqa: E731
+    first = wait_until(lambda: drawn() > 0 and _get(f"{server}/api/jobs/{made['id']}")["state"] == "running"
+                       and drawn(), 60, "the first controllers on the map of a running region")
+    wait_until(lambda: drawn() > first, 60, "the map to grow live")
+    shot(page, "region-live")
+    job = wait_job(server, made["id"], timeout=180)
+    assert job["state"] == "finished", job.get("failure_reason")
+    view = _get(f"{server}/api/jobs/{made['id']}/region")
+    wait_until(lambda: int(mapped.get_attribute("data-cells")) == view["check"]["centres"], 20,
+               "the dense check on the map")
+    assert drawn() == len(view["points"])
+    # what Plotly plots is the API's map: every controller, and the check's cells done and not done
+    plotted = page.evaluate("""() => {
+        const gd = document.querySelector('#region-map');
+        const pts = gd.data.find((t) => t.meta && t.meta.role === 'region-points');
+        const cells = gd.data.filter((t) => t.meta && t.meta.role === 'region-check');
+        return {n: pts.x.length, cells: cells.reduce((n, t) => n + t.x.length, 0)};
+    }""")
+    assert plotted == {"n": len(view["points"]), "cells": view["check"]["centres"]}
+    c = view["check"]
+    assert f"{c['done']} of {c['centres']} cell centres" in page.inner_text("#region-check")
+    assert page.locator("#region-subruns tbody tr").count() == len(view["subruns"])
+
+    # pick a stored rib controller: the server simulates theta(gamma, value) in that scene
+    rib = next(p for p in reversed(view["points"]) if p["role"] == "rib")
+    page.fill("#region-gamma", str(rib["gamma"]))
+    page.fill("#region-value", str(rib["value"]))
+    with page.expect_response(lambda r: "/region/motion?" in r.url and r.ok):
+        page.click("#region-replay")
+    canvas = page.locator("#replay-canvas")
+    wait_until(lambda: canvas.get_attribute("data-value") and int(canvas.get_attribute("data-drawn")) > 10, 30,
+               "the picked point's replay")
+    assert float(canvas.get_attribute("data-value")) == pytest.approx(rib["value"])
+    assert "task done" in page.inner_text("#replay-status")
+    assert canvas_colours(page) > 5, "the replay canvas looks blank"
+    assert page.evaluate("""() => document.querySelector('#region-map').data
+        .some((t) => t.meta && t.meta.role === 'region-picked')""")
+    with page.expect_download() as dl:
+        page.click("#download-region")
+    doc = json.loads(Path(dl.value.path()).read_text())
+    assert doc["schema"] == "stepstone.region/1" and doc["check"] == view["check"]
+    shot(page, "region-finished")

@@ -64,6 +64,7 @@ class Job(Base):
     lease_expires_at: Mapped[dt.datetime | None] = mapped_column(DateTime(timezone=True))
     checkpoint: Mapped[dict[str, Any] | None] = mapped_column(JSON)
     final: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    region: Mapped[dict[str, Any] | None] = mapped_column(JSON)  # a region job's RegionSpec; NULL: a 1-D job
 
 
 def _column_type(tp):

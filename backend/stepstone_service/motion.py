@@ -45,7 +45,14 @@ def _store(key: tuple, value: dict) -> None:
 def motion_at(job: JobRecord, points: list[PointRecord], gamma: float, *,
               slots: threading.Semaphore | None = None) -> dict:
     theta = paths.job_path(job, points).theta_at(gamma)
-    key = (job.task, job.character, float(gamma), tuple(float(t) for t in theta))
+    return simulated(job, gamma, theta, slots=slots)
+
+
+def simulated(job: JobRecord, gamma: float, theta, *, fields: dict | None = None,
+              slots: threading.Semaphore | None = None) -> dict:
+    """The motion of controller theta at gamma (and, for a region's point, its axis's `fields`)."""
+    fields = dict(fields or {})
+    key = (job.task, job.character, float(gamma), tuple(float(t) for t in theta), tuple(sorted(fields.items())))
     motion = _cached(key)
     if motion is None:
         if slots is not None and not slots.acquire(blocking=False):
@@ -53,7 +60,8 @@ def motion_at(job: JobRecord, points: list[PointRecord], gamma: float, *,
         try:
             motion = _cached(key)  # another request may have made it meanwhile
             if motion is None:
-                motion = replay.record_motion(job.task, float(gamma), key[3], character=job.character)
+                motion = replay.record_motion(job.task, float(gamma), key[3], character=job.character,
+                                              fields=fields)
                 _store(key, motion)
         finally:
             if slots is not None:

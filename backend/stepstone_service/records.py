@@ -7,6 +7,7 @@ import datetime as dt
 from typing import Any
 
 from stepstone.methods.path import PathPoint
+from stepstone.region import RegionSpec
 from stepstone.runspec import RunSpec
 
 JOB_STATES = ("queued", "running", "finished", "failed", "cancelled")
@@ -40,6 +41,19 @@ class JobRecord:
     lease_owner: str | None
     lease_expires_at: dt.datetime | None
     final: dict[str, Any] | None
+    region: dict[str, Any] | None = None  # a region job's RegionSpec fields; None for a 1-D job
+
+    @property
+    def kind(self) -> str:
+        """"path" (one continuation path, the paper's job) or "region" (stepstone.region)."""
+        return "path" if self.region is None else "region"
+
+    @property
+    def region_spec(self) -> RegionSpec:
+        """A region job's spec (checked when it was stored)."""
+        if self.region is None:
+            raise ValueError(f"job {self.id} is not a region job")
+        return RegionSpec.model_validate(self.region)
 
     @property
     def spec(self) -> RunSpec:

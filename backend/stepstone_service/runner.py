@@ -22,6 +22,7 @@ import uuid
 from stepstone import continuation
 from stepstone.evaluation import Evaluator
 from stepstone.methods import Method, StopReason
+from stepstone.region import Region, dense_check
 from stepstone_service.records import JobRecord
 from stepstone_service.storage import Storage
 
@@ -145,6 +146,9 @@ class Runner:
                 self._lost.discard(job.id)
 
     def _execute(self, job: JobRecord, checkpoint: dict | None) -> None:
+        if job.region is not None:
+            self._execute_region(job, checkpoint)
+            return
         spec = job.spec
         method = spec.method_for(self.evaluator, checkpoint=checkpoint)  # a resumed job's new budget applies
         stored = job.points_count
@@ -186,3 +190,47 @@ class Runner:
         final = continuation.final_report(method.path(), spec, self.evaluator) if method.points else None
         self.storage.finish_job(job.id, self.owner, state="finished", stop_reason=str(method.stop_reason),
                                 final=final)
+
+    def _execute_region(self, job: JobRecord, checkpoint: dict | None) -> None:
+        """A region job: one continuation step of its running sub-run per store, as a 1-D job's steps
+        are; each step's new or changed controllers on the map go out as one `region` event; at the
+        end the dense check of theta(gamma, value) at the box's cell centres is its final report."""
+        region = Region(job.region_spec, self.evaluator, checkpoint=checkpoint)
+        shown = {(p["sub"], p["i"]): p for p in region.map_points()}
+
+        def lost() -> bool:
+            with self._lock:
+                return job.id in self._lost
+
+        def should_stop() -> bool:
+            return self._stopping.is_set() or lost() or self.storage.is_cancel_requested(job.id)
+
+        while not region.done and not should_stop():
+            region.step()
+            now = region.map_points()
+            fresh = [p for p in now if shown.get((p["sub"], p["i"])) != p]
+            shown.update(((p["sub"], p["i"]), p) for p in fresh)
+            ok = self.storage.record_step(job.id, self.owner, points=[], checkpoint=region.checkpoint(),
+                                          lease_s=self.lease_s, region_points=fresh, progress={
+                                              "gamma_reached": region.gamma_reached(),
+                                              "evaluations": region.evaluations(),
+                                              "simulations": region.simulations(), "budget": region.budget(),
+                                              "wall_s": region.wall_s()})
+            if not ok:
+                with self._lock:
+                    self._lost.add(job.id)
+        if lost():
+            log.warning("job %s: lease lost, another runner has it", job.id)
+            return
+        if not region.done:
+            if self.storage.is_cancel_requested(job.id):
+                self.storage.finish_job(job.id, self.owner, state="cancelled", stop_reason="cancelled")
+            else:  # shutting down: back to the queue, to resume from the checkpoint
+                self.storage.release_job(job.id, self.owner)
+            return
+        check = dense_check(region.family(), region.spec, self.evaluator)
+        self.storage.finish_job(job.id, self.owner, state="finished", stop_reason=REGION_DONE,
+                                final={"reached": region.family().reached_summary(), "check": check})
+
+
+REGION_DONE = "every line ended"  # a region job's stop reason: each of its paths stopped (reached or not)

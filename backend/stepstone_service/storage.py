@@ -29,7 +29,8 @@ from sqlalchemy import and_, func, or_, select, text, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from stepstone.methods.path import PathPoint, point_fields
-from stepstone.runspec import ExperimentSpec, RunSpec
+from stepstone.region import RegionSpec
+from stepstone.runspec import ExperimentSpec, RunOptions, RunSpec
 from stepstone_service import db
 from stepstone_service.models import Event, Experiment, Job, Point
 from stepstone_service.records import ACTIVE_STATES, JOB_STATES, EventRecord, ExperimentRecord, JobRecord, PointRecord
@@ -68,7 +69,7 @@ def _job_record(j: Job) -> JobRecord:
         stop_reason=j.stop_reason, failure_reason=j.failure_reason, wall_s=j.wall_s,
         points_count=j.points_count, attempts=j.attempts, cancel_requested=j.cancel_requested,
         lease_owner=j.lease_owner, lease_expires_at=_aware(j.lease_expires_at),
-        final=dict(j.final) if j.final else None)
+        final=dict(j.final) if j.final else None, region=dict(j.region) if j.region else None)
 
 
 _POINT_FIELDS = tuple(point_fields())
@@ -90,6 +91,9 @@ def resume_refusal(job: Job | JobRecord, budget: int | None) -> Conflict | None:
     a new budget must be larger than the evaluations already spent."""
     if job.state in ACTIVE_STATES:
         return Conflict(f"job {job.id} is {job.state}; only finished, failed or cancelled jobs resume")
+    if job.region is not None and (budget is not None or job.state == "finished"):
+        return Conflict(f"job {job.id} is a region: its budgets are its spec's, and a finished region is done; "
+                        "only a cancelled or failed one resumes", ("body", "budget") if budget is not None else ())
     if job.state == "finished" and job.stop_reason != "budget spent":
         return Conflict(f"job {job.id} finished ({job.stop_reason}); resuming would not change it")
     if budget is not None and budget <= job.evaluations:
@@ -196,6 +200,19 @@ class Storage:
         """Queue a checked spec (`RunSpec.check()`: names canonical, defaults resolved)."""
         with self._writing() as s:
             return _job_record(self._new_job(s, spec, None))
+
+    def create_region_job(self, spec: RegionSpec, *, budget: int) -> JobRecord:
+        """Queue a checked region spec (`RegionSpec.check()`); `budget` bounds the evaluations its
+        family may spend (`Region.budget()`: exact once the ribs are planned)."""
+        with self._writing() as s:
+            job = Job(task=spec.task, method=spec.method, budget=budget, seed=spec.seed, character=spec.character,
+                      options=RunOptions().model_dump(), region=spec.model_dump(mode="json"), experiment_id=None,
+                      state="queued", created_at=utcnow(), evaluations=0, simulations=0, wall_s=0.0,
+                      points_count=0, attempts=0, cancel_requested=False)
+            s.add(job)
+            s.flush()
+            self._event(s, job, "state")
+            return _job_record(job)
 
     def _new_job(self, s: Session, spec: RunSpec, experiment_id: int | None) -> Job:
         job = Job(task=spec.task, method=spec.method, budget=spec.budget, seed=spec.seed, character=spec.character,
@@ -439,9 +456,11 @@ class Storage:
         return s.execute(q).scalar()
 
     def record_step(self, job_id: int, owner: str, *, points: Sequence[dict], progress: dict[str, Any],
-                    checkpoint: dict, lease_s: float) -> bool:
+                    checkpoint: dict, lease_s: float, region_points: Sequence[dict] = ()) -> bool:
         """Append new path points (each with its seq), update progress and the checkpoint,
-        all at once. False if this owner no longer holds the job."""
+        all at once. A region job stores no path points: its step's new controllers on the map
+        (`Region.map_points`) go out as one `region` event instead. False if this owner no
+        longer holds the job."""
         with self._writing() as s:
             job = self._owned(s, job_id, owner)
             if job is None:
@@ -458,7 +477,9 @@ class Storage:
                 setattr(job, key, value)
             job.checkpoint = checkpoint
             job.lease_expires_at = utcnow() + dt.timedelta(seconds=lease_s)
-            if not points:
+            if region_points:
+                self._event(s, job, "region", {"points": list(region_points)})
+            elif not points:
                 self._event(s, job, "progress")
             return True
 

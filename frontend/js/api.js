@@ -100,6 +100,11 @@ export function createApi({ base = "", fetchImpl = (...a) => fetch(...a), storag
     controller: (id, gamma) => get(`/api/jobs/${id}/controller${query({ gamma })}`),
     motion: (id, gamma) => get(`/api/jobs/${id}/motion${query({ gamma })}`),
     video,
+    createRegion: (body) => post("/api/regions", body),
+    region: (id) => get(`/api/jobs/${id}/region`),
+    regionController: (id, gamma, value) => get(`/api/jobs/${id}/region/controller${query({ gamma, value })}`),
+    regionMotion: (id, gamma, value) => get(`/api/jobs/${id}/region/motion${query({ gamma, value })}`),
+    regionUrl: (id) => `${base}/api/jobs/${id}/region/document`,
     courses: () => get("/api/courses"),
     /** Walk a course (a built-in one's name, or a course document) with the job's path. */
     walkCourse: (id, course) => post(`/api/jobs/${id}/course`, { course }),

@@ -185,3 +185,72 @@ export function parameterFigure({ points, parameters, gammaUnit = "", uirevision
   });
   return { data, layout };
 }
+
+// --- a region job's map (POST /api/regions): the box of gamma x the task's further axis
+
+const ROLE_SYMBOLS = { spine: "diamond", rib: "circle", line: "circle" };
+
+/** Merge a `region` event's points into a map's points: a point is (sub, i); a refined one replaces
+ * its place. Returns a new array in (sub, i) order. */
+export function mergeRegionPoints(points, fresh) {
+  const byKey = new Map((points || []).map((p) => [`${p.sub}:${p.i}`, p]));
+  for (const p of fresh || []) byKey.set(`${p.sub}:${p.i}`, p);
+  return [...byKey.values()].sort((a, b) => a.sub - b.sub || a.i - b.i);
+}
+
+/** The region's map: x = gamma, y = the axis's value. Each sub-run's controllers joined in order
+ * (spine, ribs, lines), every controller coloured by f; once finished, the dense check's cell centres
+ * (done: green ring, not done: red cross); the box as a rectangle; `picked` as a star. */
+export function regionFigure({ view, picked = null, uirevision = "region" }) {
+  const [ga, va] = view.axes;
+  const pts = view.points || [];
+  const subs = [...new Set(pts.map((p) => p.sub))];
+  const data = subs.map((k) => {
+    const own = pts.filter((p) => p.sub === k);
+    return {
+      type: "scatter", mode: "lines", name: `${own[0].role} ${k}`, showlegend: false, hoverinfo: "skip",
+      meta: { role: "region-line", sub: k }, x: own.map((p) => p.gamma), y: own.map((p) => p.value),
+      line: { color: own[0].role === "spine" ? "#555" : "#b8c4d6", width: own[0].role === "spine" ? 2 : 1 },
+    };
+  });
+  data.push({
+    type: "scatter", mode: "markers", name: "controllers", meta: { role: "region-points" },
+    x: pts.map((p) => p.gamma), y: pts.map((p) => p.value),
+    text: pts.map((p) => `${p.role} ${p.sub} #${p.i} ${p.kind}<br>f = ${fmt(p.f)}`),
+    customdata: pts.map((p) => [p.gamma, p.value]),
+    hovertemplate: `%{text}<br>${ga.name} = %{x}<br>${va.name} = %{y}<extra></extra>`,
+    marker: { size: 7, color: pts.map((p) => p.f), colorscale: "Viridis", reversescale: true, showscale: pts.length > 0,
+      colorbar: { title: { text: "f" }, thickness: 12 }, symbol: pts.map((p) => ROLE_SYMBOLS[p.role] || "circle"),
+      line: { width: 0.5, color: "#333" } },
+  });
+  const cells = view.check?.cells || [];
+  for (const done of [true, false]) {
+    const own = cells.filter((c) => c.done === done);
+    if (!own.length) continue;
+    data.push({
+      type: "scatter", mode: "markers", name: done ? "check: done" : "check: not done",
+      meta: { role: "region-check", done }, x: own.map((c) => c.gamma), y: own.map((c) => c.value),
+      text: own.map((c) => (done ? "interpolated controller does the task" : `not done: ${c.reason}`)),
+      customdata: own.map((c) => [c.gamma, c.value]),
+      hovertemplate: "%{text}<br>(%{x}, %{y})<extra></extra>",
+      marker: done ? { symbol: "circle-open", size: 11, color: "#2ca02c", line: { width: 2 } }
+        : { symbol: "x-thin-open", size: 11, color: MARK_RED, line: { width: 2 } },
+    });
+  }
+  if (picked) {
+    data.push({ type: "scatter", mode: "markers", name: "picked", meta: { role: "region-picked" },
+      x: [picked.gamma], y: [picked.value], hoverinfo: "skip",
+      marker: { symbol: "star", size: 16, color: "#ff7f0e", line: { width: 1, color: "#333" } } });
+  }
+  const unit = (a) => (a.unit ? ` (${a.unit})` : "");
+  return {
+    data,
+    layout: baseLayout(uirevision, {
+      xaxis: { title: { text: `${ga.name}${unit(ga)}` }, zeroline: false },
+      yaxis: { title: { text: `${va.name}${unit(va)}` }, zeroline: false },
+      shapes: [{ type: "rect", x0: ga.from, x1: ga.to, y0: va.from, y1: va.to, line: { color: "#999", dash: "dot" },
+        fillcolor: "rgba(0,0,0,0)" }],
+      legend: { orientation: "h", y: -0.22 },
+    }),
+  };
+}

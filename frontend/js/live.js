@@ -1,6 +1,6 @@
 // Server-sent events of a job or an experiment, and coalesced re-rendering.
 
-const EVENTS = ["state", "point", "progress"];
+const EVENTS = ["state", "point", "progress", "region"];
 
 /**
  * Subscribes to `url`; calls onEvent(type, data) for each event, onStatus("live" |

@@ -2,7 +2,7 @@ import { test } from "node:test";
 import assert from "node:assert/strict";
 import {
   compareFigure, compareGammaOf, compareRows, curveTrace, fallbackPoints, gammaFigure, gradEndPoints,
-  methodColor, parameterFigure, plottedPoints,
+  mergeRegionPoints, methodColor, parameterFigure, plottedPoints, regionFigure,
 } from "../js/figures.js";
 import { job, point } from "./fixtures.js";
 
@@ -113,4 +113,42 @@ test("method colours come from the registry the API serves", async () => {
   assert.equal(colour("NEWMETHOD"), "#7f7f7f");
   registerMethods([{ name: "NEWMETHOD", colour: "#123456" }]);
   assert.equal(colour("NEWMETHOD"), "#123456");
+});
+
+// --- a region's map
+
+const regionView = (points, check = null) => ({
+  axes: [{ name: "height", unit: "m", from: 0, to: 0.5 }, { name: "edge", title: "step edge", unit: "m", from: -0.1, to: 0.1 }],
+  points, check, subruns: [], strategy: "ribs",
+});
+const rp = (sub, i, gamma, value, f = 1, role = sub === 0 ? "spine" : "rib") => ({ sub, i, role, gamma, value, f, kind: "advance" });
+
+test("region events merge by (sub-run, place): new points add, a refined point replaces its place", () => {
+  const first = mergeRegionPoints([], [rp(0, 0, 0, 0), rp(0, 1, 0.02, 0)]);
+  assert.deepEqual(first.map((p) => [p.sub, p.i]), [[0, 0], [0, 1]]);
+  const next = mergeRegionPoints(first, [rp(0, 1, 0.02, 0, 0.5), rp(1, 0, 0.02, 0.02)]);
+  assert.deepEqual(next.map((p) => [p.sub, p.i, p.f]), [[0, 0, 1], [0, 1, 0.5], [1, 0, 1]]);
+  assert.equal(first.length, 2, "the input is not changed");
+});
+
+test("the region map: one line per sub-run, every controller coloured by f, the box, the check", () => {
+  const pts = [rp(0, 0, 0, 0, 3), rp(0, 1, 0.03, 0, 2), rp(1, 0, 0.03, 0.02, 1), rp(1, 1, 0.03, 0.04, 0.5)];
+  const fig = regionFigure({ view: regionView(pts) });
+  assert.deepEqual(fig.data.filter((t) => t.meta.role === "region-line").map((t) => t.meta.sub), [0, 1]);
+  const markers = fig.data.find((t) => t.meta.role === "region-points");
+  assert.deepEqual(markers.x, [0, 0.03, 0.03, 0.03]);
+  assert.deepEqual(markers.y, [0, 0, 0.02, 0.04]);
+  assert.deepEqual(markers.marker.color, [3, 2, 1, 0.5]);
+  assert.deepEqual(markers.customdata[2], [0.03, 0.02]);
+  assert.equal(fig.layout.xaxis.title.text, "height (m)");
+  assert.equal(fig.layout.yaxis.title.text, "edge (m)");
+  assert.deepEqual([fig.layout.shapes[0].x1, fig.layout.shapes[0].y0], [0.5, -0.1]);
+  assert.equal(fig.data.filter((t) => t.meta.role === "region-check").length, 0, "no check while it runs");
+  const check = { cells: [{ gamma: 0.015, value: 0.01, done: true, reason: null },
+    { gamma: 0.045, value: 0.03, done: false, reason: "not reached" }] };
+  const done = regionFigure({ view: regionView(pts, check), picked: { gamma: 0.015, value: 0.01 } });
+  const cells = done.data.filter((t) => t.meta.role === "region-check");
+  assert.deepEqual(cells.map((t) => [t.meta.done, t.x.length]), [[true, 1], [false, 1]]);
+  assert.match(cells[1].text[0], /not reached/);
+  assert.deepEqual(done.data.find((t) => t.meta.role === "region-picked").x, [0.015]);
 });

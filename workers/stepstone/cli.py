@@ -422,6 +422,10 @@ def cmd_region(args) -> int:
     from stepstone import region
     from stepstone.evaluation import BatchedEvaluator
 
+    if args.submit:
+        return _submit_region(args)
+    if not args.out:
+        raise UsageError("--out is needed (where to write the region), unless --submit queues it on a server")
     out = _writable(args.out)  # before any simulation
     spec = region.RegionSpec.build(
         task=args.task, character=args.character, method=args.method, axis=args.axis,
@@ -462,6 +466,36 @@ def cmd_region(args) -> int:
                  f"({check['reached']} reached)")
     _emit(summary, args.json, text)
     return 0
+
+
+def _region_fields(args) -> dict:
+    return dict(task=args.task, character=args.character, method=args.method, axis=args.axis,
+                axis_range=tuple(args.range), gamma_target=args.gamma_target, strategy=args.strategy,
+                rib_spacing=args.rib_spacing, spine_budget=args.spine_budget, rib_budget=args.rib_budget,
+                batch_size=args.batch_size, seed=args.seed)
+
+
+def _submit_region(args) -> int:
+    """`stepstone region --submit`: queue the region on a server instead of running it here."""
+    from stepstone import region
+
+    if args.checkpoint or args.no_check:
+        raise UsageError("--checkpoint and --no-check are for a region run here, not with --submit")
+    spec = region.RegionSpec.build(**_region_fields(args))
+    with _client(args) as client:
+        made = client.submit(spec)
+        line = (f"region job {made['id']} queued on {client.server}: {made['task']} {made['method']} over "
+                f"{made['region']['axis']}, at most {made['budget']} evaluations")
+        if not args.watch:
+            print(json.dumps(made, indent=2) if args.json else made["id"] if args.quiet else line)
+            return 0
+        if not (args.quiet or args.json):
+            print(line, file=sys.stderr)
+        code = _watched(client, made["id"], False, args)
+        if args.out:
+            out = _writable(args.out)
+            out.write_text(json.dumps(client.region_document(made["id"]), indent=1) + "\n")
+        return code
 
 
 def cmd_region_controller(args) -> int:
@@ -668,8 +702,16 @@ def cmd_watch(args) -> int:
 
 def cmd_download(args) -> int:
     out = _writable(args.out) if args.out and args.out != "-" else None
+    if args.value is not None and args.gamma is None:
+        raise UsageError("--value goes with --gamma: the controller at (gamma, value) of a region job")
     with _client(args) as client:
-        if args.gamma is None:
+        if args.value is not None:
+            doc = client.region_controller(args.id, args.gamma, args.value)
+            what = f"the controller of region job {args.id} at gamma {args.gamma:g}, {doc['axis']} {args.value:g}"
+        elif args.region:
+            doc = client.region_document(args.id)
+            what = f"the region of job {args.id} ({len(doc['lines'])} lines, {doc['evaluations']} evaluations)"
+        elif args.gamma is None:
             doc = client.path(args.id)
             what = f"the path of job {args.id} ({len(doc['points'])} points, gamma reached {doc['gamma_reached']})"
         else:
@@ -857,9 +899,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rib-budget", type=_positive_int, default=300, help="evaluations of each rib")
     p.add_argument("--batch-size", type=_positive_int, default=16, help="STOC draws per batch")
     p.add_argument("--seed", type=int, default=0, help="the random seed")
-    p.add_argument("--out", required=True, help="where to write the region JSON (checked before the run)")
+    p.add_argument("--out", help="where to write the region JSON (checked before the run; with --submit "
+                                 "--watch, written when the job ends)")
     p.add_argument("--checkpoint", help="a checkpoint file, written after every step; if it exists, the run "
                                         "carries on from it")
+    p.add_argument("--submit", action="store_true", help="queue the region as a job on a server (--server) "
+                                                         "instead of running it here")
+    p.add_argument("--watch", action="store_true", help="with --submit: follow the job to its end")
+    p.add_argument("--timeout", type=_gamma, help="with --watch: give up after this many seconds")
+    _server_options(p)
     p.add_argument("--no-check", action="store_true", help="skip the dense check at the cell centres")
     p.add_argument("--character", type=_character, default="planar", help=_CHARACTER_HELP)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -925,6 +973,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("download", help="a job's solution path (or its controller at a gamma) from a server")
     p.add_argument("id", metavar="ID", type=_positive_int, help="the job's id")
     p.add_argument("--gamma", type=_gamma, help="the controller interpolated at this gamma instead of the path")
+    p.add_argument("--region", action="store_true", help="a region job's region document (stepstone.region/1)")
+    p.add_argument("--value", type=_gamma, help="with --gamma, of a region job: the controller at (gamma, value)")
     p.add_argument("--out", help="the file to write (checked first; default: stdout)")
     _server_options(p)
     p.set_defaults(fn=cmd_download)

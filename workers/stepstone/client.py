@@ -128,10 +128,11 @@ class Client:
         return self._json("GET", "/health")
 
     def submit(self, spec) -> dict:
-        """Queue a run (a RunSpec, or a dict of its fields) or an experiment (an ExperimentSpec, or a
-        dict with `methods`); the job or experiment as the server stored it, with its `id`."""
+        """Queue a run (a RunSpec, or a dict of its fields), an experiment (an ExperimentSpec, or a
+        dict with `methods`) or a region (a RegionSpec, or a dict with `axis`); the job or experiment
+        as the server stored it, with its `id`."""
         body = _body(spec)
-        url = "/api/experiments" if "methods" in body else "/api/jobs"
+        url = "/api/regions" if "axis" in body else "/api/experiments" if "methods" in body else "/api/jobs"
         return self._json("POST", url, json=body)
 
     def job(self, job_id: int) -> dict:
@@ -167,6 +168,18 @@ class Client:
     def controller(self, job_id: int, gamma: float) -> dict:
         """The controller at gamma, interpolated on the job's path: {"theta": {name: value}, "units", ...}."""
         return self._json("GET", f"/api/jobs/{int(job_id)}/controller", params={"gamma": gamma})
+
+    def region(self, job_id: int) -> dict:
+        """A region job's map so far: every controller (gamma, value, f), its sub-runs, its check."""
+        return self._json("GET", f"/api/jobs/{int(job_id)}/region")
+
+    def region_document(self, job_id: int) -> dict:
+        """A region job's family as a stepstone.region/1 document."""
+        return self._json("GET", f"/api/jobs/{int(job_id)}/region/document")
+
+    def region_controller(self, job_id: int, gamma: float, value: float) -> dict:
+        """theta(gamma, value) of a region job: {"theta": {name: value}, "units", ...}."""
+        return self._json("GET", f"/api/jobs/{int(job_id)}/region/controller", params={"gamma": gamma, "value": value})
 
     # --- following a job or an experiment
 

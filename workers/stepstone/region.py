@@ -303,6 +303,40 @@ class Region:
         return {"schema": CHECKPOINT_SCHEMA, "spec": self.spec.model_dump(mode="json"), "planned": self.planned,
                 "wall_s": self.wall_s(), "subruns": [s.to_json() for s in self.subruns]}
 
+    def map_points(self) -> list[dict]:
+        """Every controller the region holds so far, finished sub-runs and the running one's points
+        alike: where it sits in the box (gamma, value), its f, its kind, the sub-run that made it
+        (`sub`, `role`) and its place on that sub-run's path (`i`; a refined point keeps its place and
+        changes its f). What a live map of the region draws."""
+        out = []
+        for k, sub in enumerate(self.subruns):
+            pts = (sub.path["points"] if sub.path is not None else
+                   sub.checkpoint["state"]["points"] if sub.checkpoint is not None else [])
+            for i, q in enumerate(pts):
+                g, v = (q["gamma"], sub.at) if sub.along == "gamma" else (sub.at, q["gamma"])
+                out.append({"sub": k, "i": i, "role": sub.role, "gamma": float(g), "value": float(v), "f": q["f"],
+                            "kind": q["kind"], "evaluations": q["evaluations"]})
+        return out
+
+    def subrun_summary(self) -> list[dict]:
+        """Per sub-run: its role, line, ends, budget and how far it got (None: not started)."""
+        out = []
+        for sub in self.subruns:
+            pts = (sub.path["points"] if sub.path is not None else
+                   sub.checkpoint["state"]["points"] if sub.checkpoint is not None else [])
+            out.append({"role": sub.role, "along": sub.along, "at": sub.at, "start": sub.start,
+                        "target": sub.target, "budget": sub.budget, "finished": sub.path is not None,
+                        "reached": pts[-1]["gamma"] if pts else None,
+                        "stop_reason": sub.path["stop_reason"] if sub.path is not None else None})
+        return out
+
+    def gamma_reached(self) -> float | None:
+        """The farthest gamma any line or the spine holds a controller at."""
+        gs = [p["gamma"] for p in self.map_points()]
+        if not gs:
+            return None
+        return max(gs) if self.task.delta_gamma > 0 else min(gs)
+
     def family(self) -> Family:
         return Family.from_subruns(self.spec, [s for s in self.subruns if s.path is not None and s.role != "spine"],
                                    self.axis)

@@ -56,12 +56,14 @@ class Recording:
 
 
 def record(task_name: str, gamma: float, theta: Sequence[float], *, character: str = "planar",
-           extra_footfalls: int = WALK_ON_FOOTFALLS) -> Recording:
+           extra_footfalls: int = WALK_ON_FOOTFALLS, fields: dict | None = None) -> Recording:
     """Simulate theta at gamma, recording qpos at RECORD_FPS. The run goes on
     `extra_footfalls` footfalls past the scored window (the walk-on check), so a replay
-    shows the walker carrying on in the new condition."""
+    shows the walker carrying on in the new condition. `fields`: further `Candidate` fields
+    (a point of a region on a task's further axis: `Axis.candidate_fields`)."""
     task = get_task(task_name, character)
-    cand = evaluation.Candidate(float(gamma), tuple(float(t) for t in theta), extra_footfalls=int(extra_footfalls))
+    cand = evaluation.Candidate(float(gamma), tuple(float(t) for t in theta), extra_footfalls=int(extra_footfalls),
+                                **(fields or {}))
     inputs = evaluation.episode_inputs(task, [cand], character)
     episodes = simulation.run_episodes(inputs, record=True)
     return Recording(task=task, gamma=float(gamma), model=inputs.models[0], qpos=episodes.frames[0],
@@ -70,7 +72,8 @@ def record(task_name: str, gamma: float, theta: Sequence[float], *, character: s
                      report=evaluation.inspect_episode(task, cand, episodes), planar=inputs.character.planar)
 
 
-def record_motion(task_name: str, gamma: float, theta: Sequence[float], *, character: str = "planar") -> dict:
+def record_motion(task_name: str, gamma: float, theta: Sequence[float], *, character: str = "planar",
+                  fields: dict | None = None) -> dict:
     """Simulate theta at gamma and return what a viewer needs to draw it, and what the
     completion checks found in that run (`inspect`: evaluation.inspect's report).
 
@@ -78,7 +81,7 @@ def record_motion(task_name: str, gamma: float, theta: Sequence[float], *, chara
     j-th moving geom. A capsule spans +-size[1] along its local z axis, which
     points along (sin pitch, cos pitch) in the x-z plane.
     """
-    rec = record(task_name, gamma, theta, character=character)
+    rec = record(task_name, gamma, theta, character=character, fields=fields)
     return {"task": rec.task.name, "gamma": float(gamma), "character": character, "fps": simulation.RECORD_FPS,
             "view": "side" if rec.planar else "3d", **scene_frames(rec.model, rec.qpos, planar=rec.planar),
             "result": rec.result.public(), "inspect": rec.report,

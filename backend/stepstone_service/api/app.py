@@ -16,7 +16,7 @@ from stepstone_service import bundled, videos
 from stepstone_service.api import errors
 from stepstone_service.api.cache import ResponseCache
 from stepstone_service.api.limits import AllowedHosts, BodyLimit, JsonOnly, StreamLimit
-from stepstone_service.api.routes import catalogue, experiments, health, jobs
+from stepstone_service.api.routes import catalogue, experiments, health, jobs, regions
 from stepstone_service.settings import Settings
 from stepstone_service.storage import Storage
 
@@ -76,7 +76,7 @@ def create_app(settings: Settings | None = None, *, storage: Storage | None = No
     app.add_middleware(AllowedHosts, allowed_hosts=settings.allowed_hosts)
     errors.install(app)  # one error shape for every status
 
-    for module in (health, catalogue, jobs, experiments):
+    for module in (health, catalogue, jobs, regions, experiments):
         app.include_router(module.router)
     _openapi_caps(app, settings)
 

@@ -8,6 +8,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, WithJsonSchema, create_model
 
 from stepstone.methods.path import SCHEMA, STOP_REASONS, point_fields
+from stepstone.region import RegionSpec
 from stepstone.runspec import MAX_BUDGET, ExperimentSpec, RunOptions, RunSpec
 from stepstone_service import courses
 
@@ -18,6 +19,7 @@ _STRICT = ConfigDict(extra="forbid")
 JobOptions = RunOptions
 JobCreate = RunSpec
 ExperimentCreate = ExperimentSpec
+RegionCreate = RegionSpec  # POST /api/regions: a 2-D continuation job (stepstone.region)
 
 
 class ResumeRequest(BaseModel):
@@ -68,6 +70,9 @@ class JobPublic(BaseModel):
     attempts: int
     cancel_requested: bool
     final: dict[str, Any] | None
+    kind: Literal["path", "region"] = Field("path", description="one continuation path, or a region "
+                                                                "(GET /api/jobs/{id}/region)")
+    region: dict[str, Any] | None = Field(None, description="a region job's spec (POST /api/regions)")
 
 
 class JobsPublic(BaseModel):
@@ -107,6 +112,56 @@ class PointsPublic(BaseModel):
     data: list[PointPublic]
     count: int
     last_seq: int
+
+
+class RegionPointPublic(BaseModel):
+    sub: int = Field(..., description="the sub-run (spine, rib or line) that made it")
+    i: int = Field(..., description="its place on that sub-run's path")
+    role: Literal["spine", "rib", "line"]
+    gamma: float
+    value: float = Field(..., description="its value on the region's axis")
+    f: float
+    kind: str
+    evaluations: int
+
+
+class RegionAxisPublic(BaseModel):
+    model_config = ConfigDict(extra="allow")
+    name: str
+    unit: str
+    from_: float = Field(..., alias="from")
+    to: float
+
+
+class RegionPublic(BaseModel):
+    """A region job's map: the box, every controller so far, its sub-runs and, once finished, the
+    dense check of theta(gamma, value) at the box's cell centres."""
+
+    model_config = ConfigDict(populate_by_name=True)
+    job_id: int
+    state: str
+    task: str
+    character: str
+    method: str
+    strategy: str
+    axes: list[RegionAxisPublic]
+    points: list[RegionPointPublic]
+    subruns: list[dict[str, Any]]
+    evaluations: int
+    budget: int
+    check: dict[str, Any] | None
+
+
+class RegionControllerPublic(BaseModel):
+    job_id: int
+    task: str
+    gamma: float
+    gamma_unit: str
+    axis: str
+    value: float
+    axis_unit: str
+    theta: dict[str, float]
+    units: dict[str, str]
 
 
 class ControllerPublic(BaseModel):

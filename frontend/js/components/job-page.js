@@ -1,6 +1,7 @@
 // The job page: progress and actions (cancel, resume, download), the path as
 // a table and as plots (gamma against evaluations, parameters against gamma),
 // the motion replay, and a course walked with the path's controllers (components/course.js).
+// A region job's page is components/region-page.js.
 // Live from the job's event stream while it runs.
 
 import { pointsAfter } from "../api.js";
@@ -15,6 +16,7 @@ import { jobCard } from "./run-cards.js";
 import { mountPlot } from "./plot.js";
 import { mountReplay } from "./replay.js";
 import { mountCourse } from "./course.js";
+import { mountRegionPage } from "./region-page.js";
 
 function pointRow(p) {
   return h("tr", { dataset: { seq: p.seq, kind: p.kind } },
@@ -173,9 +175,15 @@ export function mountJobPage(el, { api, id, catalogue }) {
     });
   }
 
+  let region = null;  // a region job's page, which this one hands over to
+
   async function start() {
     try {
       const j = await api.job(id);
+      if (j.kind === "region") {
+        if (!stopped) region = mountRegionPage(el, { api, id, job: j });
+        return;
+      }
       const [pts, listed] = await Promise.all([pointsAfter(api, id), api.courses().catch(() => [])]);
       runs = addPoints(initialRuns([j]), id, pts);
       courses = Array.isArray(listed) ? listed : [];
@@ -192,6 +200,7 @@ export function mountJobPage(el, { api, id, catalogue }) {
   start();
   return () => {
     stopped = true;
+    region?.();
     close?.();
     replay?.destroy();
     course?.destroy();

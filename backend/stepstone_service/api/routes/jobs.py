@@ -148,15 +148,16 @@ def job_points(job_id: JobId, storage: StorageDep, after: PointsAfter = -1,
                         last_seq=pts[-1].seq if pts else after)
 
 
+ON_PATH = responses(404, 409, 422)  # a region job's solution is not one path (409)
 PATH_DOCUMENT = {200: {"model": PathDocument, "description": "the path document (schema stepstone.path/2; "
                                                            "docs/path-schema.json), as an attachment"}}
 
 
-@router.get("/{job_id}/path", responses={**FOUND, **PATH_DOCUMENT})
+@router.get("/{job_id}/path", responses={**ON_PATH, **PATH_DOCUMENT})
 async def job_path(job_id: JobId, request: Request, storage: StorageDep) -> Response:
     """The solution path as a versioned JSON document (schema stepstone.path/2)."""
     def build() -> tuple[bytes, dict]:
-        job = storage.get_job(job_id)
+        job = path_job(storage, job_id)
         doc = paths.job_path_json(job, storage.points(job_id))
         name = f"stepstone-job{job_id}-{job.task.lower()}-{job.method.lower()}.json"
         return (json.dumps(doc, ensure_ascii=False, allow_nan=False, separators=(",", ":")).encode(),
@@ -165,15 +166,24 @@ async def job_path(job_id: JobId, request: Request, storage: StorageDep) -> Resp
     return await cached(request, ("path", job_id), build)
 
 
-def _path_points(storage, job_id):
+def path_job(storage, job_id):
+    """A job that runs one path; a region job is a 409 pointing at its own routes."""
     job = storage.get_job(job_id)
+    if job.region is not None:
+        raise ApiError(409, "conflict", f"job {job_id} is a region, not one path: see /api/jobs/{job_id}/region",
+                       ("path", "job_id"))
+    return job
+
+
+def _path_points(storage, job_id):
+    job = path_job(storage, job_id)
     pts = storage.points(job_id)
     if not pts:
         raise invalid((("path", "job_id"), f"job {job_id} has no path points yet"))
     return job, pts
 
 
-@router.get("/{job_id}/controller", responses=FOUND)
+@router.get("/{job_id}/controller", responses=ON_PATH)
 def job_controller(job_id: JobId, gamma: Gamma, storage: StorageDep) -> ControllerPublic:
     """The controller at gamma, linearly interpolated between the neighbouring path points."""
     job, pts = _path_points(storage, job_id)
@@ -183,7 +193,7 @@ def job_controller(job_id: JobId, gamma: Gamma, storage: StorageDep) -> Controll
         raise invalid((("query", "gamma"), str(err))) from None
 
 
-@router.get("/{job_id}/motion", dependencies=[Guard], responses=responses(401, 404, 422, 503))
+@router.get("/{job_id}/motion", dependencies=[Guard], responses=responses(401, 404, 409, 422, 503))
 async def job_motion(job_id: JobId, gamma: Gamma, request: Request, storage: StorageDep,
                      settings: SettingsDep) -> dict:
     """A recorded simulation of the controller at gamma, for replay (30 fps). Cached; a new one is
@@ -205,7 +215,7 @@ def _busy(settings) -> ApiError:
 
 
 @router.post("/{job_id}/course", dependencies=[Guard], response_model=CourseWalkPublic,
-             responses=responses(401, 404, 415, 422, 503))
+             responses=responses(401, 404, 409, 415, 422, 503))
 async def job_course(job_id: JobId, body: CourseRequest, request: Request, storage: StorageDep,
                      settings: SettingsDep) -> Response:
     """Walk a course (a built-in one by name, GET /api/courses, or a course document) with the job's
@@ -240,7 +250,7 @@ VIDEO = {200: {"description": "an H.264 MP4 at 30 fps (the run and its walk-on f
 
 
 @router.get("/{job_id}/video", dependencies=[Guard], response_class=FileResponse,
-            responses={**VIDEO, **responses(401, 404, 422, 500, 501, 503)})
+            responses={**VIDEO, **responses(401, 404, 409, 422, 500, 501, 503)})
 async def job_video(job_id: JobId, gamma: Gamma, request: Request, storage: StorageDep, settings: SettingsDep,
                     camera: Camera = "side",
                     download: Annotated[bool, Query(description="as an attachment, with a file name")] = False
