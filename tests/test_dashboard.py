@@ -491,3 +491,6 @@ def test_a_region_job_draws_its_map_live_and_replays_a_picked_point(page, server
     doc = json.loads(Path(dl.value.path()).read_text())
     assert doc["schema"] == "stepstone.region/1" and doc["check"] == view["check"]
     shot(page, "region-finished")
+    # the runs list says which job is a region
+    page.goto(f"{server}/#/")
+    page.locator(f"tr[data-job='{made['id']}']").filter(has_text="region (edge)").wait_for()

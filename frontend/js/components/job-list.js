@@ -27,7 +27,7 @@ function jobRow(job) {
     h("td", {}, h("a", { href: jobHref(job.id) }, `#${job.id}`)),
     h("td", {}, stateBadge(job.state)),
     h("td", {}, job.character && job.character !== "planar" ? `${job.task} (${job.character})` : job.task),
-    h("td", {}, job.method),
+    h("td", {}, job.kind === "region" ? `${job.method} · region (${job.region?.axis})` : job.method),
     ...progressCells(job),
     h("td", { class: "age" }, formatAge(job.age_s)),
     h("td", {}, job.experiment_id ? h("a", { href: experimentHref(job.experiment_id) }, `exp #${job.experiment_id}`) : ""));
