@@ -109,7 +109,7 @@ def test_the_dense_check_counts_unreached_centres_as_not_done(whole):
     (dict(task="ICE", axis="edge"), "axis", "ICE has no axis"),
     (dict(axis_range=(0.02, 0.04)), "axis_range", "value0"),
     (dict(axis_range=(-0.5, 0.04)), "axis_range", "[-0.15, 0.15]"),
-    (dict(gamma_target=-0.1), "gamma_target", "beyond gamma0"),
+    (dict(gamma_target=-0.1), "gamma_target", "STEPUP's range"),
     (dict(method="nope"), "method", "unknown method"),
     (dict(rib_spacing=0.0005), "rib_spacing", "at most 64"),
 ])

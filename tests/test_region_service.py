@@ -116,11 +116,12 @@ def test_a_region_job_is_the_region_the_cli_makes_and_serves_its_map(parts, refe
     ({"axis": "depth"}, "axis", "depth"),
     ({"axis_range": [0.02, 0.04]}, "axis_range", "value0"),
     ({"axis_range": [-0.5, 0.04]}, "axis_range", "value0"),
-    ({"gamma_target": -0.1}, "gamma_target", "beyond gamma0"),
+    ({"gamma_target": -0.1}, "gamma_target", "STEPUP's range"),
+    ({"gamma_target": 0.0}, "gamma_target", "beyond gamma0"),
     ({"task": "MOON"}, "task", "MOON"),
     ({"method": "SGD"}, "method", "SGD"),
     ({"rib_spacing": 0.0001}, "rib_spacing", "at most"),
-    ({"spine_budget": 6000}, "spine_budget", "5000"),
+    ({"spine_budget": 6000}, "spine_budget", "at most 5000"),
     ({"strategy": "grid"}, "strategy", "ribs"),
 ])
 def test_a_bad_region_spec_is_a_422_naming_the_field_and_stores_nothing(parts, change, field, needle):

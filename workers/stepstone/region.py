@@ -36,8 +36,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from stepstone.errors import InvalidInput
-from stepstone.methods import METHODS, Outcome, Path, PathPoint, Problem, get_method
-from stepstone.runspec import MAX_BUDGET, MAX_SEED, InvalidRun
+from stepstone.methods import Outcome, Path, PathPoint, Problem, get_method
+from stepstone.runspec import MAX_BUDGET, MAX_SEED, InvalidRun, canonical_character, canonical_method, gamma_problem
 
 SCHEMA = "stepstone.region/1"
 CHECKPOINT_SCHEMA = "stepstone.region-checkpoint/1"
@@ -75,23 +75,25 @@ class RegionSpec(BaseModel):
         except ValidationError as err:
             raise InvalidRun([(tuple(e["loc"]), e["msg"]) for e in err.errors()]) from None
 
-    def check(self) -> RegionSpec:
-        """The spec with canonical names and defaults resolved, or InvalidRun naming every field."""
-        from stepstone.characters import character_names
+    def check(self, *, max_budget: int = MAX_BUDGET) -> RegionSpec:
+        """The spec with canonical names and defaults resolved, or InvalidRun naming every field.
+        The character, method and target follow a run spec's rules (`runspec`'s shared checks);
+        `max_budget` caps each sub-run's budget as a run's (a server's STEPSTONE_MAX_BUDGET)."""
         from stepstone.tasks import get_task
 
         problems: list[tuple[tuple, str]] = []
         fixed: dict = {}
-        character = self.character.lower()
-        if character not in character_names():
-            problems.append((("character",), f"unknown character {self.character!r}; known: "
-                                             f"{', '.join(character_names())}"))
-            character = "planar"
+        character, problem = canonical_character(self.character)
+        if problem:
+            problems.append((("character",), problem))
         fixed["character"] = character
-        method = self.method.upper()
-        if method not in METHODS:
-            problems.append((("method",), f"unknown method {self.method!r}; known: {', '.join(METHODS)}"))
+        method, problem = canonical_method(self.method)
+        if problem:
+            problems.append((("method",), problem))
         fixed["method"] = method
+        cap = min(int(max_budget), MAX_BUDGET)
+        problems += [((name,), f"must be at most {cap} evaluations") for name in ("spine_budget", "rib_budget")
+                     if getattr(self, name) > cap]
         try:
             task = get_task(self.task, character)
         except InvalidInput as err:
@@ -109,10 +111,8 @@ class RegionSpec(BaseModel):
             problems.append((("axis_range",), f"must hold {axis.name}'s value0 {axis.value0:g} and lie in "
                                               f"[{axis.lower:g}, {axis.upper:g}] {axis.unit}, low < high"))
         target = task.gamma_target if self.gamma_target is None else self.gamma_target
-        if task.advance(target) <= 0 or not min(task.gamma0, task.gamma_limit) <= target <= max(
-                task.gamma0, task.gamma_limit):
-            problems.append((("gamma_target",), f"must lie beyond gamma0 = {task.gamma0:g}, within "
-                                                f"{task.gamma_limit:g} {task.gamma_unit}"))
+        if problem := gamma_problem(task, target):
+            problems.append((("gamma_target",), problem))
         fixed["gamma_target"] = float(target)
         spacing = 5 * abs(task.delta_gamma) if self.rib_spacing is None else self.rib_spacing
         fixed["rib_spacing"] = float(spacing)

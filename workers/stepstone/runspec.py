@@ -110,15 +110,13 @@ class _Run(BaseModel):
 
     def _check_common(self, max_budget: int) -> tuple[list, dict]:
         """Problems with the task, character, budget and options; canonical values."""
-        from stepstone.characters import character_names
         from stepstone.tasks import get_task
 
         problems: list[tuple[tuple, str]] = []
         fixed: dict[str, Any] = {}
-        character = str(self.character).lower()
-        if character not in character_names():
-            problems.append((("character",), f"unknown character {self.character!r}; known: "
-                                             f"{', '.join(character_names())}"))
+        character, problem = canonical_character(self.character)
+        if problem:
+            problems.append((("character",), problem))
         else:
             fixed["character"] = character
         cap = min(int(max_budget), MAX_BUDGET)
@@ -136,6 +134,34 @@ class _Run(BaseModel):
         return problems, fixed
 
 
+# --- the rules every spec shares (RunSpec, ExperimentSpec, stepstone.region.RegionSpec)
+
+def canonical_character(name: str) -> tuple[str, str | None]:
+    """(the character's canonical name, None), or ("planar", why it is unknown)."""
+    from stepstone.characters import character_names
+
+    character = str(name).lower()
+    if character not in character_names():
+        return "planar", f"unknown character {name!r}; known: {', '.join(character_names())}"
+    return character, None
+
+
+def canonical_method(name: str) -> tuple[str, str | None]:
+    """(the method's canonical name, None), or (the name upper-cased, why it is unknown)."""
+    key = str(name).upper()
+    return key, None if key in METHODS else f"unknown method {name!r}; known: {', '.join(METHODS)}"
+
+
+def gamma_problem(task, g: float) -> str | None:
+    """Why g cannot be a gamma a run heads for (a target, a comparison gamma), or None."""
+    lo, hi = sorted((task.gamma0, task.gamma_limit))
+    if not lo <= g <= hi:
+        return f"must lie in {task.name}'s range [{lo:g}, {hi:g}] {task.gamma_unit}"
+    if task.advance(g) <= 0:
+        return f"must lie beyond gamma0 = {task.gamma0:g}"
+    return None
+
+
 def _option_problems(task, o: RunOptions) -> list[tuple[str, str]]:
     out: list[tuple[str, str]] = []
     if o.robust is not None and o.robust.kinds is not None and len(set(o.robust.kinds)) != len(o.robust.kinds):
@@ -151,11 +177,8 @@ def _option_problems(task, o: RunOptions) -> list[tuple[str, str]]:
             out.append(("delta_gamma", f"is larger than {task.name}'s whole range [{lo:g}, {hi:g}]"))
     for field in ("gamma_target", "compare_gamma"):
         g = getattr(o, field)
-        if g is not None:
-            if not lo <= g <= hi:
-                out.append((field, f"must lie in {task.name}'s range [{lo:g}, {hi:g}] {task.gamma_unit}"))
-            elif task.advance(g) <= 0:
-                out.append((field, f"must lie beyond gamma0 = {task.gamma0:g}"))
+        if g is not None and (problem := gamma_problem(task, g)):
+            out.append((field, problem))
     return out
 
 
@@ -168,9 +191,9 @@ class RunSpec(_Run):
         """The spec with canonical names and the comparison gamma resolved, or InvalidRun with
         every problem and its field."""
         problems, fixed = self._check_common(max_budget)
-        key = str(self.method).upper()
-        if key not in METHODS:
-            problems.append((("method",), f"unknown method {self.method!r}; known: {', '.join(METHODS)}"))
+        key, problem = canonical_method(self.method)
+        if problem:
+            problems.append((("method",), problem))
         if problems:
             raise InvalidRun(problems)
         return self.model_copy(update={**fixed, "method": key})
@@ -257,9 +280,9 @@ class ExperimentSpec(_Run):
         problems, fixed = self._check_common(max_budget)
         names = []
         for i, m in enumerate(self.methods):
-            key = str(m).upper()
-            if key not in METHODS:
-                problems.append((("methods", i), f"unknown method {m!r}; known: {', '.join(METHODS)}"))
+            key, problem = canonical_method(m)
+            if problem:
+                problems.append((("methods", i), problem))
             elif key in names:
                 problems.append((("methods", i), f"{key} is listed twice; methods must be distinct"))
             names.append(key)

@@ -28,15 +28,9 @@ def _checked(body: RegionCreate, settings):
     """The spec checked (every field and reason in one 422), each sub-run's budget within the
     server's per-job cap."""
     try:
-        spec = body.check()
+        return body.check(max_budget=settings.max_budget)
     except InvalidRun as err:
         raise invalid_run(err) from None
-    over = [(("body", name), f"{getattr(spec, name)} evaluations are more than this server allows one path "
-                             f"({settings.max_budget})")
-            for name in ("spine_budget", "rib_budget") if getattr(spec, name) > settings.max_budget]
-    if over:
-        raise invalid(*over)
-    return spec
 
 
 @router.post("/api/regions", status_code=201, dependencies=[Guard], responses=QUEUED)
