@@ -10,6 +10,7 @@ import pytest
 from fastapi.testclient import TestClient
 from test_api import _sse, _wait
 from test_faults import _env, _kill, _spawn, _wait_for
+from test_region import _facts
 
 from stepstone import region
 from stepstone.evaluation import BatchedEvaluator
@@ -22,11 +23,6 @@ from stepstone_service.storage import Storage
 SMALL = dict(task="STEPUP", axis="edge", axis_range=[-0.02, 0.04], gamma_target=0.06, rib_spacing=0.03,
              spine_budget=60, rib_budget=25, seed=3)
 
-
-def _facts(doc: dict) -> list:
-    """What a region's family is, wall times aside."""
-    return [(ln["at"], [[(p["gamma"], p["theta"], p["f"], p["kind"], p["evaluations"]) for p in path["points"]]
-                        for path in ln["paths"]]) for ln in doc["lines"]]
 
 
 @pytest.fixture(scope="module")

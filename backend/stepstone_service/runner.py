@@ -145,6 +145,14 @@ class Runner:
                 self._active.pop(job.id, None)
                 self._lost.discard(job.id)
 
+    def _is_lost(self, job_id: int) -> bool:
+        with self._lock:
+            return job_id in self._lost
+
+    def _should_stop(self, job_id: int) -> bool:
+        """Shutting down, the lease lost, or a cancel asked for: stop at this step."""
+        return self._stopping.is_set() or self._is_lost(job_id) or self.storage.is_cancel_requested(job_id)
+
     def _execute(self, job: JobRecord, checkpoint: dict | None) -> None:
         if job.region is not None:
             self._execute_region(job, checkpoint)
@@ -152,10 +160,6 @@ class Runner:
         spec = job.spec
         method = spec.method_for(self.evaluator, checkpoint=checkpoint)  # a resumed job's new budget applies
         stored = job.points_count
-
-        def lost() -> bool:
-            with self._lock:
-                return job.id in self._lost
 
         def on_step(m: Method) -> None:
             nonlocal stored
@@ -170,15 +174,12 @@ class Runner:
                     self._lost.add(job.id)
             stored += len(rows)
 
-        def should_stop() -> bool:
-            return self._stopping.is_set() or lost() or self.storage.is_cancel_requested(job.id)
-
         if not method.done:
             if checkpoint is None:
                 method.step()  # the start point, stored before anything else
                 on_step(method)
-            method.run(on_step=on_step, should_stop=should_stop)
-        if lost():
+            method.run(on_step=on_step, should_stop=lambda: self._should_stop(job.id))
+        if self._is_lost(job.id):
             log.warning("job %s: lease lost, another runner has it", job.id)
             return
         if method.stop_reason == StopReason.CANCELLED:
@@ -197,15 +198,7 @@ class Runner:
         end the dense check of theta(gamma, value) at the box's cell centres is its final report."""
         region = Region(job.region_spec, self.evaluator, checkpoint=checkpoint)
         shown = {(p["sub"], p["i"]): p for p in region.map_points()}
-
-        def lost() -> bool:
-            with self._lock:
-                return job.id in self._lost
-
-        def should_stop() -> bool:
-            return self._stopping.is_set() or lost() or self.storage.is_cancel_requested(job.id)
-
-        while not region.done and not should_stop():
+        while not region.done and not self._should_stop(job.id):
             region.step()
             now = region.map_points()
             fresh = [p for p in now if shown.get((p["sub"], p["i"])) != p]
@@ -219,7 +212,7 @@ class Runner:
             if not ok:
                 with self._lock:
                     self._lost.add(job.id)
-        if lost():
+        if self._is_lost(job.id):
             log.warning("job %s: lease lost, another runner has it", job.id)
             return
         if not region.done:

@@ -102,7 +102,6 @@ export function createApi({ base = "", fetchImpl = (...a) => fetch(...a), storag
     video,
     createRegion: (body) => post("/api/regions", body),
     region: (id) => get(`/api/jobs/${id}/region`),
-    regionController: (id, gamma, value) => get(`/api/jobs/${id}/region/controller${query({ gamma, value })}`),
     regionMotion: (id, gamma, value) => get(`/api/jobs/${id}/region/motion${query({ gamma, value })}`),
     regionUrl: (id) => `${base}/api/jobs/${id}/region/document`,
     courses: () => get("/api/courses"),

@@ -482,20 +482,25 @@ def _submit_region(args) -> int:
     if args.checkpoint or args.no_check:
         raise UsageError("--checkpoint and --no-check are for a region run here, not with --submit")
     spec = region.RegionSpec.build(**_region_fields(args))
+    out = _writable(args.out) if args.out and args.watch else None  # before anything is queued
     with _client(args) as client:
         made = client.submit(spec)
         line = (f"region job {made['id']} queued on {client.server}: {made['task']} {made['method']} over "
                 f"{made['region']['axis']}, at most {made['budget']} evaluations")
-        if not args.watch:
-            print(json.dumps(made, indent=2) if args.json else made["id"] if args.quiet else line)
-            return 0
-        if not (args.quiet or args.json):
-            print(line, file=sys.stderr)
-        code = _watched(client, made["id"], False, args)
-        if args.out:
-            out = _writable(args.out)
+        code = _queued(client, made, line, False, args)
+        if out is not None:
             out.write_text(json.dumps(client.region_document(made["id"]), indent=1) + "\n")
         return code
+
+
+def _queued(client, made: dict, line: str, experiment: bool, args) -> int:
+    """What a submit prints: the queued job (JSON, its id, or `line`); with --watch, followed to its end."""
+    if not args.watch:
+        print(json.dumps(made, indent=2) if args.json else made["id"] if args.quiet else line)
+        return 0
+    if not (args.quiet or args.json):
+        print(line, file=sys.stderr)
+    return _watched(client, made["id"], experiment, args)
 
 
 def cmd_region_controller(args) -> int:
@@ -666,12 +671,7 @@ def cmd_submit(args) -> int:
         made = client.submit(spec)
         line = (f"{what} {made['id']} queued on {client.server}: {made['task']} "
                 f"{', '.join(made['methods']) if experiment else made['method']}, budget {made['budget']}")
-        if not args.watch:
-            print(json.dumps(made, indent=2) if args.json else made["id"] if args.quiet else line)
-            return 0
-        if not (args.quiet or args.json):
-            print(line, file=sys.stderr)
-        return _watched(client, made["id"], experiment, args)
+        return _queued(client, made, line, experiment, args)
 
 
 def _watched(client, ident: int, experiment: bool, args) -> int:

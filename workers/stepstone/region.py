@@ -152,6 +152,12 @@ class SubRun:
     path: dict | None = None  # the finished path (stepstone.path/2, without the final report)
     checkpoint: dict | None = None  # the running method's
 
+    def points(self) -> list[dict]:
+        """Its path points so far (as stored): the finished path's, or the running method's."""
+        if self.path is not None:
+            return self.path["points"]
+        return self.checkpoint["state"]["points"] if self.checkpoint is not None else []
+
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
 
@@ -310,9 +316,7 @@ class Region:
         changes its f). What a live map of the region draws."""
         out = []
         for k, sub in enumerate(self.subruns):
-            pts = (sub.path["points"] if sub.path is not None else
-                   sub.checkpoint["state"]["points"] if sub.checkpoint is not None else [])
-            for i, q in enumerate(pts):
+            for i, q in enumerate(sub.points()):
                 g, v = (q["gamma"], sub.at) if sub.along == "gamma" else (sub.at, q["gamma"])
                 out.append({"sub": k, "i": i, "role": sub.role, "gamma": float(g), "value": float(v), "f": q["f"],
                             "kind": q["kind"], "evaluations": q["evaluations"]})
@@ -322,8 +326,7 @@ class Region:
         """Per sub-run: its role, line, ends, budget and how far it got (None: not started)."""
         out = []
         for sub in self.subruns:
-            pts = (sub.path["points"] if sub.path is not None else
-                   sub.checkpoint["state"]["points"] if sub.checkpoint is not None else [])
+            pts = sub.points()
             out.append({"role": sub.role, "along": sub.along, "at": sub.at, "start": sub.start,
                         "target": sub.target, "budget": sub.budget, "finished": sub.path is not None,
                         "reached": pts[-1]["gamma"] if pts else None,

@@ -152,18 +152,6 @@ class RegionPublic(BaseModel):
     check: dict[str, Any] | None
 
 
-class RegionControllerPublic(BaseModel):
-    job_id: int
-    task: str
-    gamma: float
-    gamma_unit: str
-    axis: str
-    value: float
-    axis_unit: str
-    theta: dict[str, float]
-    units: dict[str, str]
-
-
 class ControllerPublic(BaseModel):
     job_id: int
     task: str
@@ -171,6 +159,14 @@ class ControllerPublic(BaseModel):
     gamma_unit: str
     theta: dict[str, float]
     units: dict[str, str]
+
+
+class RegionControllerPublic(ControllerPublic):
+    """A region's controller: at gamma and a value on the region's axis."""
+
+    axis: str
+    value: float
+    axis_unit: str
 
 
 # --- courses (POST /api/jobs/{id}/course): a built-in course by name, or a course document. The

@@ -8,10 +8,9 @@ import { fmt, isActive } from "../format.js";
 import { parseNumber } from "../forms.js";
 import { coalesce, LIVE_TEXT, subscribe } from "../live.js";
 import { clear, errorBox, h, loading, stateBadge } from "../dom.js";
-import { inspectionRows } from "../inspect.js";
 import { jobCard } from "./run-cards.js";
 import { mountPlot } from "./plot.js";
-import { createPlayer } from "./replay.js";
+import { createPlayer, showChecks } from "./replay.js";
 
 function subrunRow(s, k, axes) {
   const along = s.along === "gamma" ? axes[0].name : s.along;
@@ -72,9 +71,7 @@ export function mountRegionPage(el, { api, id, job: first }) {
       status.className = `replay-status ${r.failed ? "failed" : "ok"}`;
       status.textContent = `${where}: ${r.failed ? `fails (${r.reason})` : "task done"} · ${r.steps ?? "?"} steps`
         + ` · f = ${fmt(r.f)}`;
-      clear(checks).append(...inspectionRows(m.inspect).map((row) => h("tr",
-        { class: row.ok === false ? "check-failed" : row.ok ? "check-ok" : "" },
-        h("th", { scope: "row" }, row.label), h("td", {}, row.value))));
+      showChecks(checks, m.inspect);
     } catch (err) {
       if (stopped || mine !== request) return;
       status.className = "replay-status failed";

@@ -60,6 +60,13 @@ export function drawFrame(canvas, motion, k, view = null) {
   for (const s of (legacy ? frameShapes(motion, k) : frameShapes3(motion, k, v))) drawShape(ctx, s, cam);
 }
 
+/** A motion's completion checks (`inspect`) as the rows of `table`, each marked ok or failed. */
+export function showChecks(table, inspect) {
+  clear(table).append(...inspectionRows(inspect).map((row) => h("tr",
+    { class: row.ok === false ? "check-failed" : row.ok ? "check-ok" : "" },
+    h("th", { scope: "row" }, row.label), h("td", {}, row.value))));
+}
+
 /** A motion document played on a canvas, the one renderer of the replay and of a course's run: a
  * Play/Pause button, camera buttons (side, front, 3D) and dragging to orbit. The canvas carries
  * data-frame, data-drawn and data-view for the tests. Nothing is drawn until `setMotion`. */
@@ -176,9 +183,7 @@ export function mountReplay(el, { api, job, points }) {
       status.className = `replay-status ${r.failed ? "failed" : "ok"}`;
       status.textContent = `γ = ${fmt(m.gamma)} ${unit}: ${r.failed ? `fails (${r.reason})` : "task done"}`
         + ` · ${r.steps ?? "?"} steps · ${fmt(r.distance_m)} m in ${fmt(r.sim_time_s)} s · f = ${fmt(r.f)}`;
-      clear(checks).append(...inspectionRows(m.inspect).map((row) => h("tr",
-        { class: row.ok === false ? "check-failed" : row.ok ? "check-ok" : "" },
-        h("th", { scope: "row" }, row.label), h("td", {}, row.value))));
+      showChecks(checks, m.inspect);
     } catch (err) {
       if (stopped || mine !== request) return;
       status.className = "replay-status failed";

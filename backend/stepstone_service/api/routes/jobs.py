@@ -205,11 +205,11 @@ async def job_motion(job_id: JobId, gamma: Gamma, request: Request, storage: Sto
     except ValueError as err:
         raise invalid((("query", "gamma"), str(err))) from None
     except motion.Busy:
-        raise busy(f"{settings.motion_workers} motion simulation(s) or video render(s) are running, the server's "
-                   "cap (STEPSTONE_MOTION_WORKERS)", settings.retry_after_s) from None
+        raise slots_busy(settings) from None
 
 
-def _busy(settings) -> ApiError:
+def slots_busy(settings) -> ApiError:
+    """Every motion / video slot is taken: a 503 with Retry-After."""
     return busy(f"{settings.motion_workers} motion simulation(s) or video render(s) are running, the server's "
                 "cap (STEPSTONE_MOTION_WORKERS)", settings.retry_after_s)
 
@@ -237,7 +237,7 @@ async def job_course(job_id: JobId, body: CourseRequest, request: Request, stora
     except courses.NoPoints as err:
         raise invalid((("path", "job_id"), str(err))) from None
     except courses.Busy:
-        raise _busy(settings) from None
+        raise slots_busy(settings) from None
     return Response(content, media_type="application/json")
 
 
@@ -278,8 +278,7 @@ async def job_video(job_id: JobId, gamma: Gamma, request: Request, storage: Stor
         try:
             video = await store.render(req)
         except videos.Busy:
-            raise busy(f"{settings.motion_workers} motion simulation(s) or video render(s) are running, the "
-                       "server's cap (STEPSTONE_MOTION_WORKERS)", settings.retry_after_s) from None
+            raise slots_busy(settings) from None
         except videos.RenderUnavailable as err:
             raise ApiError(501, "render_unavailable", str(err)) from None
         except videos.RenderFailed as err:

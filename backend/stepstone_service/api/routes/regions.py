@@ -14,8 +14,8 @@ from stepstone.runspec import InvalidRun
 from stepstone_service import motion, regions
 from stepstone_service.api.convert import invalid, invalid_run, job_public
 from stepstone_service.api.deps import Guard, JobId, SettingsDep, StorageDep
-from stepstone_service.api.errors import ApiError, busy, responses
-from stepstone_service.api.routes.jobs import QUEUED, queue_room
+from stepstone_service.api.errors import ApiError, responses
+from stepstone_service.api.routes.jobs import QUEUED, queue_room, slots_busy
 from stepstone_service.api.schemas import JobPublic, RegionControllerPublic, RegionCreate, RegionPublic
 
 router = APIRouter(tags=["regions"])
@@ -100,5 +100,4 @@ async def region_motion(job_id: JobId, gamma: Gamma, value: Value, request: Requ
     except InvalidInput as err:
         raise _outside(err) from None
     except motion.Busy:
-        raise busy(f"{settings.motion_workers} motion simulation(s) or video render(s) are running, the server's "
-                   "cap (STEPSTONE_MOTION_WORKERS)", settings.retry_after_s) from None
+        raise slots_busy(settings) from None
