@@ -494,3 +494,36 @@ def test_a_region_job_draws_its_map_live_and_replays_a_picked_point(page, server
     # the runs list says which job is a region
     page.goto(f"{server}/#/")
     page.locator(f"tr[data-job='{made['id']}']").filter(has_text="region (edge)").wait_for()
+
+
+def test_a_region_from_the_form(page, server):
+    """The dashboard's "New region" form: its inputs follow the task and axis, a box that does not hold
+    the axis's value0 is refused at that field with nothing queued, and a good one lands on its map."""
+    before = _get(f"{server}/api/jobs?limit=200")["count"]
+    page.goto(f"{server}/#/new-region")
+    page.select_option("#f-task", "HILL")
+    assert page.locator("#f-axis option").all_inner_texts()[0].startswith("friction")
+    page.select_option("#f-task", "STEPUP")
+    assert (page.input_value("#f-axis_range\\.low"), page.input_value("#f-axis_range\\.high")) == ("-0.1", "0.1")
+    stepup = next(t for t in _get(f"{server}/api/tasks") if t["name"] == "STEPUP")
+    assert float(page.input_value("#f-rib_spacing")) == pytest.approx(5 * stepup["delta_gamma"])  # the server's default
+    page.fill("#f-axis_range\\.low", "0.02")
+    page.fill("#f-axis_range\\.high", "0.04")
+    page.click("button[type=submit]")
+    page.locator("#err-axis_range").filter(has_text="value0").wait_for()
+    assert "invalid" in page.locator(".field[data-field=axis_range]").get_attribute("class")
+    assert _get(f"{server}/api/jobs?limit=200")["count"] == before and "#/new-region" in page.url
+    shot(page, "region-form-validation")
+    for name, value in {"axis_range\\.low": "-0.02", "gamma_target": "0.06", "rib_spacing": "0.03",
+                        "spine_budget": "60", "rib_budget": "25", "refine": "1", "seed": "3"}.items():
+        page.fill(f"#f-{name}", value)
+    page.click("button[type=submit]")
+    page.wait_for_url("**/#/jobs/*")
+    job_id = int(page.url.rsplit("/", 1)[1])
+    page.locator("#region-map").wait_for()
+    spec = _get(f"{server}/api/jobs/{job_id}")["region"]
+    assert (spec["task"], spec["axis"], spec["axis_range"], spec["refine"], spec["seed"]) == (
+        "STEPUP", "edge", [-0.02, 0.04], 1, 3)
+    page.locator("#region-summary").filter(has_text="Refinement").wait_for()
+    _post(f"{server}/api/jobs/{job_id}/cancel", {})
+    wait_job(server, job_id)

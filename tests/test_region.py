@@ -104,6 +104,62 @@ def test_the_dense_check_counts_unreached_centres_as_not_done(whole):
     assert sum(c["reason"] == "not reached" for c in wider["cells"]) == 3
 
 
+REFINED = dict(task="STEPUP", axis="edge", axis_range=(-0.04, 0.04), gamma_target=0.2, rib_spacing=0.1,
+               spine_budget=250, rib_budget=40, seed=1, refine=1)
+
+
+@pytest.fixture(scope="module")
+def refined():
+    spec = region.RegionSpec.build(**REFINED).check()
+    r = region.Region(spec, BatchedEvaluator(character="planar"))
+    r.run()
+    return spec, r
+
+
+def test_refinement_adds_ribs_inside_the_cells_whose_centre_fails(refined):
+    spec, r = refined
+    (first,) = r.rounds  # refine=1: one round
+    failed = [c for c in first["probed"] if not c["done"]]
+    assert failed and first["added"], "this region's blend fails somewhere, so refinement has work"
+    spine = {p["gamma"] for p in r.subruns[0].path["points"]}
+    base, vs = region.check_grid(spec, r.task, r.axis)
+    added = [s for s in r.subruns if s.round == 1]
+    assert sorted({s.at for s in added}) == sorted(first["added"]) and len(added) == 2 * len(first["added"])
+    for g in first["added"]:
+        # a spine point, inside a gamma cell of the unrefined grid one of whose centres failed
+        assert g in spine
+        cell = next((a, b) for a, b in zip(base, base[1:]) if a < g < b)
+        assert any(c["gamma"] == pytest.approx((cell[0] + cell[1]) / 2) for c in failed)
+    # the refined family's check judges new points: its centres there sit between lines, on none
+    fam = r.family()
+    assert fam.splits == tuple(sorted(first["added"]))
+    check = region.dense_check(fam, spec, BatchedEvaluator(character="planar"), spots=5)
+    ats = {ln.at for ln in fam.lines}
+    assert check["centres"] == (len(base) - 1 + len(first["added"])) * (len(vs) - 1)
+    assert not any(c["gamma"] in ats for c in check["cells"])
+    # the probes are counted: evaluations = the sub-runs' + one per probed centre
+    assert r.evaluations() == sum(s.path["evaluations"] for s in r.subruns) + len(first["probed"])
+    assert r.document()["refinement"] == [{"round": 1, "probed": len(first["probed"]), "failed": len(failed),
+                                           "added": first["added"]}]
+    # the random points are the box's, the same whatever the family
+    spots = [(c["gamma"], c["value"]) for c in check["spot"]["cells"]]
+    assert sorted(spots) == sorted(region.spot_points(spec, r.task, 5)) and check["spot"]["points"] == 5
+    assert all(0 <= g <= 0.2 and -0.04 <= v <= 0.04 for g, v in spots)
+
+
+def test_a_refined_region_resumes_bit_for_bit_after_its_probe(refined):
+    spec, r = refined
+    cut = region.Region(spec, BatchedEvaluator(character="planar"))
+    while not cut.rounds:
+        cut.step()
+    saved = json.loads(json.dumps(cut.checkpoint()))
+    assert not cut.done and saved["rounds"] == r.rounds
+    resumed = region.Region(spec, SerialEvaluator(character="planar"), checkpoint=saved)
+    resumed.run()
+    assert _facts(resumed.document()) == _facts(r.document())
+    assert resumed.evaluations() == r.evaluations() and resumed.budget() == r.budget()
+
+
 @pytest.mark.parametrize("fields,where,needle", [
     (dict(axis="height"), "axis", "no axis 'height'"),
     (dict(task="ICE", axis="edge"), "axis", "ICE has no axis"),
@@ -112,6 +168,8 @@ def test_the_dense_check_counts_unreached_centres_as_not_done(whole):
     (dict(gamma_target=-0.1), "gamma_target", "STEPUP's range"),
     (dict(method="nope"), "method", "unknown method"),
     (dict(rib_spacing=0.0005), "rib_spacing", "at most 64"),
+    (dict(strategy="lines", refine=1), "refine", "refines ribs only"),
+    (dict(refine=9), "refine", "less than or equal to 3"),
 ])
 def test_bad_region_specs_name_their_field(fields, where, needle):
     with pytest.raises(region.InvalidRun) as err:

@@ -29,8 +29,9 @@ def _region(job: JobRecord, checkpoint: dict | None) -> Region:
 
 
 def region_map(job: JobRecord, checkpoint: dict | None) -> dict:
-    """What the dashboard's map draws: the box, every controller so far, the sub-runs and, once
-    the job has finished, the dense check at the cell centres."""
+    """What the dashboard's map draws: the box, every controller so far, the sub-runs, the
+    refinement rounds run so far and, once the job has finished, the dense check at the cell
+    centres and at random points."""
     r = _region(job, checkpoint)
     t, a, s = r.task, r.axis, r.spec
     return {"job_id": job.id, "state": job.state, "task": t.name, "character": s.character, "method": s.method,
@@ -38,7 +39,8 @@ def region_map(job: JobRecord, checkpoint: dict | None) -> dict:
             "axes": [{"name": t.gamma_name, "unit": t.gamma_unit, "from": t.gamma0, "to": s.gamma_target},
                      {"name": a.name, "unit": a.unit, "title": a.title, "value0": a.value0,
                       "from": s.axis_range[0], "to": s.axis_range[1]}],
-            "points": r.map_points(), "subruns": r.subrun_summary(), "evaluations": r.evaluations(),
+            "points": r.map_points(), "subruns": r.subrun_summary(), "refine": s.refine,
+            "refinement": r.refinement_summary(), "evaluations": r.evaluations(),
             "budget": r.budget(), "check": (job.final or {}).get("check")}
 
 

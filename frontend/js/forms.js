@@ -184,3 +184,44 @@ export function fieldErrors(detail, known = null) {
   }
   return out;
 }
+
+// The new-region form (POST /api/regions, a RegionSpec): a box of a task's gamma and one of its
+// further axes (the task's `axes`), covered by one method's 1-D paths.
+export const REGION_NUMBERS = [
+  { key: "gamma_target", label: "γ target (the box along γ)" },
+  { key: "rib_spacing", label: "rib spacing (γ between ribs)" },
+  { key: "spine_budget", label: "spine budget (evaluations; lines: each line's)" },
+  { key: "rib_budget", label: "rib budget (evaluations of each rib)" },
+  { key: "refine", label: "refinement rounds (ribs)" },
+  { key: "seed", label: "seed" },
+];
+
+/** The tasks a region can be asked of: those with a further axis. */
+export const regionTasks = (tasks) => (tasks || []).filter((t) => (t.axes || []).length > 0);
+
+/**
+ * The form's inputs for a task and one of its axes, as strings: the task's target, ribs every 5 of
+ * its steps, the axis's box 5 of its steps either side of value0 (inside its bounds), STOC2.
+ */
+export function regionDefaults(task, axis) {
+  const round = (x) => String(Number(x.toPrecision(10)));
+  const low = Math.max(axis.lower, axis.value0 - 5 * axis.delta);
+  const high = Math.min(axis.upper, axis.value0 + 5 * axis.delta);
+  return { axis: axis.name, low: round(low), high: round(high), strategy: "ribs", method: "STOC2",
+    gamma_target: round(task.gamma_target), rib_spacing: round(5 * Math.abs(task.delta_gamma)),
+    spine_budget: "2000", rib_budget: "300", refine: "0", seed: "0" };
+}
+
+/** The request body from the inputs (text); an empty number is left out (the server's default),
+ * text that is no number sent as is so the API names the field. */
+export function buildRegion(values) {
+  const body = { task: values.task, axis: values.axis, axis_range: [parseNumber(values.low), parseNumber(values.high)],
+    strategy: values.strategy, method: values.method };
+  if (values.character) body.character = values.character;
+  for (const f of REGION_NUMBERS) {
+    const v = parseNumber(values[f.key]);
+    if (v !== null) body[f.key] = v;
+  }
+  if (body.strategy === "lines" && body.refine === 0) delete body.refine;
+  return { url: "/api/regions", body };
+}

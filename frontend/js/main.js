@@ -7,6 +7,7 @@ import { parseRoute } from "./router.js";
 import { clear, empty, errorBox, h, loading } from "./dom.js";
 import { mountJobList } from "./components/job-list.js";
 import { mountNewRun } from "./components/new-run.js";
+import { mountNewRegion } from "./components/new-region.js";
 import { mountExperimentPage } from "./components/experiment-page.js";
 import { mountJobPage } from "./components/job-page.js";
 
@@ -43,6 +44,7 @@ async function loadCatalogue() {
 const PAGES = {
   runs: (el, ctx) => mountJobList(el, ctx),
   new: (el, ctx) => mountNewRun(el, ctx),
+  newRegion: (el, ctx) => mountNewRegion(el, ctx),
   experiment: (el, ctx) => mountExperimentPage(el, ctx),
   job: (el, ctx) => mountJobPage(el, ctx),
   notfound: (el) => { clear(el).append(empty("No such page.", h("a", { href: "#/" }, "Back to the runs"))); return () => {}; },

@@ -1,4 +1,4 @@
-// Hash routes: #/ (runs, with filters), #/new, #/experiments/ID, #/jobs/ID.
+// Hash routes: #/ (runs, with filters), #/new, #/new-region, #/experiments/ID, #/jobs/ID.
 
 export function parseRoute(hash) {
   const raw = (hash || "").replace(/^#/, "") || "/";
@@ -7,6 +7,7 @@ export function parseRoute(hash) {
   const parts = path.split("/").filter(Boolean);
   if (parts.length === 0) return { page: "runs", params };
   if (parts[0] === "new" && parts.length === 1) return { page: "new", params };
+  if (parts[0] === "new-region" && parts.length === 1) return { page: "newRegion", params };
   if (parts.length === 2 && /^\d+$/.test(parts[1])) {
     if (parts[0] === "jobs") return { page: "job", id: Number(parts[1]), params };
     if (parts[0] === "experiments") return { page: "experiment", id: Number(parts[1]), params };

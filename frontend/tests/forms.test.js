@@ -1,7 +1,7 @@
 import { test } from "node:test";
 import assert from "node:assert/strict";
-import { buildRobust, buildRun, checkRun, fieldErrors, fieldOf, hasErrors, optionDefaults, parseNumber, robustDefaults,
-  robustRules, ruleProblem, schemaDefaults } from "../js/forms.js";
+import { buildRegion, buildRobust, buildRun, checkRun, fieldErrors, fieldOf, hasErrors, optionDefaults, parseNumber,
+  regionDefaults, regionTasks, robustDefaults, robustRules, ruleProblem, schemaDefaults } from "../js/forms.js";
 
 const HILL = { name: "HILL", delta_gamma: 3, gamma_target: 30, compare_gamma: 18, c0: 0.01 };
 
@@ -133,4 +133,27 @@ test("the server's 422s for the robust fields land on those fields", () => {
     "options.robust.max_fail_share": ["Input should be less than 1"],
     "options.robust": ["Input should be a valid dictionary or instance of RobustOptions"] });
   assert.deepEqual(e.other, ["body.options.robust.kinds: must not list a kind twice"]);
+});
+
+const STEPUP = { name: "STEPUP", gamma0: 0, delta_gamma: 0.01, gamma_target: 0.65,
+  axes: [{ name: "edge", value0: 0, delta: 0.02, lower: -0.15, upper: 0.15 }] };
+const FRICTION = { name: "friction", value0: 0.75, delta: 0.05, lower: 0.05, upper: 0.8 };
+
+test("a region's inputs follow its task and axis, inside the axis's bounds", () => {
+  assert.deepEqual(regionTasks([STEPUP, { name: "ICE", axes: [] }, { name: "X" }]).map((t) => t.name), ["STEPUP"]);
+  const d = regionDefaults(STEPUP, STEPUP.axes[0]);
+  assert.deepEqual([d.low, d.high, d.gamma_target, d.rib_spacing, d.strategy, d.refine], ["-0.1", "0.1", "0.65", "0.05", "ribs", "0"]);
+  const hill = regionDefaults({ name: "HILL", delta_gamma: 3, gamma_target: 30 }, FRICTION);
+  assert.deepEqual([hill.low, hill.high, hill.rib_spacing], ["0.5", "0.8", "15"]);  // capped at the axis's upper bound
+});
+
+test("a region's request body: numbers parsed, empty ones left to the server, bad text sent as is", () => {
+  const values = { ...regionDefaults(STEPUP, STEPUP.axes[0]), task: "STEPUP", character: "planar", rib_budget: "",
+    high: "far" };
+  const { url, body } = buildRegion(values);
+  assert.equal(url, "/api/regions");
+  assert.deepEqual(body, { task: "STEPUP", character: "planar", axis: "edge", axis_range: [-0.1, "far"],
+    strategy: "ribs", method: "STOC2", gamma_target: 0.65, rib_spacing: 0.05, spine_budget: 2000, refine: 0, seed: 0 });
+  assert.equal("refine" in buildRegion({ ...values, strategy: "lines" }).body, false);
+  assert.equal(fieldOf(["body", "axis_range", 1]), "axis_range");
 });

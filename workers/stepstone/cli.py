@@ -427,11 +427,7 @@ def cmd_region(args) -> int:
     if not args.out:
         raise UsageError("--out is needed (where to write the region), unless --submit queues it on a server")
     out = _writable(args.out)  # before any simulation
-    spec = region.RegionSpec.build(
-        task=args.task, character=args.character, method=args.method, axis=args.axis,
-        axis_range=tuple(args.range), gamma_target=args.gamma_target, strategy=args.strategy,
-        rib_spacing=args.rib_spacing, spine_budget=args.spine_budget, rib_budget=args.rib_budget,
-        batch_size=args.batch_size, seed=args.seed).check()
+    spec = region.RegionSpec.build(**_region_fields(args)).check()
     evaluator = BatchedEvaluator(character=spec.character)
     checkpoint = None
     if args.checkpoint:
@@ -446,7 +442,8 @@ def cmd_region(args) -> int:
         def on_step(r):
             bar.total = r.budget()
             bar.update(r.evaluations() - bar.n)
-            bar.set_postfix_str(f"{sum(s.path is not None for s in r.subruns)}/{len(r.subruns)} paths")
+            bar.set_postfix_str(f"{sum(s.path is not None for s in r.subruns)}/{len(r.subruns)} paths"
+                                + (f", refined {len(r.rounds)}/{r.spec.refine}" if r.spec.refine else ""))
             if args.checkpoint:
                 tmp = Path(args.checkpoint + ".tmp")
                 tmp.write_text(json.dumps(r.checkpoint()))
@@ -462,8 +459,9 @@ def cmd_region(args) -> int:
     text = (f"{spec.task} over {doc['axes'][0]['name']} x {spec.axis} ({spec.strategy}, {spec.method}): "
             f"{len(doc['lines'])} lines, {doc['evaluations']} evaluations; region written to {out}")
     if check is not None:
+        spot = check["spot"]
         text += (f"\ninterpolated controllers do the task at {check['done']} of {check['centres']} cell centres "
-                 f"({check['reached']} reached)")
+                 f"({check['reached']} reached) and at {spot['done']} of {spot['points']} random points")
     _emit(summary, args.json, text)
     return 0
 
@@ -472,7 +470,7 @@ def _region_fields(args) -> dict:
     return dict(task=args.task, character=args.character, method=args.method, axis=args.axis,
                 axis_range=tuple(args.range), gamma_target=args.gamma_target, strategy=args.strategy,
                 rib_spacing=args.rib_spacing, spine_budget=args.spine_budget, rib_budget=args.rib_budget,
-                batch_size=args.batch_size, seed=args.seed)
+                refine=args.refine, batch_size=args.batch_size, seed=args.seed)
 
 
 def _submit_region(args) -> int:
@@ -897,6 +895,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spine-budget", type=_positive_int, default=2000,
                    help="evaluations of the spine (ribs) or of each line (lines)")
     p.add_argument("--rib-budget", type=_positive_int, default=300, help="evaluations of each rib")
+    p.add_argument("--refine", type=int, default=0, metavar="ROUNDS",
+                   help="ribs: rounds of refinement, each adding ribs inside the gamma cells whose centre the "
+                        "interpolated controller fails (default 0)")
     p.add_argument("--batch-size", type=_positive_int, default=16, help="STOC draws per batch")
     p.add_argument("--seed", type=int, default=0, help="the random seed")
     p.add_argument("--out", help="where to write the region JSON (checked before the run; with --submit "

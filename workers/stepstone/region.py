@@ -43,6 +43,7 @@ SCHEMA = "stepstone.region/1"
 CHECKPOINT_SCHEMA = "stepstone.region-checkpoint/1"
 STRATEGIES = ("ribs", "lines")
 MAX_LINES = 64  # ribs or lines in one region
+MAX_REFINE = 3  # rounds of refinement
 _FROZEN = ConfigDict(extra="forbid", frozen=True)
 
 
@@ -65,6 +66,9 @@ class RegionSpec(BaseModel):
     spine_budget: int = Field(2000, ge=1, le=MAX_BUDGET, strict=True,
                               description="evaluations of the spine (ribs) or of each line (lines)")
     rib_budget: int = Field(300, ge=1, le=MAX_BUDGET, strict=True, description="evaluations of each rib")
+    refine: int = Field(0, ge=0, le=MAX_REFINE, strict=True,
+                        description="ribs: rounds of refinement; each probes theta(gamma, value) at the cell "
+                                    "centres and adds ribs inside the gamma cells where one fails")
     batch_size: int = Field(16, ge=1, le=256, strict=True)
     seed: int = Field(0, ge=0, le=MAX_SEED, strict=True)
 
@@ -116,6 +120,8 @@ class RegionSpec(BaseModel):
         fixed["gamma_target"] = float(target)
         spacing = 5 * abs(task.delta_gamma) if self.rib_spacing is None else self.rib_spacing
         fixed["rib_spacing"] = float(spacing)
+        if self.refine and self.strategy != "ribs":
+            problems.append((("refine",), "refines ribs only: use strategy 'ribs' or refine 0"))
         n_lines = (abs(target - task.gamma0) / spacing if self.strategy == "ribs"
                    else (hi - lo) / axis.delta) if not problems else 0
         if n_lines + 1 > MAX_LINES:
@@ -151,6 +157,7 @@ class SubRun:
     seed: int
     path: dict | None = None  # the finished path (stepstone.path/2, without the final report)
     checkpoint: dict | None = None  # the running method's
+    round: int = 0  # 0: planned from the spine; r > 0: added by refinement round r
 
     def points(self) -> list[dict]:
         """Its path points so far (as stored): the finished path's, or the running method's."""
@@ -172,6 +179,8 @@ class Region:
         self.evaluator = evaluator
         self._method = None  # (index, Method) of the running sub-run
         self._t0, self._wall0 = time.perf_counter(), 0.0
+        # refinement rounds: {"probed": [cells as the dense check gives them], "added": [gammas of new ribs]}
+        self.rounds: list[dict] = []
         if checkpoint is None:
             self.subruns: list[SubRun] = self._first_subruns()
             self.planned = self.spec.strategy == "lines"
@@ -182,6 +191,7 @@ class Region:
                 raise InvalidInput("the checkpoint belongs to another region spec")
             self.subruns = [SubRun(**s) for s in checkpoint["subruns"]]
             self.planned = bool(checkpoint["planned"])
+            self.rounds = list(checkpoint.get("rounds", []))
             self._wall0 = float(checkpoint["wall_s"])
 
     # --- the family
@@ -211,16 +221,54 @@ class Region:
                 chosen.append(i)
         if len(gammas) - 1 not in chosen:
             chosen.append(len(gammas) - 1)
-        lo, hi = s.axis_range
         for i in sorted(chosen):
-            p = spine.points[i]
-            theta = [float(x) for x in p.vector(spine.parameter_names)]
-            for end in (hi, lo):
-                if end != a.value0:
-                    k = len(self.subruns)
-                    self.subruns.append(SubRun("rib", a.name, p.gamma, a.value0, end, theta, s.rib_budget,
-                                               sub_seed(s.seed, k)))
+            self._add_ribs(spine, spine.points[i], 0)
         self.planned = True
+
+    def _add_ribs(self, spine: Path, p: PathPoint, round_: int) -> None:
+        """A rib each way along the axis from spine point p, warm-started from its controller."""
+        s, a = self.spec, self.axis
+        theta = [float(x) for x in p.vector(spine.parameter_names)]
+        for end in (s.axis_range[1], s.axis_range[0]):
+            if end != a.value0:
+                k = len(self.subruns)
+                self.subruns.append(SubRun("rib", a.name, p.gamma, a.value0, end, theta, s.rib_budget,
+                                           sub_seed(s.seed, k), round=round_))
+
+    def _spine(self) -> Path | None:
+        sub = next((x for x in self.subruns if x.role == "spine"), None)
+        return None if sub is None or sub.path is None else Path.from_json(sub.path)
+
+    @property
+    def refined(self) -> bool:
+        """No refinement round is left to run (none asked, all run, or the last one added nothing)."""
+        return (self.spec.strategy != "ribs" or len(self.rounds) >= self.spec.refine
+                or bool(self.rounds and not self.rounds[-1]["added"]))
+
+    def _refine(self) -> None:
+        """One refinement round: theta(gamma, value) at the centres of today's cells not probed
+        before (one batch), then, in every gamma cell where a centre the family reaches fails, a
+        rib pair at the spine point nearest the cell's middle (strictly inside it, on no line yet)."""
+        s, t, a = self.spec, self.task, self.axis
+        fam = self.family()
+        seen = {(c["gamma"], c["value"]): c for r in self.rounds for c in r["probed"]}
+        gs, vs = check_grid(s, t, a, splits=fam.splits)
+        todo = [(g, v) for g, v in centres(gs, vs) if (g, v) not in seen and fam.covers(g, v)]
+        probed = _verdicts(fam, t, a, todo, self.evaluator)
+        seen.update({(c["gamma"], c["value"]): c for c in probed})
+        spine, ats = self._spine(), {ln.at for ln in fam.lines}
+        added: list[float] = []
+        for g0, g1 in itertools.pairwise(gs):
+            mid = (g0 + g1) / 2
+            if not any(not seen[(mid, v)]["done"] for v in centres_1d(vs) if (mid, v) in seen):
+                continue
+            inside = [q for q in spine.points if min(g0, g1) < q.gamma < max(g0, g1) and q.gamma not in ats
+                      and q.gamma not in added]
+            if inside and len(fam.lines) + len(added) < MAX_LINES:
+                q = min(inside, key=lambda q: abs(q.gamma - mid))
+                self._add_ribs(spine, q, len(self.rounds) + 1)
+                added.append(q.gamma)
+        self.rounds.append({"probed": probed, "added": added})
 
     def problem(self, sub: SubRun) -> Problem:
         """The 1-D problem a sub-run's method sees: the task's bounds and windows, its own axis."""
@@ -248,7 +296,7 @@ class Region:
 
     @property
     def done(self) -> bool:
-        return self.planned and all(s.path is not None for s in self.subruns)
+        return self.planned and all(s.path is not None for s in self.subruns) and self.refined
 
     def _current(self):
         index = next(i for i, s in enumerate(self.subruns) if s.path is None)
@@ -263,6 +311,9 @@ class Region:
     def step(self) -> None:
         """One continuation step of the running sub-run (planning the ribs when the spine ends)."""
         if self.done:
+            return
+        if self.planned and all(s.path is not None for s in self.subruns):
+            self._refine()
             return
         index, method = self._current()
         sub = self.subruns[index]
@@ -285,8 +336,10 @@ class Region:
                 on_step(self)
 
     def _count(self, key: str) -> int:
+        """Evaluations or simulations: the sub-runs' and the refinement probes' (one each)."""
         return sum(int(s.path[key]) if s.path is not None else
-                   int(s.checkpoint["state"][key]) if s.checkpoint is not None else 0 for s in self.subruns)
+                   int(s.checkpoint["state"][key]) if s.checkpoint is not None else 0
+                   for s in self.subruns) + sum(len(r["probed"]) for r in self.rounds)
 
     def evaluations(self) -> int:
         return self._count("evaluations")
@@ -298,16 +351,24 @@ class Region:
         """Evaluations the family may spend as far as it is planned (the ribs are planned when
         the spine ends)."""
         s = self.spec
-        if self.planned:
-            return sum(r.budget for r in self.subruns)
-        return s.spine_budget + 2 * (int(abs(s.gamma_target - self.task.gamma0) / s.rib_spacing) + 2) * s.rib_budget
+        ribs = 2 * (int(abs(s.gamma_target - self.task.gamma0) / s.rib_spacing) + 2)
+        planned = sum(r.budget for r in self.subruns) if self.planned else s.spine_budget + ribs * s.rib_budget
+        # each round left may at most probe every centre and add a rib pair in every gamma cell
+        # (so the cells at most double), and never more lines than MAX_LINES
+        left = 0 if self.refined else self.spec.refine - len(self.rounds)
+        cells, axis_cells = ribs // 2, len(check_grid(s, self.task, self.axis)[1]) - 1
+        extra = 0
+        for _ in range(max(0, left)):
+            extra += cells * axis_cells + 2 * min(cells, MAX_LINES) * s.rib_budget
+            cells *= 2
+        return planned + extra
 
     def wall_s(self) -> float:
         return self._wall0 + time.perf_counter() - self._t0
 
     def checkpoint(self) -> dict:
         return {"schema": CHECKPOINT_SCHEMA, "spec": self.spec.model_dump(mode="json"), "planned": self.planned,
-                "wall_s": self.wall_s(), "subruns": [s.to_json() for s in self.subruns]}
+                "wall_s": self.wall_s(), "subruns": [s.to_json() for s in self.subruns], "rounds": self.rounds}
 
     def map_points(self) -> list[dict]:
         """Every controller the region holds so far, finished sub-runs and the running one's points
@@ -329,9 +390,14 @@ class Region:
             pts = sub.points()
             out.append({"role": sub.role, "along": sub.along, "at": sub.at, "start": sub.start,
                         "target": sub.target, "budget": sub.budget, "finished": sub.path is not None,
-                        "reached": pts[-1]["gamma"] if pts else None,
+                        "reached": pts[-1]["gamma"] if pts else None, "round": sub.round,
                         "stop_reason": sub.path["stop_reason"] if sub.path is not None else None})
         return out
+
+    def refinement_summary(self) -> list[dict]:
+        """Per refinement round: centres probed, how many failed, the gammas of the ribs it added."""
+        return [{"round": k + 1, "probed": len(r["probed"]), "failed": sum(not c["done"] for c in r["probed"]),
+                 "added": r["added"]} for k, r in enumerate(self.rounds)]
 
     def gamma_reached(self) -> float | None:
         """The farthest gamma any line or the spine holds a controller at."""
@@ -359,6 +425,7 @@ class Region:
             "parameters": [p.public() for p in t.parameters],
             "lines_along": fam.along, "lines": [{"at": ln.at, "paths": [p.to_json() for p in ln.paths]}
                                                 for ln in fam.lines],
+            "splits": list(fam.splits), "refinement": self.refinement_summary(),
             "spine": spine, "evaluations": self.evaluations(), "simulations": self.simulations(),
             "wall_s": self.wall_s(), "reached": fam.reached_summary(), "check": check,
             "versions": continuation.versions(),
@@ -399,6 +466,7 @@ class Family:
 
     along: str  # "gamma" (lines) or the axis (ribs)
     lines: tuple[Line, ...]  # sorted by at
+    splits: tuple[float, ...] = ()  # the lines added by refinement: they cut the check's cells
 
     @classmethod
     def from_subruns(cls, spec: RegionSpec, subs: list[SubRun], axis) -> Family:
@@ -406,7 +474,8 @@ class Family:
         for s in subs:
             groups.setdefault(s.at, []).append(Path.from_json(s.path))
         along = axis.name if spec.strategy == "ribs" else "gamma"
-        return cls(along, tuple(Line(at, tuple(ps)) for at, ps in sorted(groups.items())))
+        splits = tuple(sorted({s.at for s in subs if s.round > 0}))
+        return cls(along, tuple(Line(at, tuple(ps)) for at, ps in sorted(groups.items())), splits)
 
     @classmethod
     def from_document(cls, doc: dict) -> Family:
@@ -414,7 +483,8 @@ class Family:
             raise InvalidInput(f"not a Stepstone region (schema {doc.get('schema')!r}, expected {SCHEMA!r})")
         try:
             return cls(doc["lines_along"], tuple(Line(float(ln["at"]), tuple(Path.from_json(p) for p in ln["paths"]))
-                                                 for ln in doc["lines"]))
+                                                 for ln in doc["lines"]),
+                       tuple(sorted(float(x) for x in doc.get("splits", []))))
         except (KeyError, TypeError, ValueError) as err:
             raise InvalidInput(f"malformed region file: {err}") from None
 
@@ -476,47 +546,94 @@ class Family:
                  "stop_reasons": [p.stop_reason for p in ln.paths]} for ln in self.lines]
 
 
-def check_grid(spec: RegionSpec, task, axis) -> tuple[list[float], list[float]]:
+def check_grid(spec: RegionSpec, task, axis, *, splits=()) -> tuple[list[float], list[float]]:
     """The box's cell edges, the same for either strategy: gamma every rib_spacing, the axis
-    every delta (both ends included)."""
+    every delta (both ends included); a refined family's added lines (`splits`) cut its gamma
+    cells further, so its centres lie between the lines that now bracket them."""
     def edges(a, b, d):
         n = max(1, int(math.ceil(abs(b - a) / d - 1e-9)))
         return [a + (b - a) * i / n for i in range(n + 1)]
 
     lo, hi = spec.axis_range
-    return edges(task.gamma0, spec.gamma_target, spec.rib_spacing), edges(lo, hi, axis.delta)
+    gs = edges(task.gamma0, spec.gamma_target, spec.rib_spacing)
+    inner = [x for x in splits if min(gs[0], gs[-1]) < x < max(gs[0], gs[-1]) and x not in gs]
+    gs = sorted([*gs, *inner], reverse=gs[-1] < gs[0])
+    return gs, edges(lo, hi, axis.delta)
+
+
+def centres_1d(edges: list[float]) -> list[float]:
+    return [(a + b) / 2 for a, b in itertools.pairwise(edges)]
+
+
+def centres(gs: list[float], vs: list[float]) -> list[tuple[float, float]]:
+    return [(g, v) for g in centres_1d(gs) for v in centres_1d(vs)]
+
+
+def _verdicts(family: Family, task, axis, points, evaluator, theta_at=None) -> list[dict]:
+    """theta(gamma, value) simulated at each point (one batch): {gamma, value, done, reason}."""
+    from stepstone.evaluation import Candidate
+
+    theta_at = theta_at or family.theta_at
+    if not points:
+        return []
+    results = evaluator.evaluate(task, [Candidate(g, tuple(theta_at(g, v)), **axis.candidate_fields(v))
+                                        for g, v in points])
+    return [{"gamma": g, "value": v, "done": not r.failed, "reason": r.reason}
+            for (g, v), r in zip(points, results, strict=True)]
+
+
+def _tally(cells: list[dict]) -> dict:
+    n, reached = len(cells), [c for c in cells if c["reason"] != "not reached"]
+    done = sum(c["done"] for c in cells)
+    return {"reached": len(reached), "done": done, "share_done": done / n if n else 0.0,
+            "share_done_of_reached": done / len(reached) if reached else 0.0}
 
 
 INTERPOLATIONS = ("linear", "nearest-line")
+SPOT_SEED = 20_080_811  # the spot check's own draws, apart from every run's seed
 
 
-def dense_check(family: Family, spec: RegionSpec, evaluator, *, interpolation: str = "linear") -> dict:
+def spot_points(spec: RegionSpec, task, n: int) -> list[tuple[float, float]]:
+    """n points drawn uniformly over the box, the same for a spec whatever the family: where no
+    line, rib or refinement probe was put on purpose."""
+    rng = np.random.default_rng([SPOT_SEED, int(spec.seed)])
+    lo, hi = spec.axis_range
+    g = rng.uniform(min(task.gamma0, spec.gamma_target), max(task.gamma0, spec.gamma_target), n)
+    v = rng.uniform(lo, hi, n)
+    return [(float(a), float(b)) for a, b in zip(g, v, strict=True)]
+
+
+def dense_check(family: Family, spec: RegionSpec, evaluator, *, interpolation: str = "linear",
+                spots: int | None = None) -> dict:
     """Does theta(gamma, value) do the task at every cell centre of the box? One batch. The share
     is over every centre (one the family does not reach counts as not done) and over the
     reached ones. `nearest-line` instead takes the nearer line's own controller (no blend
-    between lines): the alternative the blend is measured against."""
+    between lines): the alternative the blend is measured against.
+
+    `spots` (default: as many as the box's unrefined cells) points drawn at random over the box
+    are judged too, apart (`spot`): a refined family chose where to add lines by its failing
+    centres, the spots were never looked at."""
     if interpolation not in INTERPOLATIONS:
         raise InvalidInput(f"interpolation must be one of {', '.join(INTERPOLATIONS)}")
     theta_at = family.theta_at if interpolation == "linear" else family.nearest_line_theta
-    from stepstone.evaluation import Candidate
-
     spec = spec.check()
     task = spec.task_for()
     axis = task.axis(spec.axis)
-    gs, vs = check_grid(spec, task, axis)
-    centres = [((g0 + g1) / 2, (v0 + v1) / 2) for g0, g1 in itertools.pairwise(gs) for v0, v1 in itertools.pairwise(vs)]
-    reached = [c for c in centres if family.covers(*c)]
-    results = evaluator.evaluate(task, [Candidate(g, tuple(theta_at(g, v)), **axis.candidate_fields(v))
-                                        for g, v in reached])
-    done = [not r.failed for r in results]
-    cells = [{"gamma": g, "value": v, "done": d, "reason": r.reason}
-             for (g, v), d, r in zip(reached, done, results, strict=True)]
-    cells += [{"gamma": g, "value": v, "done": False, "reason": "not reached"} for g, v in centres
-              if not family.covers(g, v)]
-    return {"centres": len(centres), "reached": len(reached), "done": int(sum(done)),
-            "share_done": sum(done) / len(centres) if centres else 0.0,
-            "share_done_of_reached": sum(done) / len(reached) if reached else 0.0,
-            "cells": sorted(cells, key=lambda c: (c["gamma"], c["value"]))}
+
+    def judge(points):
+        reached = [c for c in points if family.covers(*c)]
+        cells = _verdicts(family, task, axis, reached, evaluator, theta_at)
+        cells += [{"gamma": g, "value": v, "done": False, "reason": "not reached"} for g, v in points
+                  if not family.covers(g, v)]
+        return sorted(cells, key=lambda c: (c["gamma"], c["value"]))
+
+    gs, vs = check_grid(spec, task, axis, splits=family.splits)
+    cells = judge(centres(gs, vs))
+    base = check_grid(spec, task, axis)
+    n_spots = (len(base[0]) - 1) * (len(base[1]) - 1) if spots is None else int(spots)
+    spot = judge(spot_points(spec, task, n_spots))
+    return {"centres": len(cells), **_tally(cells), "cells": cells,
+            "spot": {"points": len(spot), **_tally(spot), "cells": spot}}
 
 
 def theta_document(doc: dict, gamma: float, value: float) -> dict:

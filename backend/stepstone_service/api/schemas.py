@@ -147,6 +147,9 @@ class RegionPublic(BaseModel):
     axes: list[RegionAxisPublic]
     points: list[RegionPointPublic]
     subruns: list[dict[str, Any]]
+    refine: int = Field(..., description="rounds of refinement asked for")
+    refinement: list[dict[str, Any]] = Field(..., description="per round run so far: centres probed, "
+                                                              "how many failed, the gammas of the ribs it added")
     evaluations: int
     budget: int
     check: dict[str, Any] | None

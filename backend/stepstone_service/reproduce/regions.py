@@ -3,15 +3,16 @@ issue #16's two regions, each covered two ways, measured.
 
 * `REGIONS`: STEPUP over heights 0-0.5 m x the step edge 0.1 m nearer or farther, and HILL over
   0-25 deg x every surface's friction 0.4-1.0, STOC2, seed 0.
-* Each is covered by `ribs` (a spine along gamma, ribs along the axis from its points) and by
-  `lines` (separate 1-D paths along gamma, one per axis step: what separate 1-D jobs for the
-  same coverage cost). A region document goes to `<out-dir>/regions/<name>-<strategy>.json`; one
-  already there whose spec is this one is kept, and a run cut off resumes from its checkpoint
-  beside it.
-* `<out-dir>/regions.json`: per region and strategy, the evaluations, how far every line got,
-  and the dense check at the box's cell centres, with theta(gamma, value) blended between lines
-  and, for comparison, the nearer line's own controller. The report's "Multidimensional
-  continuation" section reads it.
+* Each is covered three ways (`VARIANTS`): `ribs` (a spine along gamma, ribs along the axis
+  from its points), `refined` (the same ribs, then refinement rounds adding ribs inside the
+  gamma cells where a centre fails) and `lines` (separate 1-D paths along gamma, one per axis
+  step: what separate 1-D jobs for the same coverage cost). A region document goes to
+  `<out-dir>/regions/<name>-<variant>.json`; one already there whose spec is this one is kept,
+  and a run cut off resumes from its checkpoint beside it.
+* `<out-dir>/regions.json`: per region and variant, the evaluations, how far every line got,
+  and the dense check at the cell centres and at random points of the box, with theta(gamma,
+  value) blended between lines and, for comparison, the nearer line's own controller. The
+  report's "Multidimensional continuation" section reads it.
 """
 
 from __future__ import annotations
@@ -33,16 +34,21 @@ REGIONS = {
     "stepup-edge": dict(task="STEPUP", axis="edge", axis_range=(-0.1, 0.1), gamma_target=0.5, rib_spacing=0.05),
     "hill-friction": dict(task="HILL", axis="friction", axis_range=(0.4, 1.0), gamma_target=25.0, rib_spacing=5.0),
 }
-STRATEGIES = region.STRATEGIES
+VARIANTS = {"ribs": dict(strategy="ribs"), "refined": dict(strategy="ribs", refine=2), "lines": dict(strategy="lines")}
 COMMON = dict(method="STOC2", seed=0, spine_budget=4000, rib_budget=300)
 
 
-def spec_for(name: str, strategy: str) -> region.RegionSpec:
-    return region.RegionSpec.build(**REGIONS[name], **COMMON, strategy=strategy).check()
+def spec_for(name: str, variant: str) -> region.RegionSpec:
+    return region.RegionSpec.build(**REGIONS[name], **COMMON, **VARIANTS[variant]).check()
 
 
-def doc_file(root: Path, name: str, strategy: str) -> Path:
-    return root / FOLDER / f"{name}-{strategy}.json"
+def doc_file(root: Path, name: str, variant: str) -> Path:
+    return root / FOLDER / f"{name}-{variant}.json"
+
+
+def label(spec: dict) -> str:
+    """A variant as the report names it: its strategy, and its refinement rounds if any."""
+    return spec["strategy"] + (f", refined ×{spec['refine']}" if spec.get("refine") else "")
 
 
 def load(root: Path) -> dict | None:
@@ -50,12 +56,17 @@ def load(root: Path) -> dict | None:
     return json.loads(f.read_text()) if f.exists() else None
 
 
-def run_one(root: Path, name: str, strategy: str, *, log: Callable[[str], None]) -> dict:
-    """The region document, run (or resumed) unless one with this spec is stored."""
-    spec, f = spec_for(name, strategy), doc_file(root, name, strategy)
+def run_one(root: Path, name: str, variant: str, *, log: Callable[[str], None]) -> dict:
+    """The region document, run (or resumed) unless one with this spec is stored (one stored
+    before the check judged random points gets its check again: the same centres, and the spots)."""
+    spec, f = spec_for(name, variant), doc_file(root, name, variant)
     if f.exists():
         doc = json.loads(f.read_text())
         if region.RegionSpec.model_validate(doc["spec"]).check() == spec and doc.get("check"):
+            if "spot" not in doc["check"]:
+                doc["check"] = region.dense_check(region.Family.from_document(doc), spec,
+                                                  BatchedEvaluator(character=spec.character))
+                f.write_text(json.dumps(doc) + "\n")
             return doc
     f.parent.mkdir(parents=True, exist_ok=True)
     ck = f.with_suffix(".checkpoint.json")
@@ -68,12 +79,12 @@ def run_one(root: Path, name: str, strategy: str, *, log: Callable[[str], None])
         tmp.write_text(json.dumps(r.checkpoint()))
         tmp.replace(ck)
 
-    log(f"{name} {strategy}: running ({run.evaluations()} evaluations already spent)")
+    log(f"{name} {variant}: running ({run.evaluations()} evaluations already spent)")
     run.run(on_step=save)
     doc = run.document(check=region.dense_check(run.family(), spec, evaluator))
     f.write_text(json.dumps(doc) + "\n")
     ck.unlink(missing_ok=True)
-    log(f"{name} {strategy}: {doc['evaluations']} evaluations, {time.perf_counter() - t0:.0f} s")
+    log(f"{name} {variant}: {doc['evaluations']} evaluations, {time.perf_counter() - t0:.0f} s")
     return doc
 
 
@@ -83,6 +94,14 @@ def _map(check: dict) -> list[str]:
     vs = sorted({c["value"] for c in check["cells"]})
     done = {(c["gamma"], c["value"]): c["done"] for c in check["cells"]}
     return ["".join("#" if done[(g, v)] else "." for v in vs) for g in gs]
+
+
+def _counts(check: dict) -> dict:
+    """A dense check without its cells (the spot check's likewise)."""
+    out = {k: v for k, v in check.items() if k not in ("cells", "spot")}
+    if "spot" in check:
+        out["spot"] = {k: v for k, v in check["spot"].items() if k != "cells"}
+    return out
 
 
 def summary(doc: dict, alt: dict) -> dict:
@@ -95,24 +114,24 @@ def summary(doc: dict, alt: dict) -> dict:
             "spine": None if spine is None else {"gamma_reached": spine["gamma_reached"],
                                                   "evaluations": spine["evaluations"]},
             "reached": doc["reached"], "axes": doc["axes"],
-            "check": {k: v for k, v in check.items() if k != "cells"}, "map": _map(check),
-            "reasons": dict(reasons.most_common()),
-            "nearest_line": {k: v for k, v in alt.items() if k != "cells"}}
+            "refinement": doc.get("refinement", []),
+            "check": _counts(check), "map": _map(check), "reasons": dict(reasons.most_common()),
+            "nearest_line": _counts(alt)}
 
 
-def measure(root: Path, *, names=tuple(REGIONS), strategies=STRATEGIES, command: str = "stepstone reproduce",
+def measure(root: Path, *, names=tuple(REGIONS), variants=tuple(VARIANTS), command: str = "stepstone reproduce",
             log: Callable[[str], None] = lambda _: None) -> dict:
     t0 = time.perf_counter()
     out = {"schema": SCHEMA, "command": command, "goal": GOAL, "common": COMMON, "entries": {}}
     old = load(root) or {}
     out["entries"].update(old.get("entries", {}))
     for name in names:
-        for strategy in strategies:
-            doc = run_one(root, name, strategy, log=log)
+        for variant in variants:
+            doc = run_one(root, name, variant, log=log)
             spec = region.RegionSpec.model_validate(doc["spec"]).check()
             alt = region.dense_check(region.Family.from_document(doc), spec, BatchedEvaluator(character=spec.character),
                                      interpolation="nearest-line")
-            out["entries"][f"{name}-{strategy}"] = summary(doc, alt)
+            out["entries"][f"{name}-{variant}"] = summary(doc, alt)
     out["wall_s"] = time.perf_counter() - t0
     (root / FILE).write_text(json.dumps(out, indent=1) + "\n")
     return out

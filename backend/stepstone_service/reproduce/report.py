@@ -484,16 +484,21 @@ def regions_section(doc: dict | None, *, root: Path, out: Path | None = None) ->
     lines += [f"One skill over a box of two task axes (`stepstone region`), {c['method']}, seed {c['seed']}, "
               f"spine and lines {c['spine_budget']} evaluations each, ribs {c['rib_budget']}. *ribs*: a spine "
               "along γ at the axis's nominal value, then at spine points about one cell apart a rib along the "
-              "axis each way, warm-started from the spine point's controller. *lines*: separate 1-D paths along "
-              "γ from θ0, one per axis step (the cost of separate 1-D jobs for the same coverage). *Cell "
-              "centres*: the box cut every rib spacing in γ and every axis step, each centre simulated once "
-              "with θ(γ, value) blended linearly between the two lines around it (*blend*) and, for "
-              "comparison, with the nearer line's own controller (*nearest line*); a centre the lines do not "
-              "reach counts as not done. Every stored controller of a family does the task where it is "
-              f"stored (tested). Goal: ≥ {100 * doc['goal']:.0f} % of the cell centres. Data: `{where}`, the "
-              "region documents in `regions/`.", "",
+              "axis each way, warm-started from the spine point's controller. *refined*: the same ribs, then "
+              "rounds that simulate θ(γ, value) at the centres of the current cells and add a rib pair (from "
+              "the spine point nearest the middle) inside every γ cell where a centre fails; the added ribs cut "
+              "those cells, so the check's centres there are new points between the lines. *lines*: separate "
+              "1-D paths along γ from θ0, one per axis step (the cost of separate 1-D jobs for the same "
+              "coverage). *Cell centres*: the box cut every rib spacing in γ (and at a refined family's added "
+              "ribs) and every axis step, each centre simulated once with θ(γ, value) blended linearly between "
+              "the two lines around it (*blend*) and, for comparison, with the nearer line's own controller "
+              "(*nearest line*); a centre the lines do not reach counts as not done. *Random points*: as many "
+              "points as the box has unrefined cells, drawn uniformly over the box with the spec's seed, "
+              "judged the same way: points nobody chose, which refinement never looked at. Every stored "
+              f"controller of a family does the task where it is stored (tested). Goal: ≥ {100 * doc['goal']:.0f} % "
+              f"of the cell centres. Data: `{where}`, the region documents in `regions/`.", "",
               "| region | strategy | lines | evaluations | lines reaching the box's edge | cell centres done (blend) "
-              "| nearest line | most common failures |", "|---|---|---|---|---|---|---|---|"]
+              "| random points (blend) | nearest line | most common failures |", "|---|---|---|---|---|---|---|---|---|"]
     for _key, e in sorted(doc["entries"].items()):
         s = e["spec"]
         a0, a1 = e["axes"]
@@ -502,10 +507,19 @@ def regions_section(doc: dict | None, *, root: Path, out: Path | None = None) ->
         full = sum(all(r == "reached target" for r in ln["stop_reasons"]) for ln in e["reached"])
         ch, nl = e["check"], e["nearest_line"]
         fails = ", ".join(f"{k} {v}" for k, v in list(e["reasons"].items())[:3]) or "–"
-        lines.append(f"| {box} | {s['strategy']} | {e['lines']} | {e['evaluations']} | {full} of {len(e['reached'])} "
-                     f"| {_region_cell(ch['share_done'], ch['done'], ch['centres'])} "
+        spot = ch.get("spot")
+        spot_cell = _region_cell(spot["share_done"], spot["done"], spot["points"]) if spot else "–"
+        lines.append(f"| {box} | {regions.label(s)} | {e['lines']} | {e['evaluations']} | {full} of {len(e['reached'])} "
+                     f"| {_region_cell(ch['share_done'], ch['done'], ch['centres'])} | {spot_cell} "
                      f"| {_region_cell(nl['share_done'], nl['done'], nl['centres'])} | {fails} |")
     lines.append("")
+    for key, e in sorted(doc["entries"].items()):
+        for r in e.get("refinement", []):
+            lines.append(f"{key}: round {r['round']} probed {r['probed']} centres, {r['failed']} failed, "
+                         f"added ribs at {e['axes'][0]['name']} "
+                         + (", ".join(f"{g:.3g}" for g in r["added"]) or "none") + ".")
+        if e.get("refinement"):
+            lines.append("")
     for key, e in sorted(doc["entries"].items()):
         a0, a1 = e["axes"]
         short = []

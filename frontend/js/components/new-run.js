@@ -8,21 +8,10 @@ import { buildRun, checkRun, fieldErrors, hasErrors, OPTION_FIELDS, optionDefaul
   robustRules } from "../forms.js";
 import { experimentHref, jobHref } from "../router.js";
 import { clear, h } from "../dom.js";
+import { field, numberInput, showFieldErrors } from "./fields.js";
 
 const FIELDS = ["task", "character", "methods", "budget", "seed", ...OPTION_FIELDS.map((f) => `options.${f.key}`),
   "options.robust", ...ROBUST_FIELDS.map((f) => `options.robust.${f.key}`)];
-
-function field(name, label, input, hint = null) {
-  return h("div", { class: "field", dataset: { field: name } },
-    h("label", { for: `f-${name}` }, label), input,
-    hint ? h("small", { class: "hint" }, hint) : null,
-    h("div", { class: "field-error", id: `err-${name}`, role: "alert" }));
-}
-
-function numberInput(name, value, step = "any") {
-  return h("input", { id: `f-${name}`, name, type: "text", inputmode: "decimal", value, step,
-    "aria-describedby": `err-${name}`, autocomplete: "off" });
-}
 
 export function mountNewRun(el, { api, catalogue, params, navigate }) {
   const { methods, defaults } = catalogue;
@@ -94,15 +83,9 @@ export function mountNewRun(el, { api, catalogue, params, navigate }) {
     submit.textContent = n > 1 ? `Start experiment (${n} methods)` : "Start job";
   }
   function showErrors(errs) {
-    for (const node of form.querySelectorAll(".field-error")) node.textContent = "";
-    for (const node of form.querySelectorAll(".invalid")) node.classList.remove("invalid");
-    for (const [name, msgs] of Object.entries(errs.fields)) {
-      const box = form.querySelector(`#err-${CSS.escape(name)}`);
-      box.textContent = msgs.join("; ");
-      box.closest(".field").classList.add("invalid");
-      if (name.startsWith("options.") && name !== "options.robust" && !name.startsWith("options.robust.")) advanced.open = true;
-    }
-    general.textContent = errs.other.join("; ");
+    showFieldErrors(form, general, errs);
+    if (Object.keys(errs.fields).some((name) => name.startsWith("options.") && name !== "options.robust"
+      && !name.startsWith("options.robust."))) advanced.open = true;
   }
 
   async function onSubmit(e) {

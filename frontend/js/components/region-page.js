@@ -16,7 +16,7 @@ function subrunRow(s, k, axes) {
   const along = s.along === "gamma" ? axes[0].name : s.along;
   const other = s.along === "gamma" ? axes[1].name : axes[0].name;
   return h("tr", { dataset: { sub: k, role: s.role, finished: String(s.finished) } },
-    h("td", {}, String(k)), h("td", {}, s.role), h("td", {}, `${along} from ${fmt(s.start)} to ${fmt(s.target)}`),
+    h("td", {}, String(k)), h("td", {}, s.round ? `${s.role} (refinement ${s.round})` : s.role), h("td", {}, `${along} from ${fmt(s.start)} to ${fmt(s.target)}`),
     h("td", {}, `${other} = ${fmt(s.at)}`),
     h("td", {}, s.reached === null ? "—" : fmt(s.reached, 4)), h("td", {}, String(s.budget)),
     h("td", {}, s.finished ? (s.stop_reason || "ended") : s.reached === null ? "waiting" : "running"));
@@ -107,14 +107,18 @@ export function mountRegionPage(el, { api, id, job: first }) {
     mapEl.dataset.points = String((view.points || []).length);
     mapEl.dataset.cells = String(view.check?.cells?.length || 0);
     const lines = view.subruns.filter((s) => s.role !== "spine");
+    const rounds = view.refinement || [];
+    const refined = rounds.reduce((n, r) => n + r.added.length, 0);
     summary.textContent = `${view.points.length} controllers so far on ${view.subruns.length} sub-runs (${view.strategy}`
-      + `${lines.length ? `, ${lines.length} ${lines[0].role}s` : ""}); ${view.evaluations} of ${view.budget} evaluations.`;
+      + `${lines.length ? `, ${lines.length} ${lines[0].role}s` : ""}); ${view.evaluations} of ${view.budget} evaluations.`
+      + (view.refine ? ` Refinement: ${rounds.length} of ${view.refine} rounds run, ${refined} rib pairs added.` : "");
     const c = view.check;
     checkEl.hidden = !c;
     if (c) {
       checkEl.className = c.share_done >= 0.95 ? "ok" : "failed";
       checkEl.textContent = `Dense check: the interpolated controller does the task at ${c.done} of ${c.centres} cell centres`
-        + ` (${Math.round(100 * c.share_done)} %; ${c.reached} reached by the family).`;
+        + ` (${Math.round(100 * c.share_done)} %; ${c.reached} reached by the family)`
+        + (c.spot ? ` and at ${c.spot.done} of ${c.spot.points} random points (${Math.round(100 * c.spot.share_done)} %).` : ".");
     }
     clear(subBody).append(...view.subruns.map((s, k) => subrunRow(s, k, view.axes)));
   });
