@@ -160,6 +160,28 @@ def test_a_refined_region_resumes_bit_for_bit_after_its_probe(refined):
     assert resumed.evaluations() == r.evaluations() and resumed.budget() == r.budget()
 
 
+def test_a_robust_region_runs_every_candidate_on_its_scenarios_and_resumes_bit_for_bit():
+    spec = region.RegionSpec.build(**{**SMALL, "spine_budget": 30, "rib_budget": 12},
+                                   robust={"scenarios": 2, "magnitude": "small"}).check()
+    whole = region.Region(spec, BatchedEvaluator(character="planar"))
+    whole.run()
+    assert whole.simulations() >= 2 * whole.evaluations() > 0  # K simulations per evaluation
+    plain = region.Region(spec.model_copy(update={"robust": None}), BatchedEvaluator(character="planar"))
+    plain.run()
+    assert _facts(plain.document()) != _facts(whole.document())  # the scenarios change what is chosen
+    cut = region.Region(spec, BatchedEvaluator(character="planar"))
+    for _ in range(4):
+        cut.step()
+    resumed = region.Region(spec, SerialEvaluator(character="planar"), checkpoint=json.loads(json.dumps(cut.checkpoint())))
+    resumed.run()
+    assert _facts(resumed.document()) == _facts(whole.document())
+    # every stored controller still does the task in the nominal scene
+    points = whole.family().points()
+    results = BatchedEvaluator(character="planar").evaluate(whole.task, [
+        Candidate(g, tuple(q.vector(whole.task.parameter_names)), **whole.axis.candidate_fields(v)) for g, v, q in points])
+    assert [r.reason for r in results if r.failed] == []
+
+
 @pytest.mark.parametrize("fields,where,needle", [
     (dict(axis="height"), "axis", "no axis 'height'"),
     (dict(task="ICE", axis="edge"), "axis", "ICE has no axis"),
@@ -170,12 +192,13 @@ def test_a_refined_region_resumes_bit_for_bit_after_its_probe(refined):
     (dict(rib_spacing=0.0005), "rib_spacing", "at most 64"),
     (dict(strategy="lines", refine=1), "refine", "refines ribs only"),
     (dict(refine=9), "refine", "less than or equal to 3"),
+    (dict(robust={"scenarios": 0}), "robust", "greater than or equal to 1"),
 ])
 def test_bad_region_specs_name_their_field(fields, where, needle):
     with pytest.raises(region.InvalidRun) as err:
         region.RegionSpec.build(**{**SMALL, **fields}).check()
     locs = [loc for loc, _ in err.value.problems]
-    assert (where,) in locs and needle in str(err.value)
+    assert any(loc[:1] == (where,) for loc in locs) and needle in str(err.value)
 
 
 def test_region_cli_refuses_bad_input_in_one_line(run_cli, tmp_path):

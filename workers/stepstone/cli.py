@@ -470,7 +470,7 @@ def _region_fields(args) -> dict:
     return dict(task=args.task, character=args.character, method=args.method, axis=args.axis,
                 axis_range=tuple(args.range), gamma_target=args.gamma_target, strategy=args.strategy,
                 rib_spacing=args.rib_spacing, spine_budget=args.spine_budget, rib_budget=args.rib_budget,
-                refine=args.refine, batch_size=args.batch_size, seed=args.seed)
+                refine=args.refine, batch_size=args.batch_size, seed=args.seed, robust=_robust(args))
 
 
 def _submit_region(args) -> int:
@@ -794,6 +794,11 @@ def _run_options(p, *, server: bool) -> None:
                    help="multiplies every parameter's window" + (" (default: 1)" if server else ""))
     p.add_argument("--batch-size", type=_positive_int, default=None if server else 16,
                    help="STOC draws evaluated per batch" + (" (default: 16)" if server else ""))
+    _robust_arguments(p)
+
+
+def _robust_arguments(p) -> None:
+    """--robust-*: robust evaluation (`_robust` reads them), for a run and for a region."""
     p.add_argument("--robust-scenarios", type=_positive_int, metavar="K",
                    help="robust evaluation: every candidate on K scenarios of the perturbation family, the "
                         "same K within a continuation step (at most 32; default: off)")
@@ -898,6 +903,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--refine", type=int, default=0, metavar="ROUNDS",
                    help="ribs: rounds of refinement, each adding ribs inside the gamma cells whose centre the "
                         "interpolated controller fails (default 0)")
+    _robust_arguments(p)
     p.add_argument("--batch-size", type=_positive_int, default=16, help="STOC draws per batch")
     p.add_argument("--seed", type=int, default=0, help="the random seed")
     p.add_argument("--out", help="where to write the region JSON (checked before the run; with --submit "

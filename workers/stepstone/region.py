@@ -37,7 +37,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from stepstone.errors import InvalidInput
 from stepstone.methods import Outcome, Path, PathPoint, Problem, get_method
-from stepstone.runspec import MAX_BUDGET, MAX_SEED, InvalidRun, canonical_character, canonical_method, gamma_problem
+from stepstone.runspec import (MAX_BUDGET, MAX_SEED, InvalidRun, RobustOptions, canonical_character, canonical_method,
+                               gamma_problem)
 
 SCHEMA = "stepstone.region/1"
 CHECKPOINT_SCHEMA = "stepstone.region-checkpoint/1"
@@ -71,6 +72,8 @@ class RegionSpec(BaseModel):
                                     "centres and adds ribs inside the gamma cells where one fails")
     batch_size: int = Field(16, ge=1, le=256, strict=True)
     seed: int = Field(0, ge=0, le=MAX_SEED, strict=True)
+    robust: RobustOptions | None = Field(None, description="robust evaluation of every sub-run's candidates, as a "
+                                                            "run's (each sub-run draws its scenarios from its own seed)")
 
     @classmethod
     def build(cls, **fields) -> RegionSpec:
@@ -274,23 +277,32 @@ class Region:
         """The 1-D problem a sub-run's method sees: the task's bounds and windows, its own axis."""
         from stepstone.evaluation import Candidate
 
-        t, a, ev = self.task, self.axis, self.evaluator
+        t, a, ev, robust = self.task, self.axis, self.evaluator, self.spec.robust
         if sub.along == "gamma":
             fields = a.candidate_fields(sub.at)
 
-            def batch_fn(points, step):
-                return _outcomes(ev.evaluate(t, [Candidate(g, tuple(th), **fields) for g, th in points]))
+            def place(g):
+                return g, fields
 
             delta, c0 = t.delta_gamma, t.c0
         else:
-            def batch_fn(points, step):
-                return _outcomes(ev.evaluate(t, [Candidate(sub.at, tuple(th), **a.candidate_fields(v))
-                                                 for v, th in points]))
+            def place(v):
+                return sub.at, a.candidate_fields(v)
 
             delta, c0 = math.copysign(a.delta, sub.target - sub.start), a.c0
+        if robust is not None:  # each point on K scenarios of its step, all in one call
+            from stepstone import robust as robust_evaluation
+
+            batch_fn = robust_evaluation.batch_fn(t, ev, robust, sub.seed, place=place)
+        else:
+            def batch_fn(points, step):
+                return _outcomes(ev.evaluate(t, [Candidate(gamma, tuple(th), **fields)
+                                                 for gamma, fields, th in ((*place(g), th) for g, th in points)]))
+
         return Problem(name=t.name, gamma0=sub.start, delta_gamma=delta, gamma_target=sub.target,
                        theta0=np.asarray(sub.theta0, dtype=float), lower=t.lower(), upper=t.upper(),
-                       window=t.window(), c0=c0, parameter_names=t.parameter_names, batch_fn=batch_fn)
+                       window=t.window(), c0=c0, parameter_names=t.parameter_names, batch_fn=batch_fn,
+                       scenarios=1 if robust is None else robust.scenarios, step_keyed=robust is not None)
 
     # --- running
 

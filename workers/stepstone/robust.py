@@ -69,13 +69,17 @@ def combine(results, scenario_list, options) -> Outcome:
     return Outcome(f=float(f), failed=False, terms=terms, reason=None)
 
 
-def batch_fn(task, evaluator, options, seed: int):
-    """The Problem's batch function for robust evaluation: n points × K scenarios, one call."""
+def batch_fn(task, evaluator, options, seed: int, place=None):
+    """The Problem's batch function for robust evaluation: n points × K scenarios, one call.
+    `place(g)` gives a point's task gamma and its further Candidate fields (a region's sub-run
+    walks along an axis: its points' "gamma" is the axis value); default: (g, {})."""
+    place = place or (lambda g: (g, {}))
 
     def run(points, step):
         scen = scenarios(task, options, seed=seed, step=step)
         k = len(scen)
-        cands = [Candidate(g, tuple(t), perturbation=p) for g, t in points for p in scen]
+        cands = [Candidate(gamma, tuple(t), perturbation=p, **fields)
+                 for gamma, fields, t in ((*place(g), t) for g, t in points) for p in scen]
         results = evaluator.evaluate(task, cands)
         return [combine(results[i * k:(i + 1) * k], scen, options) for i in range(len(points))]
 
