@@ -3,6 +3,7 @@ edge's distance, run for real in MuJoCo. Deterministic, resumable bit for bit, t
 value) equal to the stored controller on its lines, every stored controller doing the task,
 and bad input refused with its field."""
 
+import itertools
 import json
 
 import numpy as np
@@ -128,7 +129,7 @@ def test_refinement_adds_ribs_inside_the_cells_whose_centre_fails(refined):
     for g in first["added"]:
         # a spine point, inside a gamma cell of the unrefined grid one of whose centres failed
         assert g in spine
-        cell = next((a, b) for a, b in zip(base, base[1:]) if a < g < b)
+        cell = next((a, b) for a, b in itertools.pairwise(base) if a < g < b)
         assert any(c["gamma"] == pytest.approx((cell[0] + cell[1]) / 2) for c in failed)
     # the refined family's check judges new points: its centres there sit between lines, on none
     fam = r.family()
@@ -172,13 +173,15 @@ def test_a_robust_region_runs_every_candidate_on_its_scenarios_and_resumes_bit_f
     cut = region.Region(spec, BatchedEvaluator(character="planar"))
     for _ in range(4):
         cut.step()
-    resumed = region.Region(spec, SerialEvaluator(character="planar"), checkpoint=json.loads(json.dumps(cut.checkpoint())))
+    saved = json.loads(json.dumps(cut.checkpoint()))
+    resumed = region.Region(spec, SerialEvaluator(character="planar"), checkpoint=saved)
     resumed.run()
     assert _facts(resumed.document()) == _facts(whole.document())
     # every stored controller still does the task in the nominal scene
     points = whole.family().points()
     results = BatchedEvaluator(character="planar").evaluate(whole.task, [
-        Candidate(g, tuple(q.vector(whole.task.parameter_names)), **whole.axis.candidate_fields(v)) for g, v, q in points])
+        Candidate(g, tuple(q.vector(whole.task.parameter_names)), **whole.axis.candidate_fields(v))
+        for g, v, q in points])
     assert [r.reason for r in results if r.failed] == []
 
 

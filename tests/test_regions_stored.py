@@ -18,7 +18,8 @@ def _doc(name: str) -> dict:
     return json.loads((ROOT / regions.FOLDER / f"{name}.json").read_text())
 
 
-@pytest.mark.parametrize("name,every", [("hill-friction-ribs", 1), ("stepup-edge-ribs", 3)])
+@pytest.mark.parametrize("name,every", [("hill-friction-ribs", 1), ("stepup-edge-ribs", 3), ("stepup-edge-refined", 7),
+                                        ("stepup-edge-robust", 3)])
 def test_every_stored_controller_of_a_region_does_the_task(name, every):
     doc = _doc(name)
     spec = region.RegionSpec.model_validate(doc["spec"]).check()
@@ -35,12 +36,18 @@ def test_every_stored_controller_of_a_region_does_the_task(name, every):
     assert max(values) >= spec.axis_range[1] - 0.1 * (spec.axis_range[1] - spec.axis_range[0])
 
 
-def test_the_dense_checks_verdicts_come_out_again():
-    doc = _doc("hill-friction-ribs")
+@pytest.mark.parametrize("name,every", [("hill-friction-ribs", 1), ("stepup-edge-refined", 4)])
+def test_the_dense_checks_verdicts_come_out_again(name, every):
+    doc = _doc(name)
     spec = region.RegionSpec.model_validate(doc["spec"]).check()
     task, fam = spec.task_for(), region.Family.from_document(doc)
     axis = task.axis(spec.axis)
-    cells = [c for c in doc["check"]["cells"] if c["reason"] != "not reached"]
+    # the cells are the grid's, cut at the refined family's added ribs; the spots are the spec's draws
+    gs, vs = region.check_grid(spec, task, axis, splits=fam.splits)
+    assert sorted((c["gamma"], c["value"]) for c in doc["check"]["cells"]) == sorted(region.centres(gs, vs))
+    spots = doc["check"]["spot"]["cells"]
+    assert sorted((c["gamma"], c["value"]) for c in spots) == sorted(region.spot_points(spec, task, len(spots)))
+    cells = [c for c in doc["check"]["cells"] + spots if c["reason"] != "not reached"][::every]
     results = BatchedEvaluator(character=spec.character).evaluate(task, [
         Candidate(c["gamma"], tuple(fam.theta_at(c["gamma"], c["value"])), **axis.candidate_fields(c["value"]))
         for c in cells])
@@ -50,12 +57,13 @@ def test_the_dense_checks_verdicts_come_out_again():
 
 def test_the_report_says_what_regions_json_holds():
     doc = regions.load(ROOT)
-    assert doc is not None and set(doc["entries"]) == {f"{n}-{s}" for n in regions.REGIONS for s in regions.STRATEGIES}
+    assert doc is not None
+    assert set(doc["entries"]) == {f"{n}-{v}" for n in regions.REGIONS for v in regions.variants_of(n)}
     text = "\n".join(report.regions_section(doc, root=ROOT, out=ROOT.parent.parent / "REPRODUCTION.md"))
     for key, e in doc["entries"].items():
         ch = e["check"]
-        assert f"| {e['spec']['strategy']} | {e['lines']} | {e['evaluations']} |" in text
-        assert f"{ch['done']} of {ch['centres']}" in text
+        assert f"| {regions.label(e['spec'])} | {e['lines']} | {e['evaluations']} |" in text
+        assert f"{ch['done']} of {ch['centres']} ({100 * ch['share_done']:.0f} %) | {ch['spot']['done']} of " in text
         assert "\n".join(e["map"]) in text and key in text
     # the stored documents are the ones summarised
     for key, e in doc["entries"].items():

@@ -37,8 +37,15 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from stepstone.errors import InvalidInput
 from stepstone.methods import Outcome, Path, PathPoint, Problem, get_method
-from stepstone.runspec import (MAX_BUDGET, MAX_SEED, InvalidRun, RobustOptions, canonical_character, canonical_method,
-                               gamma_problem)
+from stepstone.runspec import (
+    MAX_BUDGET,
+    MAX_SEED,
+    InvalidRun,
+    RobustOptions,
+    canonical_character,
+    canonical_method,
+    gamma_problem,
+)
 
 SCHEMA = "stepstone.region/1"
 CHECKPOINT_SCHEMA = "stepstone.region-checkpoint/1"
@@ -72,8 +79,9 @@ class RegionSpec(BaseModel):
                                     "centres and adds ribs inside the gamma cells where one fails")
     batch_size: int = Field(16, ge=1, le=256, strict=True)
     seed: int = Field(0, ge=0, le=MAX_SEED, strict=True)
-    robust: RobustOptions | None = Field(None, description="robust evaluation of every sub-run's candidates, as a "
-                                                            "run's (each sub-run draws its scenarios from its own seed)")
+    robust: RobustOptions | None = Field(None, description="robust evaluation of every sub-run's candidates, as "
+                                                            "a run's (each sub-run draws its scenarios from its "
+                                                            "own seed)")
 
     @classmethod
     def build(cls, **fields) -> RegionSpec:
@@ -212,7 +220,7 @@ class Region:
 
     def _plan_ribs(self, spine: Path) -> None:
         """Ribs at the spine points nearest every rib_spacing (and its last point), each way."""
-        s, t, a = self.spec, self.task, self.axis
+        s, t = self.spec, self.task
         gammas = [p.gamma for p in spine.points]
         chosen: list[int] = []
         n = int(math.floor(t.advance(spine.gamma_reached) / s.rib_spacing + 1e-9))

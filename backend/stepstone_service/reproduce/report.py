@@ -487,7 +487,9 @@ def regions_section(doc: dict | None, *, root: Path, out: Path | None = None) ->
               "axis each way, warm-started from the spine point's controller. *refined*: the same ribs, then "
               "rounds that simulate θ(γ, value) at the centres of the current cells and add a rib pair (from "
               "the spine point nearest the middle) inside every γ cell where a centre fails; the added ribs cut "
-              "those cells, so the check's centres there are new points between the lines. *lines*: separate "
+              "those cells, so the check's centres there are new points between the lines. *robust*: the same "
+              "ribs with every candidate judged on 4 small perturbations of the family (robust evaluation, "
+              "at most one of the 4 failing), each sub-run its own scenarios. *lines*: separate "
               "1-D paths along γ from θ0, one per axis step (the cost of separate 1-D jobs for the same "
               "coverage). *Cell centres*: the box cut every rib spacing in γ (and at a refined family's added "
               "ribs) and every axis step, each centre simulated once with θ(γ, value) blended linearly between "
@@ -498,7 +500,8 @@ def regions_section(doc: dict | None, *, root: Path, out: Path | None = None) ->
               f"controller of a family does the task where it is stored (tested). Goal: ≥ {100 * doc['goal']:.0f} % "
               f"of the cell centres. Data: `{where}`, the region documents in `regions/`.", "",
               "| region | strategy | lines | evaluations | lines reaching the box's edge | cell centres done (blend) "
-              "| random points (blend) | nearest line | most common failures |", "|---|---|---|---|---|---|---|---|---|"]
+              "| random points (blend) | nearest line | most common failures |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for _key, e in sorted(doc["entries"].items()):
         s = e["spec"]
         a0, a1 = e["axes"]
@@ -509,9 +512,22 @@ def regions_section(doc: dict | None, *, root: Path, out: Path | None = None) ->
         fails = ", ".join(f"{k} {v}" for k, v in list(e["reasons"].items())[:3]) or "–"
         spot = ch.get("spot")
         spot_cell = _region_cell(spot["share_done"], spot["done"], spot["points"]) if spot else "–"
-        lines.append(f"| {box} | {regions.label(s)} | {e['lines']} | {e['evaluations']} | {full} of {len(e['reached'])} "
+        lines.append(f"| {box} | {regions.label(s)} | {e['lines']} | {e['evaluations']} "
+                     f"| {full} of {len(e['reached'])} "
                      f"| {_region_cell(ch['share_done'], ch['done'], ch['centres'])} | {spot_cell} "
                      f"| {_region_cell(nl['share_done'], nl['done'], nl['centres'])} | {fails} |")
+    lines.append("")
+    for name in sorted({k.rsplit("-", 1)[0] for k in doc["entries"]}):
+        base = doc["entries"].get(f"{name}-ribs")
+        for variant in ("refined", "robust"):
+            e = doc["entries"].get(f"{name}-{variant}")
+            if not (base and e and "spot" in e["check"] and "spot" in base["check"]):
+                continue
+            b, c = base["check"], e["check"]
+            lines.append(f"{name}: {variant} against plain ribs — cell centres {100 * b['share_done']:.0f} % → "
+                         f"{100 * c['share_done']:.0f} %, random points {100 * b['spot']['share_done']:.0f} % → "
+                         f"{100 * c['spot']['share_done']:.0f} %, at {e['evaluations'] / base['evaluations']:.1f}× "
+                         f"the evaluations ({e['simulations'] / base['simulations']:.1f}× the simulations).")
     lines.append("")
     for key, e in sorted(doc["entries"].items()):
         for r in e.get("refinement", []):
