@@ -166,7 +166,7 @@ def test_a_robust_region_runs_every_candidate_on_its_scenarios_and_resumes_bit_f
                                    robust={"scenarios": 2, "magnitude": "small"}).check()
     whole = region.Region(spec, BatchedEvaluator(character="planar"))
     whole.run()
-    assert whole.simulations() >= 2 * whole.evaluations() > 0  # K simulations per evaluation
+    assert whole.simulations() >= 3 * whole.evaluations() > 0  # K scenarios and the unperturbed scene
     plain = region.Region(spec.model_copy(update={"robust": None}), BatchedEvaluator(character="planar"))
     plain.run()
     assert _facts(plain.document()) != _facts(whole.document())  # the scenarios change what is chosen

@@ -18,8 +18,7 @@ def _doc(name: str) -> dict:
     return json.loads((ROOT / regions.FOLDER / f"{name}.json").read_text())
 
 
-@pytest.mark.parametrize("name,every", [("hill-friction-ribs", 1), ("stepup-edge-ribs", 3), ("stepup-edge-refined", 7),
-                                        ("stepup-edge-robust", 3)])
+@pytest.mark.parametrize("name,every", [("hill-friction-ribs", 1), ("stepup-edge-ribs", 3), ("stepup-edge-refined", 7)])
 def test_every_stored_controller_of_a_region_does_the_task(name, every):
     doc = _doc(name)
     spec = region.RegionSpec.model_validate(doc["spec"]).check()
@@ -58,7 +57,7 @@ def test_the_dense_checks_verdicts_come_out_again(name, every):
 def test_the_report_says_what_regions_json_holds():
     doc = regions.load(ROOT)
     assert doc is not None
-    assert set(doc["entries"]) == {f"{n}-{v}" for n in regions.REGIONS for v in regions.variants_of(n)}
+    assert set(doc["entries"]) == {f"{n}-{v}" for n in regions.REGIONS for v in regions.VARIANTS}
     text = "\n".join(report.regions_section(doc, root=ROOT, out=ROOT.parent.parent / "REPRODUCTION.md"))
     for key, e in doc["entries"].items():
         ch = e["check"]

@@ -186,3 +186,38 @@ def test_cli_flags(run_cli, tmp_path):
     assert doc["spec"]["options"]["robust"]["scenarios"] == 2
     assert doc["spec"]["options"]["robust"]["max_fail_share"] == 0.5
     assert RunSpec.from_path_document(doc).options.robust == RobustOptions(scenarios=2, max_fail_share=0.5)
+
+
+def test_with_nominal_a_point_must_also_do_the_plain_task():
+    """A robust rib of the measured STEPUP region kept a controller that survived 3 of its 4 perturbed
+    scenarios yet fails the unperturbed scene. With `nominal` (what a region's robust sub-runs use)
+    each point runs once more, unperturbed, in the same call, and such a point fails."""
+    from pathlib import Path
+
+    from stepstone.evaluation import Candidate
+    from stepstone.tasks import get_task
+
+    case = json.loads((Path(__file__).parent / "data" / "robust-nominal-failure.json").read_text())
+    task = get_task(case["task"], "planar")
+    axis = task.axis(case["axis"])
+    theta = [case["theta"][n] for n in task.parameter_names]
+    plain = BatchedEvaluator(character="planar").evaluate(
+        task, [Candidate(case["gamma"], tuple(theta), **axis.candidate_fields(case["value"]))])[0]
+    assert plain.failed
+
+    calls = []
+
+    class Counting:
+        def __init__(self):
+            self.inner = BatchedEvaluator(character="planar")
+
+        def evaluate(self, t, cands):
+            calls.append(len(cands))
+            return self.inner.evaluate(t, cands)
+
+    options = RobustOptions(scenarios=4, magnitude="small")
+    run = robust.batch_fn(task, Counting(), options, 0, place=lambda v: (case["gamma"], axis.candidate_fields(v)),
+                          nominal=True)
+    (out,) = run([(case["value"], theta)], 3)
+    assert calls == [5]  # K scenarios and the unperturbed scene, one call
+    assert out.failed and out.reason == f"in the unperturbed scene: {plain.reason}"

@@ -81,7 +81,8 @@ class RegionSpec(BaseModel):
     seed: int = Field(0, ge=0, le=MAX_SEED, strict=True)
     robust: RobustOptions | None = Field(None, description="robust evaluation of every sub-run's candidates, as "
                                                             "a run's (each sub-run draws its scenarios from its "
-                                                            "own seed)")
+                                                            "own seed), and each must also do the task in the "
+                                                            "unperturbed scene")
 
     @classmethod
     def build(cls, **fields) -> RegionSpec:
@@ -301,7 +302,8 @@ class Region:
         if robust is not None:  # each point on K scenarios of its step, all in one call
             from stepstone import robust as robust_evaluation
 
-            batch_fn = robust_evaluation.batch_fn(t, ev, robust, sub.seed, place=place)
+            # a region's every stored point must do the task: the unperturbed scene is one more run
+            batch_fn = robust_evaluation.batch_fn(t, ev, robust, sub.seed, place=place, nominal=True)
         else:
             def batch_fn(points, step):
                 return _outcomes(ev.evaluate(t, [Candidate(gamma, tuple(th), **fields)
@@ -310,7 +312,7 @@ class Region:
         return Problem(name=t.name, gamma0=sub.start, delta_gamma=delta, gamma_target=sub.target,
                        theta0=np.asarray(sub.theta0, dtype=float), lower=t.lower(), upper=t.upper(),
                        window=t.window(), c0=c0, parameter_names=t.parameter_names, batch_fn=batch_fn,
-                       scenarios=1 if robust is None else robust.scenarios, step_keyed=robust is not None)
+                       scenarios=1 if robust is None else robust.scenarios + 1, step_keyed=robust is not None)
 
     # --- running
 

@@ -69,18 +69,30 @@ def combine(results, scenario_list, options) -> Outcome:
     return Outcome(f=float(f), failed=False, terms=terms, reason=None)
 
 
-def batch_fn(task, evaluator, options, seed: int, place=None):
+def batch_fn(task, evaluator, options, seed: int, place=None, *, nominal: bool = False):
     """The Problem's batch function for robust evaluation: n points × K scenarios, one call.
     `place(g)` gives a point's task gamma and its further Candidate fields (a region's sub-run
-    walks along an axis: its points' "gamma" is the axis value); default: (g, {})."""
+    walks along an axis: its points' "gamma" is the axis value); default: (g, {}).
+    `nominal`: each point also runs once in the unperturbed scene, in the same call, and fails
+    when it fails there (K + 1 simulations a point): a scenario share alone lets a controller
+    that fails the plain task through."""
     place = place or (lambda g: (g, {}))
+    plain = [None] if nominal else []
 
     def run(points, step):
         scen = scenarios(task, options, seed=seed, step=step)
-        k = len(scen)
+        k, m = len(scen), len(scen) + len(plain)
         cands = [Candidate(gamma, tuple(t), perturbation=p, **fields)
-                 for gamma, fields, t in ((*place(g), t) for g, t in points) for p in scen]
+                 for gamma, fields, t in ((*place(g), t) for g, t in points) for p in [*scen, *plain]]
         results = evaluator.evaluate(task, cands)
-        return [combine(results[i * k:(i + 1) * k], scen, options) for i in range(len(points))]
+        out = []
+        for i in range(len(points)):
+            mine = results[i * m:(i + 1) * m]
+            if nominal and mine[k].failed:
+                out.append(Outcome(f=math.nan, failed=True, terms={},
+                                   reason=f"in the unperturbed scene: {mine[k].reason}"))
+            else:
+                out.append(combine(mine[:k], scen, options))
+        return out
 
     return run

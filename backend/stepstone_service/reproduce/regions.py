@@ -3,11 +3,10 @@ issue #16's two regions, each covered two ways, measured.
 
 * `REGIONS`: STEPUP over heights 0-0.5 m x the step edge 0.1 m nearer or farther, and HILL over
   0-25 deg x every surface's friction 0.4-1.0, STOC2, seed 0.
-* Each is covered four ways (`VARIANTS`): `ribs` (a spine along gamma, ribs along the axis
+* Each is covered three ways (`VARIANTS`): `ribs` (a spine along gamma, ribs along the axis
   from its points), `refined` (the same ribs, then refinement rounds adding ribs inside the
-  gamma cells where a centre fails), `robust` (ribs whose candidates are judged on 4 small
-  perturbations each) and `lines` (separate 1-D paths along gamma, one per axis step: what
-  separate 1-D jobs for the same coverage cost). A region document goes to
+  gamma cells where a centre fails) and `lines` (separate 1-D paths along gamma, one per axis
+  step: what separate 1-D jobs for the same coverage cost). A region document goes to
   `<out-dir>/regions/<name>-<variant>.json`; one already there whose spec is this one is kept,
   and a run cut off resumes from its checkpoint beside it.
 * `<out-dir>/regions.json`: per region and variant, the evaluations, how far every line got,
@@ -35,17 +34,8 @@ REGIONS = {
     "stepup-edge": dict(task="STEPUP", axis="edge", axis_range=(-0.1, 0.1), gamma_target=0.5, rib_spacing=0.05),
     "hill-friction": dict(task="HILL", axis="friction", axis_range=(0.4, 1.0), gamma_target=25.0, rib_spacing=5.0),
 }
-VARIANTS = {"ribs": dict(strategy="ribs"), "refined": dict(strategy="ribs", refine=2),
-            "robust": dict(strategy="ribs", robust={"scenarios": 4, "magnitude": "small"}),
-            "lines": dict(strategy="lines")}
+VARIANTS = {"ribs": dict(strategy="ribs"), "refined": dict(strategy="ribs", refine=2), "lines": dict(strategy="lines")}
 COMMON = dict(method="STOC2", seed=0, spine_budget=4000, rib_budget=300)
-# HILL's plain ribs already do the task at 59 of 60 random points (the 60th out of reach): robust
-# ribs, 4x the simulations, are measured where the goal is not met
-NOT_MEASURED = {("hill-friction", "robust")}
-
-
-def variants_of(name: str) -> list[str]:
-    return [v for v in VARIANTS if (name, v) not in NOT_MEASURED]
 
 
 def spec_for(name: str, variant: str) -> region.RegionSpec:
@@ -138,7 +128,7 @@ def measure(root: Path, *, names=tuple(REGIONS), variants=tuple(VARIANTS), comma
     old = load(root) or {}
     out["entries"].update(old.get("entries", {}))
     for name in names:
-        for variant in [v for v in variants if v in variants_of(name)]:
+        for variant in variants:
             doc = run_one(root, name, variant, log=log)
             spec = region.RegionSpec.model_validate(doc["spec"]).check()
             alt = region.dense_check(region.Family.from_document(doc), spec, BatchedEvaluator(character=spec.character),

@@ -487,9 +487,7 @@ def regions_section(doc: dict | None, *, root: Path, out: Path | None = None) ->
               "axis each way, warm-started from the spine point's controller. *refined*: the same ribs, then "
               "rounds that simulate θ(γ, value) at the centres of the current cells and add a rib pair (from "
               "the spine point nearest the middle) inside every γ cell where a centre fails; the added ribs cut "
-              "those cells, so the check's centres there are new points between the lines. *robust*: the same "
-              "ribs with every candidate judged on 4 small perturbations of the family (robust evaluation, "
-              "at most one of the 4 failing), each sub-run its own scenarios. *lines*: separate "
+              "those cells, so the check's centres there are new points between the lines. *lines*: separate "
               "1-D paths along γ from θ0, one per axis step (the cost of separate 1-D jobs for the same "
               "coverage). *Cell centres*: the box cut every rib spacing in γ (and at a refined family's added "
               "ribs) and every axis step, each centre simulated once with θ(γ, value) blended linearly between "
@@ -519,7 +517,7 @@ def regions_section(doc: dict | None, *, root: Path, out: Path | None = None) ->
     lines.append("")
     for name in sorted({k.rsplit("-", 1)[0] for k in doc["entries"]}):
         base = doc["entries"].get(f"{name}-ribs")
-        for variant in ("refined", "robust"):
+        for variant in ("refined",):
             e = doc["entries"].get(f"{name}-{variant}")
             if not (base and e and "spot" in e["check"] and "spot" in base["check"]):
                 continue
@@ -528,12 +526,16 @@ def regions_section(doc: dict | None, *, root: Path, out: Path | None = None) ->
                          f"{100 * c['share_done']:.0f} %, random points {100 * b['spot']['share_done']:.0f} % → "
                          f"{100 * c['spot']['share_done']:.0f} %, at {e['evaluations'] / base['evaluations']:.1f}× "
                          f"the evaluations ({e['simulations'] / base['simulations']:.1f}× the simulations).")
+            if b["spot"]["share_done"] < doc["goal"] and c["spot"]["share_done"] <= b["spot"]["share_done"] + 0.02:
+                lines.append(f"{name}: {variant} ribs do not make θ(γ, value) work more often at points nobody chose "
+                             "(the random points): the centre share rises partly because a cell whose centre "
+                             "passed is kept as it is and judged again at that same point.")
     lines.append("")
     for key, e in sorted(doc["entries"].items()):
         for r in e.get("refinement", []):
-            lines.append(f"{key}: round {r['round']} probed {r['probed']} centres, {r['failed']} failed, "
-                         f"added ribs at {e['axes'][0]['name']} "
-                         + (", ".join(f"{g:.3g}" for g in r["added"]) or "none") + ".")
+            added = (f"added ribs at {e['axes'][0]['name']} " + ", ".join(f"{g:.3g}" for g in r["added"])
+                     if r["added"] else "added no ribs")
+            lines.append(f"{key}: round {r['round']} probed {r['probed']} centres, {r['failed']} failed, {added}.")
         if e.get("refinement"):
             lines.append("")
     for key, e in sorted(doc["entries"].items()):
