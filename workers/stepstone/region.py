@@ -191,7 +191,8 @@ class Region:
         self.evaluator = evaluator
         self._method = None  # (index, Method) of the running sub-run
         self._t0, self._wall0 = time.perf_counter(), 0.0
-        # refinement rounds: {"probed": [cells as the dense check gives them], "added": [gammas of new ribs]}
+        # refinement rounds: {"probed": [cells as the dense check gives them, with the two lines
+        # that bracketed each], "added": [gammas of new ribs]}
         self.rounds: list[dict] = []
         if checkpoint is None:
             self.subruns: list[SubRun] = self._first_subruns()
@@ -263,16 +264,22 @@ class Region:
         rib pair at the spine point nearest the cell's middle (strictly inside it, on no line yet)."""
         s, t, a = self.spec, self.task, self.axis
         fam = self.family()
-        seen = {(c["gamma"], c["value"]): c for r in self.rounds for c in r["probed"]}
+
+        def key(g, v):  # a verdict holds while the same two lines bracket the point (the same theta)
+            return g, v, fam.bracketing(g, v)
+
+        seen = {(c["gamma"], c["value"], tuple(c["lines"])): c for r in self.rounds for c in r["probed"]}
         gs, vs = check_grid(s, t, a, splits=fam.splits)
-        todo = [(g, v) for g, v in centres(gs, vs) if (g, v) not in seen and fam.covers(g, v)]
-        probed = _verdicts(fam, t, a, todo, self.evaluator)
-        seen.update({(c["gamma"], c["value"]): c for c in probed})
+        todo = [(g, v) for g, v in centres(gs, vs) if fam.covers(g, v) and key(g, v) not in seen]
+        probed = [{**c, "lines": list(fam.bracketing(c["gamma"], c["value"]))}
+                  for c in _verdicts(fam, t, a, todo, self.evaluator)]
+        seen.update({(c["gamma"], c["value"], tuple(c["lines"])): c for c in probed})
         spine, ats = self._spine(), {ln.at for ln in fam.lines}
         added: list[float] = []
         for g0, g1 in itertools.pairwise(gs):
             mid = (g0 + g1) / 2
-            if not any(not seen[(mid, v)]["done"] for v in centres_1d(vs) if (mid, v) in seen):
+            if not any(not seen[key(mid, v)]["done"] for v in centres_1d(vs)
+                       if fam.covers(mid, v) and key(mid, v) in seen):
                 continue
             inside = [q for q in spine.points if min(g0, g1) < q.gamma < max(g0, g1) and q.gamma not in ats
                       and q.gamma not in added]
@@ -306,8 +313,8 @@ class Region:
             batch_fn = robust_evaluation.batch_fn(t, ev, robust, sub.seed, place=place, nominal=True)
         else:
             def batch_fn(points, step):
-                return _outcomes(ev.evaluate(t, [Candidate(gamma, tuple(th), **fields)
-                                                 for gamma, fields, th in ((*place(g), th) for g, th in points)]))
+                return _outcomes(ev.evaluate(t, [Candidate(gamma, tuple(th), **extra)
+                                                 for gamma, extra, th in ((*place(g), th) for g, th in points)]))
 
         return Problem(name=t.name, gamma0=sub.start, delta_gamma=delta, gamma_target=sub.target,
                        theta0=np.asarray(sub.theta0, dtype=float), lower=t.lower(), upper=t.upper(),
@@ -525,6 +532,12 @@ class Family:
         a, b = self.lines[j - 1], self.lines[j]
         return a, b, (u - a.at) / (b.at - a.at)
 
+    def bracketing(self, gamma: float, value: float) -> tuple[float, float]:
+        """The `at` of the two lines theta(gamma, value) blends (one line twice on it); only where
+        the family covers the point."""
+        a, b, _ = self._bracket(self._coords(gamma, value)[0])
+        return a.at, b.at
+
     def covers(self, gamma: float, value: float) -> bool:
         u, p = self._coords(gamma, value)
         br = self._bracket(u)
@@ -627,7 +640,8 @@ def spot_points(spec: RegionSpec, task, n: int) -> list[tuple[float, float]]:
 
 def dense_check(family: Family, spec: RegionSpec, evaluator, *, interpolation: str = "linear",
                 spots: int | None = None) -> dict:
-    """Does theta(gamma, value) do the task at every cell centre of the box? One batch. The share
+    """Does theta(gamma, value) do the task at every cell centre of the box? One batch (the
+    centres and the spots below together). The share
     is over every centre (one the family does not reach counts as not done) and over the
     reached ones. `nearest-line` instead takes the nearer line's own controller (no blend
     between lines): the alternative the blend is measured against.
@@ -642,18 +656,21 @@ def dense_check(family: Family, spec: RegionSpec, evaluator, *, interpolation: s
     task = spec.task_for()
     axis = task.axis(spec.axis)
 
-    def judge(points):
-        reached = [c for c in points if family.covers(*c)]
-        cells = _verdicts(family, task, axis, reached, evaluator, theta_at)
-        cells += [{"gamma": g, "value": v, "done": False, "reason": "not reached"} for g, v in points
-                  if not family.covers(g, v)]
-        return sorted(cells, key=lambda c: (c["gamma"], c["value"]))
-
     gs, vs = check_grid(spec, task, axis, splits=family.splits)
-    cells = judge(centres(gs, vs))
     base = check_grid(spec, task, axis)
     n_spots = (len(base[0]) - 1) * (len(base[1]) - 1) if spots is None else int(spots)
-    spot = judge(spot_points(spec, task, n_spots))
+    points = centres(gs, vs)
+    n_centres = len(points)
+    points += spot_points(spec, task, n_spots)
+    reached = [c for c in points if family.covers(*c)]
+    verdict = dict(zip(reached, _verdicts(family, task, axis, reached, evaluator, theta_at), strict=True))
+    judged = [verdict.get((g, v)) or {"gamma": g, "value": v, "done": False, "reason": "not reached"}
+              for g, v in points]
+
+    def order(cs):
+        return sorted(cs, key=lambda c: (c["gamma"], c["value"]))
+
+    cells, spot = order(judged[:n_centres]), order(judged[n_centres:])
     return {"centres": len(cells), **_tally(cells), "cells": cells,
             "spot": {"points": len(spot), **_tally(spot), "cells": spot}}
 

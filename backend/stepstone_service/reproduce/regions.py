@@ -59,16 +59,11 @@ def load(root: Path) -> dict | None:
 
 
 def run_one(root: Path, name: str, variant: str, *, log: Callable[[str], None]) -> dict:
-    """The region document, run (or resumed) unless one with this spec is stored (one stored
-    before the check judged random points gets its check again: the same centres, and the spots)."""
+    """The region document, run (or resumed) unless one with this spec is stored."""
     spec, f = spec_for(name, variant), doc_file(root, name, variant)
     if f.exists():
         doc = json.loads(f.read_text())
         if region.RegionSpec.model_validate(doc["spec"]).check() == spec and doc.get("check"):
-            if "spot" not in doc["check"]:
-                doc["check"] = region.dense_check(region.Family.from_document(doc), spec,
-                                                  BatchedEvaluator(character=spec.character))
-                f.write_text(json.dumps(doc) + "\n")
             return doc
     f.parent.mkdir(parents=True, exist_ok=True)
     ck = f.with_suffix(".checkpoint.json")
