@@ -435,7 +435,7 @@ def test_a_robust_job_from_the_form(page, server):
     page.locator("#job-options").filter(has_text="robust: K 2, small, fails past 50 % failed, penalty 2").wait_for()
     job = wait_job(server, job_id)
     assert job["state"] == "finished", job.get("failure_reason")
-    assert job["simulations"] >= 2 * job["evaluations"] > 0  # K simulations per evaluation
+    assert job["simulations"] >= 3 * job["evaluations"] > 0  # K + 1 simulations per evaluation
     shot(page, "job-robust")
 
 
@@ -525,5 +525,53 @@ def test_a_region_from_the_form(page, server):
     assert (spec["task"], spec["axis"], spec["axis_range"], spec["refine"], spec["seed"]) == (
         "STEPUP", "edge", [-0.02, 0.04], 1, 3)
     page.locator("#region-summary").filter(has_text="Refinement").wait_for()
+    _post(f"{server}/api/jobs/{job_id}/cancel", {})
+    wait_job(server, job_id)
+
+
+def test_a_robust_region_from_the_form_is_coloured_by_robustness(page, server):
+    """The New region form's robust group: a bad K is refused at its field before anything is sent; on,
+    the region's sub-runs are robust and its map can colour the controllers by the share of their
+    scenarios they survived."""
+    before = _get(f"{server}/api/jobs?limit=200")["count"]
+    page.goto(f"{server}/#/new-region")
+    page.select_option("#f-task", "STEPUP")
+    assert page.locator("#robust-fields").is_hidden()
+    page.check("#f-robust")
+    for name, value in {"axis_range\\.low": "-0.02", "axis_range\\.high": "0.04", "gamma_target": "0.06",
+                        "rib_spacing": "0.03", "spine_budget": "40", "rib_budget": "15", "seed": "3",
+                        "robust\\.scenarios": "40"}.items():
+        page.fill(f"#f-{name}", value)
+    page.click("button[type=submit]")
+    page.locator("#err-robust\\.scenarios").filter(has_text="32").wait_for()
+    assert _get(f"{server}/api/jobs?limit=200")["count"] == before and "#/new-region" in page.url
+    page.fill("#f-robust\\.scenarios", "2")
+    page.select_option("#f-robust\\.magnitude", "small")
+    page.fill("#f-robust\\.max_fail_share", "0.5")  # one of the two may fail: survived 50 % or 100 %
+    page.click("button[type=submit]")
+    page.wait_for_url("**/#/jobs/*")
+    job_id = int(page.url.rsplit("/", 1)[1])
+    spec = _get(f"{server}/api/jobs/{job_id}")["region"]
+    assert spec["robust"] == {"scenarios": 2, "magnitude": "small", "max_fail_share": 0.5, "fail_penalty": 1.0,
+                              "kinds": None}
+    mapped = page.locator("#region-map")
+    mapped.wait_for()
+    page.locator("#region-colour").wait_for()
+    page.select_option("#region-colour", "survived")
+
+    def coloured():
+        return page.evaluate("""() => {
+            const gd = document.querySelector('#region-map');
+            const pts = gd.data.find((t) => t.meta && t.meta.role === 'region-points');
+            if (!pts) return null;
+            return {title: pts.marker.colorbar.title.text, known: pts.marker.color.filter((c) => c !== null)};
+        }""")
+
+    got = wait_until(lambda: (c := coloured()) and c["known"] and c, 90, "controllers coloured by robustness")
+    assert got["title"] == "survived" and all(0 <= c <= 1 for c in got["known"])
+    view = _get(f"{server}/api/jobs/{job_id}/region")
+    assert view["robust"]["scenarios"] == 2
+    assert {p["survived"] for p in view["points"] if p["survived"] is not None} <= {0.0, 0.5, 1.0}
+    shot(page, "region-robust")
     _post(f"{server}/api/jobs/{job_id}/cancel", {})
     wait_job(server, job_id)

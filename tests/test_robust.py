@@ -49,8 +49,8 @@ class _Fake:
         self.calls.append(list(cands))
         out = []
         for c in cands:
-            p = c.perturbation
-            shift = p.obstacle_shift_m + (p.speed_scale - 1) + p.push_force_n / 1e3
+            p = c.perturbation  # None: the unperturbed scene
+            shift = 0.0 if p is None else p.obstacle_shift_m + (p.speed_scale - 1) + p.push_force_n / 1e3
             f = sum(t * t for t in c.theta) * 1e-3 + abs(shift)
             out.append(_R(f=f, failed=False, terms={"g": f}))
         return out
@@ -109,8 +109,9 @@ def test_one_call_per_batch_common_scenarios_within_a_step_new_ones_per_step(met
         out = inner(points, step)
         assert len(fake.calls) == before + 1, "a batch must go out as one call"
         cands = fake.calls[-1]
-        assert len(cands) == 4 * len(points)
-        per_point = {tuple(c.perturbation for c in cands[i * 4:(i + 1) * 4]) for i in range(len(points))}
+        assert len(cands) == 5 * len(points)  # K = 4 scenarios and the unperturbed scene
+        per_point = {tuple(c.perturbation for c in cands[i * 5:(i + 1) * 5]) for i in range(len(points))}
+        assert all(p[-1] is None and None not in p[:-1] for p in per_point)
         assert len(per_point) == 1, "every point of a batch runs on the same scenarios"
         seen.append((step, per_point.pop()))
         return out
@@ -123,7 +124,7 @@ def test_one_call_per_batch_common_scenarios_within_a_step_new_ones_per_step(met
     assert len(by_step) >= 3 and len(set(by_step.values())) == len(by_step), "each step draws its own"
     # honest counts: every scenario run is a simulation; evaluations are the method's candidates
     assert path.simulations == sum(len(c) for c in fake.calls) == m.problem.simulations
-    assert path.evaluations <= spec.budget and path.simulations >= 4 * path.evaluations
+    assert path.evaluations <= spec.budget and path.simulations >= 5 * path.evaluations
 
 
 def test_robust_off_is_one_simulation_per_point():
@@ -188,10 +189,10 @@ def test_cli_flags(run_cli, tmp_path):
     assert RunSpec.from_path_document(doc).options.robust == RobustOptions(scenarios=2, max_fail_share=0.5)
 
 
-def test_with_nominal_a_point_must_also_do_the_plain_task():
+def test_a_robust_point_must_also_do_the_plain_task():
     """A robust rib of the measured STEPUP region kept a controller that survived 3 of its 4 perturbed
-    scenarios yet fails the unperturbed scene. With `nominal` (what a region's robust sub-runs use)
-    each point runs once more, unperturbed, in the same call, and such a point fails."""
+    scenarios yet fails the unperturbed scene. Robust evaluation runs each point once more, unperturbed,
+    in the same call, and such a point fails."""
     from pathlib import Path
 
     from stepstone.evaluation import Candidate
@@ -216,8 +217,7 @@ def test_with_nominal_a_point_must_also_do_the_plain_task():
             return self.inner.evaluate(t, cands)
 
     options = RobustOptions(scenarios=4, magnitude="small")
-    run = robust.batch_fn(task, Counting(), options, 0, place=lambda v: (case["gamma"], axis.candidate_fields(v)),
-                          nominal=True)
+    run = robust.batch_fn(task, Counting(), options, 0, place=lambda v: (case["gamma"], axis.candidate_fields(v)))
     (out,) = run([(case["value"], theta)], 3)
     assert calls == [5]  # K scenarios and the unperturbed scene, one call
     assert out.failed and out.reason == f"in the unperturbed scene: {plain.reason}"

@@ -40,6 +40,7 @@ def region_map(job: JobRecord, checkpoint: dict | None) -> dict:
                      {"name": a.name, "unit": a.unit, "title": a.title, "value0": a.value0,
                       "from": s.axis_range[0], "to": s.axis_range[1]}],
             "points": r.map_points(), "subruns": r.subrun_summary(), "refine": s.refine,
+            "robust": None if s.robust is None else s.robust.model_dump(mode="json"),
             "refinement": r.refinement_summary(), "evaluations": r.evaluations(),
             "budget": r.budget(), "check": (job.final or {}).get("check")}
 

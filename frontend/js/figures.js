@@ -201,9 +201,14 @@ export function mergeRegionPoints(points, fresh) {
 /** The region's map: x = gamma, y = the axis's value. Each sub-run's controllers joined in order
  * (spine, ribs, lines), every controller coloured by f; once finished, the dense check's cell centres
  * (done: green ring, not done: red cross); the box as a rectangle; `picked` as a star. */
-export function regionFigure({ view, picked = null, uirevision = "region" }) {
+/** What a region's map can colour its controllers by: f always; in a robust region also the share
+ * of its step's scenarios each survived (`survived`, null where unknown). */
+export const regionColourings = (view) => (view?.robust ? ["f", "survived"] : ["f"]);
+
+export function regionFigure({ view, picked = null, uirevision = "region", colour = "f" }) {
   const [ga, va] = view.axes;
   const pts = view.points || [];
+  const byRobustness = colour === "survived" && regionColourings(view).includes("survived");
   const subs = [...new Set(pts.map((p) => p.sub))];
   const data = subs.map((k) => {
     const own = pts.filter((p) => p.sub === k);
@@ -216,12 +221,16 @@ export function regionFigure({ view, picked = null, uirevision = "region" }) {
   data.push({
     type: "scatter", mode: "markers", name: "controllers", meta: { role: "region-points" },
     x: pts.map((p) => p.gamma), y: pts.map((p) => p.value),
-    text: pts.map((p) => `${p.role} ${p.sub} #${p.i} ${p.kind}<br>f = ${fmt(p.f)}`),
+    text: pts.map((p) => `${p.role} ${p.sub} #${p.i} ${p.kind}<br>f = ${fmt(p.f)}`
+      + (p.survived === null || p.survived === undefined ? "" : `<br>survived ${Math.round(100 * p.survived)} % of its scenarios`)),
     customdata: pts.map((p) => [p.gamma, p.value]),
     hovertemplate: `%{text}<br>${ga.name} = %{x}<br>${va.name} = %{y}<extra></extra>`,
-    marker: { size: 7, color: pts.map((p) => p.f), colorscale: "Viridis", reversescale: true, showscale: pts.length > 0,
-      colorbar: { title: { text: "f" }, thickness: 12 }, symbol: pts.map((p) => ROLE_SYMBOLS[p.role] || "circle"),
-      line: { width: 0.5, color: "#333" } },
+    marker: { size: 7, symbol: pts.map((p) => ROLE_SYMBOLS[p.role] || "circle"), line: { width: 0.5, color: "#333" },
+      showscale: pts.length > 0, ...(byRobustness
+        ? { color: pts.map((p) => p.survived ?? null), colorscale: [[0, MARK_RED], [0.5, "#f2b600"], [1, "#2ca02c"]], cmin: 0, cmax: 1,
+          colorbar: { title: { text: "survived" }, thickness: 12, tickformat: ".0%" } }
+        : { color: pts.map((p) => p.f), colorscale: "Viridis", reversescale: true,
+          colorbar: { title: { text: "f" }, thickness: 12 } }) },
   });
   const cells = view.check?.cells || [];
   for (const done of [true, false]) {

@@ -115,19 +115,24 @@ export function buildRobust(robust) {
   return out;
 }
 
-/** Client-side problems of a request body, in fieldErrors' shape: the robust fields against the
- * server's rules (robustRules); everything else is left to the server. */
-export function checkRun(body, rules = robustRules(null)) {
+/** Client-side problems of robust options against the server's rules (robustRules), in
+ * fieldErrors' shape, at the fields `${prefix}.${key}`. */
+function checkRobust(robust, rules, prefix) {
   const out = { fields: {}, other: [] };
-  const robust = body?.options?.robust;
   if (!robust) return out;
   for (const f of ROBUST_FIELDS) {
     if (!(f.key in robust)) continue;
     const why = ruleProblem(robust[f.key], rules[f.key]);
-    if (why) out.fields[`options.robust.${f.key}`] = [why];
+    if (why) out.fields[`${prefix}.${f.key}`] = [why];
   }
   return out;
 }
+
+/** Client-side problems of a run's request body: its robust fields; the rest is the server's. */
+export const checkRun = (body, rules = robustRules(null)) => checkRobust(body?.options?.robust, rules, "options.robust");
+
+/** Client-side problems of a region's request body: its robust fields; the rest is the server's. */
+export const checkRegion = (body, rules = robustRules(null)) => checkRobust(body?.robust, rules, "robust");
 
 export function hasErrors(errs) {
   return Object.keys(errs.fields).length > 0 || errs.other.length > 0;
@@ -155,7 +160,7 @@ export function buildRun(values) {
 }
 
 /** The form field a 422 `loc` names: "budget", "options.c0", "options.robust.scenarios",
- * "options.robust" (the group as a whole), "methods", or null. */
+ * "options.robust" (the group as a whole), a region's "robust.scenarios", "methods", or null. */
 export function fieldOf(loc) {
   if (!Array.isArray(loc)) return null;
   const parts = loc[0] === "body" || loc[0] === "query" ? loc.slice(1) : loc;
@@ -166,6 +171,7 @@ export function fieldOf(loc) {
     if (parts[1] === "robust" && parts.length > 2) return `options.robust.${parts[2]}`;
     return `options.${parts[1]}`;
   }
+  if (parts[0] === "robust" && parts.length > 1) return `robust.${parts[1]}`;
   return String(parts[0]);
 }
 
@@ -213,7 +219,7 @@ export function regionDefaults(task, axis) {
 }
 
 /** The request body from the inputs (text); an empty number is left out (the server's default),
- * text that is no number sent as is so the API names the field. */
+ * text that is no number sent as is so the API names the field; `values.robust` as buildRun's. */
 export function buildRegion(values) {
   const body = { task: values.task, axis: values.axis, axis_range: [parseNumber(values.low), parseNumber(values.high)],
     strategy: values.strategy, method: values.method };
@@ -223,5 +229,7 @@ export function buildRegion(values) {
     if (v !== null) body[f.key] = v;
   }
   if (body.strategy === "lines" && body.refine === 0) delete body.refine;
+  const robust = buildRobust(values.robust);
+  if (robust) body.robust = robust;
   return { url: "/api/regions", body };
 }

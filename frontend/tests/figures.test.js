@@ -2,7 +2,7 @@ import { test } from "node:test";
 import assert from "node:assert/strict";
 import {
   compareFigure, compareGammaOf, compareRows, curveTrace, fallbackPoints, gammaFigure, gradEndPoints,
-  mergeRegionPoints, methodColor, parameterFigure, plottedPoints, regionFigure,
+  mergeRegionPoints, methodColor, parameterFigure, plottedPoints, regionColourings, regionFigure,
 } from "../js/figures.js";
 import { job, point } from "./fixtures.js";
 
@@ -151,4 +151,20 @@ test("the region map: one line per sub-run, every controller coloured by f, the 
   assert.deepEqual(cells.map((t) => [t.meta.done, t.x.length]), [[true, 1], [false, 1]]);
   assert.match(cells[1].text[0], /not reached/);
   assert.deepEqual(done.data.find((t) => t.meta.role === "region-picked").x, [0.015]);
+});
+
+test("a robust region's map can colour its controllers by the share of scenarios each survived", () => {
+  const pts = [{ ...rp(0, 0, 0, 0, 3), survived: null }, { ...rp(0, 1, 0.03, 0, 2), survived: 1 },
+    { ...rp(1, 0, 0.03, 0.02, 1), survived: 0.75 }];
+  const plain = regionView(pts);
+  assert.deepEqual(regionColourings(plain), ["f"]);
+  const byF = regionFigure({ view: plain, colour: "survived" }).data.find((t) => t.meta.role === "region-points");
+  assert.deepEqual(byF.marker.color, [3, 2, 1], "not robust: f whatever is asked");
+  const robust = { ...plain, robust: { scenarios: 4, fail_penalty: 1 } };
+  assert.deepEqual(regionColourings(robust), ["f", "survived"]);
+  const m = regionFigure({ view: robust, colour: "survived" }).data.find((t) => t.meta.role === "region-points");
+  assert.deepEqual(m.marker.color, [null, 1, 0.75]);
+  assert.deepEqual([m.marker.cmin, m.marker.cmax, m.marker.colorbar.title.text], [0, 1, "survived"]);
+  assert.match(m.text[2], /survived 75 % of its scenarios/);
+  assert.doesNotMatch(m.text[0], /survived/);
 });

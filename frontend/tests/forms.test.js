@@ -1,6 +1,6 @@
 import { test } from "node:test";
 import assert from "node:assert/strict";
-import { buildRegion, buildRobust, buildRun, checkRun, fieldErrors, fieldOf, hasErrors, optionDefaults, parseNumber,
+import { buildRegion, buildRobust, buildRun, checkRegion, checkRun, fieldErrors, fieldOf, hasErrors, optionDefaults, parseNumber,
   regionDefaults, regionTasks, robustDefaults, robustRules, ruleProblem, schemaDefaults } from "../js/forms.js";
 
 const HILL = { name: "HILL", delta_gamma: 3, gamma_target: 30, compare_gamma: 18, c0: 0.01 };
@@ -156,4 +156,15 @@ test("a region's request body: numbers parsed, empty ones left to the server, ba
     strategy: "ribs", method: "STOC2", gamma_target: 0.65, rib_spacing: 0.05, spine_budget: 2000, refine: 0, seed: 0 });
   assert.equal("refine" in buildRegion({ ...values, strategy: "lines" }).body, false);
   assert.equal(fieldOf(["body", "axis_range", 1]), "axis_range");
+});
+
+test("a region's robust options go into its body's robust, checked and answered at robust.<field>", () => {
+  const values = { ...regionDefaults(STEPUP, STEPUP.axes[0]), task: "STEPUP" };
+  assert.equal("robust" in buildRegion({ ...values, robust: robustDefaults() }).body, false);  // off: not sent
+  const { body } = buildRegion({ ...values, robust: { ...ROBUST_ON, scenarios: "40" } });
+  assert.deepEqual(body.robust, { scenarios: 40, magnitude: "large", max_fail_share: 0.25, fail_penalty: 2 });
+  assert.deepEqual(checkRegion(body, robustRules(OPENAPI)).fields, { "robust.scenarios": ["Input should be less than or equal to 32"] });
+  assert.equal(hasErrors(checkRegion(buildRegion(values).body, robustRules(OPENAPI))), false);
+  assert.equal(fieldOf(["body", "robust", "max_fail_share"]), "robust.max_fail_share");
+  assert.equal(fieldOf(["body", "robust"]), "robust");
 });

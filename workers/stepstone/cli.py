@@ -801,7 +801,7 @@ def _robust_arguments(p) -> None:
     """--robust-*: robust evaluation (`_robust` reads them), for a run and for a region."""
     p.add_argument("--robust-scenarios", type=_positive_int, metavar="K",
                    help="robust evaluation: every candidate on K scenarios of the perturbation family, the "
-                        "same K within a continuation step (at most 32; default: off)")
+                        "same K within a continuation step, and on the plain task (at most 32; default: off)")
     p.add_argument("--robust-max-fail-share", type=_gamma, metavar="S",
                    help="with --robust-scenarios: a candidate fails when more than this share of its "
                         "scenarios fail (default: 0.25)")

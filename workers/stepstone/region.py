@@ -306,11 +306,12 @@ class Region:
                 return sub.at, a.candidate_fields(v)
 
             delta, c0 = math.copysign(a.delta, sub.target - sub.start), a.c0
-        if robust is not None:  # each point on K scenarios of its step, all in one call
+        scenarios = 1
+        if robust is not None:  # each point on K scenarios of its step and unperturbed, all in one call
             from stepstone import robust as robust_evaluation
 
-            # a region's every stored point must do the task: the unperturbed scene is one more run
-            batch_fn = robust_evaluation.batch_fn(t, ev, robust, sub.seed, place=place, nominal=True)
+            batch_fn = robust_evaluation.batch_fn(t, ev, robust, sub.seed, place=place)
+            scenarios = robust_evaluation.simulations(robust)
         else:
             def batch_fn(points, step):
                 return _outcomes(ev.evaluate(t, [Candidate(gamma, tuple(th), **extra)
@@ -319,7 +320,7 @@ class Region:
         return Problem(name=t.name, gamma0=sub.start, delta_gamma=delta, gamma_target=sub.target,
                        theta0=np.asarray(sub.theta0, dtype=float), lower=t.lower(), upper=t.upper(),
                        window=t.window(), c0=c0, parameter_names=t.parameter_names, batch_fn=batch_fn,
-                       scenarios=1 if robust is None else robust.scenarios + 1, step_keyed=robust is not None)
+                       scenarios=scenarios, step_keyed=robust is not None)
 
     # --- running
 
@@ -403,13 +404,18 @@ class Region:
         """Every controller the region holds so far, finished sub-runs and the running one's points
         alike: where it sits in the box (gamma, value), its f, its kind, the sub-run that made it
         (`sub`, `role`) and its place on that sub-run's path (`i`; a refined point keeps its place and
-        changes its f). What a live map of the region draws."""
+        changes its f); in a robust region `survived`, the share of its step's K scenarios it survived
+        (`robust.survived`; else None). What a live map of the region draws."""
+        from stepstone import robust as robust_evaluation
+
         out = []
         for k, sub in enumerate(self.subruns):
             for i, q in enumerate(sub.points()):
                 g, v = (q["gamma"], sub.at) if sub.along == "gamma" else (sub.at, q["gamma"])
+                survived = (None if self.spec.robust is None
+                            else robust_evaluation.survived(q.get("terms"), self.spec.robust))
                 out.append({"sub": k, "i": i, "role": sub.role, "gamma": float(g), "value": float(v), "f": q["f"],
-                            "kind": q["kind"], "evaluations": q["evaluations"]})
+                            "kind": q["kind"], "evaluations": q["evaluations"], "survived": survived})
         return out
 
     def subrun_summary(self) -> list[dict]:

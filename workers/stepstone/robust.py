@@ -69,26 +69,39 @@ def combine(results, scenario_list, options) -> Outcome:
     return Outcome(f=float(f), failed=False, terms=terms, reason=None)
 
 
-def batch_fn(task, evaluator, options, seed: int, place=None, *, nominal: bool = False):
-    """The Problem's batch function for robust evaluation: n points × K scenarios, one call.
-    `place(g)` gives a point's task gamma and its further Candidate fields (a region's sub-run
-    walks along an axis: its points' "gamma" is the axis value); default: (g, {}).
-    `nominal`: each point also runs once in the unperturbed scene, in the same call, and fails
-    when it fails there (K + 1 simulations a point): a scenario share alone lets a controller
-    that fails the plain task through."""
+def survived(terms: dict, options) -> float | None:
+    """The share of its step's K scenarios a stored point survived, read back from its
+    `scenario_failures` term (penalty × share failed); None when the penalty is 0 (the term is then
+    0 whatever failed) or the point has no such term (the start, θ0 before a step)."""
+    penalty = float(options.fail_penalty)
+    if penalty <= 0 or FAILURES_TERM not in (terms or {}):
+        return None
+    return max(0.0, min(1.0, 1.0 - float(terms[FAILURES_TERM]) / penalty))
+
+
+def simulations(options) -> int:
+    """Simulations per evaluated point: its K scenarios and the unperturbed scene."""
+    return int(options.scenarios) + 1
+
+
+def batch_fn(task, evaluator, options, seed: int, place=None):
+    """The Problem's batch function for robust evaluation: n points × (K scenarios + the
+    unperturbed scene), one call. `place(g)` gives a point's task gamma and its further Candidate
+    fields (a region's sub-run walks along an axis: its points' "gamma" is the axis value);
+    default: (g, {})."""
     place = place or (lambda g: (g, {}))
-    plain = [None] if nominal else []
+    plain = [None]
 
     def run(points, step):
         scen = scenarios(task, options, seed=seed, step=step)
-        k, m = len(scen), len(scen) + len(plain)
+        k, m = len(scen), len(scen) + 1
         cands = [Candidate(gamma, tuple(t), perturbation=p, **fields)
                  for gamma, fields, t in ((*place(g), t) for g, t in points) for p in [*scen, *plain]]
         results = evaluator.evaluate(task, cands)
         out = []
         for i in range(len(points)):
             mine = results[i * m:(i + 1) * m]
-            if nominal and mine[k].failed:
+            if mine[k].failed:
                 out.append(Outcome(f=math.nan, failed=True, terms={},
                                    reason=f"in the unperturbed scene: {mine[k].reason}"))
             else:

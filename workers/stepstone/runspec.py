@@ -35,11 +35,12 @@ PERTURBATION_KINDS = ("placement", "speed", "push", "friction", "mass")  # steps
 class RobustOptions(BaseModel):
     """Robust evaluation: every candidate runs on K scenarios of the declared perturbation
     family, the same K for every candidate of a continuation step (redrawn per step from the
-    seed), and its f combines them (stepstone.robust; docs/science.md#robust-evaluation)."""
+    seed), and once unperturbed, which it must pass; its f combines the scenarios
+    (stepstone.robust; docs/science.md#robust-evaluation)."""
 
     model_config = _FROZEN
     scenarios: int = Field(4, ge=1, le=MAX_ROBUST_SCENARIOS, strict=True,
-                           description="K: scenarios each candidate runs on (each one a simulation)")
+                           description="K: scenarios each candidate runs on (a simulation each, and one unperturbed)")
     max_fail_share: float = Field(0.25, ge=0, lt=1, strict=True, allow_inf_nan=False,
                                   description="a candidate fails when more than this share of its scenarios fail")
     fail_penalty: float = Field(1.0, ge=0, le=1e6, strict=True, allow_inf_nan=False,
@@ -244,10 +245,10 @@ class RunSpec(_Run):
             return [Outcome(f=r.f, failed=r.failed, terms=r.terms, reason=r.reason) for r in results]
 
         scenarios = 1
-        if o.robust is not None:  # each point on K scenarios of its step, all in one call
+        if o.robust is not None:  # each point on K scenarios of its step and unperturbed, all in one call
             from stepstone import robust
 
-            batch_fn, scenarios = robust.batch_fn(task, evaluator, o.robust, self.seed), o.robust.scenarios
+            batch_fn, scenarios = robust.batch_fn(task, evaluator, o.robust, self.seed), robust.simulations(o.robust)
         return Problem(name=task.name, gamma0=task.gamma0, delta_gamma=self.delta_gamma,
                        gamma_target=task.check_gamma(self.gamma_target), theta0=task.theta0(), lower=task.lower(),
                        upper=task.upper(), window=task.window() * o.window_scale,

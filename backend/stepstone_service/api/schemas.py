@@ -9,7 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field, WithJsonSchema, create_model
 
 from stepstone.methods.path import SCHEMA, STOP_REASONS, point_fields
 from stepstone.region import RegionSpec
-from stepstone.runspec import MAX_BUDGET, ExperimentSpec, RunOptions, RunSpec
+from stepstone.runspec import MAX_BUDGET, ExperimentSpec, RobustOptions, RunOptions, RunSpec
 from stepstone_service import courses
 
 _STRICT = ConfigDict(extra="forbid")
@@ -123,6 +123,8 @@ class RegionPointPublic(BaseModel):
     f: float
     kind: str
     evaluations: int
+    survived: float | None = Field(None, description="a robust region's: the share of its step's K scenarios it "
+                                                      "survived when stored (else null)")
 
 
 class RegionAxisPublic(BaseModel):
@@ -148,6 +150,7 @@ class RegionPublic(BaseModel):
     points: list[RegionPointPublic]
     subruns: list[dict[str, Any]]
     refine: int = Field(..., description="rounds of refinement asked for")
+    robust: RobustOptions | None = Field(None, description="the robust evaluation of every sub-run (null: off)")
     refinement: list[dict[str, Any]] = Field(..., description="per round run so far: centres probed, "
                                                               "how many failed, the gammas of the ribs it added")
     evaluations: int

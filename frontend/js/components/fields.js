@@ -26,3 +26,39 @@ export function showFieldErrors(form, general, errs) {
   }
   general.textContent = errs.other.join("; ");
 }
+
+/**
+ * The robust-evaluation group of a form (the server's RobustOptions), off by default: a box that
+ * turns it on and one input per ROBUST_FIELDS entry, named `${prefix}.${key}` (a run's
+ * `options.robust`, a region's `robust`) so the API's 422s land at them. `values()` gives
+ * {on, scenarios, …} as text, what forms.buildRobust reads.
+ */
+export function robustGroup({ prefix, rules, fields, start, label }) {
+  const inputs = Object.fromEntries(fields.map((f) => {
+    const name = `${prefix}.${f.key}`;
+    const input = f.choices
+      ? h("select", { id: `f-${name}`, name, "aria-describedby": `err-${name}` },
+        (rules[f.key]?.choices || f.choices).map((c) => h("option", { value: c, selected: c === start[f.key] }, c)))
+      : numberInput(name, start[f.key]);
+    return [f.key, input];
+  }));
+  const on = h("input", { type: "checkbox", id: `f-${prefix}`, name: prefix, checked: start.on,
+    "aria-describedby": `err-${prefix}` });
+  const grid = h("div", { class: "grid robust-fields", id: "robust-fields" },
+    fields.map((f) => field(`${prefix}.${f.key}`, f.label, inputs[f.key])));
+  const node = h("fieldset", { class: "robust", id: "robust-group" },
+    h("legend", {}, "Robust evaluation"),
+    h("div", { class: "field", dataset: { field: prefix } },
+      h("label", { class: "check" }, on, ` ${label}`),
+      h("small", { class: "hint" }, "Each evaluation then costs K + 1 simulations (the plain task must still pass);"
+        + " off: one, in the nominal condition."),
+      h("div", { class: "field-error", id: `err-${prefix}`, role: "alert" })),
+    grid);
+  function update() {
+    grid.hidden = !on.checked;
+    for (const input of Object.values(inputs)) input.disabled = !on.checked;
+  }
+  on.addEventListener("change", update);
+  update();
+  return { node, values: () => ({ on: on.checked, ...Object.fromEntries(fields.map((f) => [f.key, inputs[f.key].value])) }) };
+}

@@ -2,12 +2,14 @@
 // its further axes. The inputs follow the task and axis chosen (regionDefaults); the API's
 // validation messages appear next to the fields they name, and nothing is queued on a 422.
 
-import { buildRegion, fieldErrors, REGION_NUMBERS, regionDefaults, regionTasks } from "../forms.js";
+import { buildRegion, checkRegion, fieldErrors, hasErrors, REGION_NUMBERS, regionDefaults, regionTasks, ROBUST_FIELDS,
+  robustDefaults, robustRules } from "../forms.js";
 import { jobHref } from "../router.js";
 import { clear, empty, h } from "../dom.js";
-import { field, numberInput, showFieldErrors } from "./fields.js";
+import { field, numberInput, robustGroup, showFieldErrors } from "./fields.js";
 
-const FIELDS = ["task", "character", "axis", "axis_range", "strategy", "method", ...REGION_NUMBERS.map((f) => f.key)];
+const FIELDS = ["task", "character", "axis", "axis_range", "strategy", "method", ...REGION_NUMBERS.map((f) => f.key),
+  "robust", ...ROBUST_FIELDS.map((f) => `robust.${f.key}`)];
 
 export function mountNewRegion(el, { api, catalogue, params, navigate }) {
   const characters = catalogue.characters || [{ name: "planar" }];
@@ -33,6 +35,8 @@ export function mountNewRegion(el, { api, catalogue, params, navigate }) {
   high.setAttribute("aria-label", "high");
   const numbers = Object.fromEntries(REGION_NUMBERS.map((f) => [f.key, numberInput(f.key, "")]));
   const axisHint = h("small", { class: "hint", id: "axis-hint" });
+  const robust = robustGroup({ prefix: "robust", rules: catalogue.robustRules || robustRules(null), fields: ROBUST_FIELDS,
+    start: robustDefaults(), label: "Judge every candidate of every sub-run on K perturbed scenarios" });
   const general = h("div", { class: "form-error", role: "alert" });
   const submit = h("button", { type: "submit", class: "primary" }, "Start region");
 
@@ -63,9 +67,11 @@ export function mountNewRegion(el, { api, catalogue, params, navigate }) {
     e.preventDefault();
     const values = { task: taskSelect.value, character: characterSelect.value, axis: axisSelect.value,
       low: low.value, high: high.value, strategy: strategySelect.value, method: methodSelect.value,
-      ...Object.fromEntries(REGION_NUMBERS.map((f) => [f.key, numbers[f.key].value])) };
+      ...Object.fromEntries(REGION_NUMBERS.map((f) => [f.key, numbers[f.key].value])), robust: robust.values() };
     const { body } = buildRegion(values);
-    showFieldErrors(form, general, { fields: {}, other: [] });
+    const own = checkRegion(body, catalogue.robustRules || robustRules(null));
+    showFieldErrors(form, general, own);
+    if (hasErrors(own)) return;
     submit.disabled = true;
     try {
       const made = await api.createRegion(body);
@@ -86,7 +92,7 @@ export function mountNewRegion(el, { api, catalogue, params, navigate }) {
       field("strategy", "Strategy", strategySelect),
       field("method", "Method", methodSelect),
       ...REGION_NUMBERS.map((f) => field(f.key, f.label, numbers[f.key]))),
-    general, h("div", { class: "actions" }, submit));
+    robust.node, general, h("div", { class: "actions" }, submit));
   characterSelect.addEventListener("change", fillTasks);
   taskSelect.addEventListener("change", fillAxes);
   axisSelect.addEventListener("change", fillDefaults);

@@ -8,7 +8,7 @@ import { buildRun, checkRun, fieldErrors, hasErrors, OPTION_FIELDS, optionDefaul
   robustRules } from "../forms.js";
 import { experimentHref, jobHref } from "../router.js";
 import { clear, h } from "../dom.js";
-import { field, numberInput, showFieldErrors } from "./fields.js";
+import { field, numberInput, robustGroup, showFieldErrors } from "./fields.js";
 
 const FIELDS = ["task", "character", "methods", "budget", "seed", ...OPTION_FIELDS.map((f) => `options.${f.key}`),
   "options.robust", ...ROBUST_FIELDS.map((f) => `options.robust.${f.key}`)];
@@ -39,30 +39,8 @@ export function mountNewRun(el, { api, catalogue, params, navigate }) {
       return node;
     })));
   const rules = catalogue.robustRules || robustRules(null);
-  const robustStart = robustDefaults();
-  const robustInputs = Object.fromEntries(ROBUST_FIELDS.map((f) => {
-    const name = `options.robust.${f.key}`;
-    const input = f.choices
-      ? h("select", { id: `f-${name}`, name, "aria-describedby": `err-${name}` },
-        (rules[f.key]?.choices || f.choices).map((c) => h("option", { value: c, selected: c === robustStart[f.key] }, c)))
-      : numberInput(name, robustStart[f.key]);
-    return [f.key, input];
-  }));
-  const robustOn = h("input", { type: "checkbox", id: "f-options.robust", name: "options.robust",
-    checked: robustStart.on, "aria-describedby": "err-options.robust" });
-  const robustFields = h("div", { class: "grid robust-fields", id: "robust-fields" },
-    ROBUST_FIELDS.map((f) => field(`options.robust.${f.key}`, f.label, robustInputs[f.key])));
-  const robustGroup = h("fieldset", { class: "robust", id: "robust-group" },
-    h("legend", {}, "Robust evaluation"),
-    h("div", { class: "field", dataset: { field: "options.robust" } },
-      h("label", { class: "check" }, robustOn, " Judge every candidate on K perturbed scenarios"),
-      h("small", { class: "hint" }, "Each evaluation then costs K simulations; off: one, in the nominal condition."),
-      h("div", { class: "field-error", id: "err-options.robust", role: "alert" })),
-    robustFields);
-  function updateRobust() {
-    robustFields.hidden = !robustOn.checked;
-    for (const input of Object.values(robustInputs)) input.disabled = !robustOn.checked;
-  }
+  const robust = robustGroup({ prefix: "options.robust", rules, fields: ROBUST_FIELDS, start: robustDefaults(),
+    label: "Judge every candidate on K perturbed scenarios" });
   const submit = h("button", { type: "submit", class: "primary" }, "Start");
   const general = h("div", { class: "form-error", role: "alert" });
 
@@ -92,7 +70,7 @@ export function mountNewRun(el, { api, catalogue, params, navigate }) {
     e.preventDefault();
     const values = { task: taskSelect.value, character: characterSelect.value, methods: selectedMethods(), budget: form.budget.value, seed: form.seed.value,
       options: Object.fromEntries(OPTION_FIELDS.map((f) => [f.key, optionInputs[f.key].value])),
-      robust: { on: robustOn.checked, ...Object.fromEntries(ROBUST_FIELDS.map((f) => [f.key, robustInputs[f.key].value])) } };
+      robust: robust.values() };
     const run = buildRun(values);
     const own = checkRun(run.body, rules);
     showErrors(own);
@@ -115,13 +93,11 @@ export function mountNewRun(el, { api, catalogue, params, navigate }) {
       field("budget", "Budget (evaluations per method)", numberInput("budget", params.budget || "200")),
       field("seed", "Seed", numberInput("seed", params.seed || "0"))),
     field("methods", "Methods (several make an experiment, one of the paper's figures)", methodBoxes),
-    advanced, robustGroup, general, h("div", { class: "actions" }, submit));
+    advanced, robust.node, general, h("div", { class: "actions" }, submit));
   taskSelect.addEventListener("change", fillDefaults);
   characterSelect.addEventListener("change", () => { tasks = tasksOf(); fillDefaults(); });
   methodBoxes.addEventListener("change", updateSubmit);
-  robustOn.addEventListener("change", updateRobust);
   fillDefaults();
-  updateRobust();
   updateSubmit();
   clear(el).append(h("div", { class: "page-head" }, h("h1", {}, "New run")), form);
   return () => {};

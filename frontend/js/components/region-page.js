@@ -1,9 +1,10 @@
 // A region job's page (POST /api/regions): progress and actions, the region as a 2-D map (gamma
-// against the task's further axis, every controller coloured by f) growing live from the job's
+// against the task's further axis, every controller coloured by f, or in a robust region by the
+// share of its scenarios it survived) growing live from the job's
 // `region` events, each sub-run's progress, the dense check once finished, and a replay of the
 // controller at a point picked on the map (theta(gamma, value), simulated by the server).
 
-import { mergeRegionPoints, regionFigure } from "../figures.js";
+import { mergeRegionPoints, regionColourings, regionFigure } from "../figures.js";
 import { fmt, isActive } from "../format.js";
 import { parseNumber } from "../forms.js";
 import { coalesce, LIVE_TEXT, subscribe } from "../live.js";
@@ -28,6 +29,7 @@ export function mountRegionPage(el, { api, id, job: first }) {
   let job = first;
   let view = null;
   let picked = null;
+  let colour = "f";
   let lastEvent = 0;
   let request = 0;
   clear(el).append(loading(`Loading region #${id}…`));
@@ -40,6 +42,10 @@ export function mountRegionPage(el, { api, id, job: first }) {
   const mapEl = h("div", { class: "plot region-map", id: "region-map", dataset: { points: "0", cells: "0" } });
   const mapPlot = mountPlot(mapEl);
   const summary = h("p", { class: "muted", id: "region-summary" });
+  const colourSelect = h("select", { id: "region-colour", "aria-label": "colour the controllers by",
+    onchange: () => { colour = colourSelect.value; render(); } },
+    h("option", { value: "f" }, "f"), h("option", { value: "survived" }, "robustness: share of its scenarios survived"));
+  const colourRow = h("label", { class: "region-colour", hidden: true }, "Colour by ", colourSelect);
   const checkEl = h("p", { id: "region-check", hidden: true });
   const subBody = h("tbody");
   const gammaIn = h("input", { type: "number", step: "any", id: "region-gamma", "aria-label": "gamma" });
@@ -101,7 +107,8 @@ export function mountRegionPage(el, { api, id, job: first }) {
       ["cancelled", "failed"].includes(job.state)
         ? h("button", { type: "button", id: "resume-job", onclick: () => act("Resume", () => api.resume(id)) }, "Resume") : null,
       h("a", { class: "button", id: "download-region", href: api.regionUrl(id), download: "" }, "Download region JSON")].filter(Boolean));
-    const fig = regionFigure({ view, picked, uirevision: `region-${id}` });
+    colourRow.hidden = !regionColourings(view).includes("survived");
+    const fig = regionFigure({ view, picked, colour, uirevision: `region-${id}` });
     mapPlot.update(fig);
     bindClicks();
     mapEl.dataset.points = String((view.points || []).length);
@@ -172,10 +179,11 @@ export function mountRegionPage(el, { api, id, job: first }) {
     clear(el).append(head, card, actions, message,
       h("section", { class: "figure" },
         h("h2", {}, `The region: ${ga.name} × ${va.title || va.name}`),
-        h("p", { class: "muted" }, "Every controller of the spine, ribs or lines, coloured by f; once the job has"
+        h("p", { class: "muted" }, "Every controller of the spine, ribs or lines, coloured by f (in a robust region,"
+          + " or by the share of its step's perturbed scenarios it survived); once the job has"
           + " finished, rings and crosses mark where the interpolated controller θ(γ, value) does the task at the"
           + " cell centres and where not. Click a point to replay it."),
-        summary, mapEl, checkEl,
+        summary, colourRow, mapEl, checkEl,
         h("h2", {}, "Replay at a point"),
         h("div", { class: "replay-layout" }, h("div", { class: "replay" }, player.canvas,
           h("div", { class: "replay-controls" }, player.play,
