@@ -66,3 +66,22 @@ def test_walk_courses_says_when_a_path_does_not_cover_a_course():
     assert courses["staircase"]["walked"] is False and "beyond what the path reached" in courses["staircase"]["why"]
     assert courses["low-staircase"]["walked"] is True
     assert set(courses) == {"staircase", "low-staircase"}
+
+
+def test_every_stored_robust_path_point_does_the_plain_task():
+    """A robust run's points passed perturbed scenarios; each must also do the task it is stored for,
+    in the unperturbed scene (robust evaluation's first rule), re-simulated here."""
+    from stepstone.evaluation import BatchedEvaluator, Candidate
+    from stepstone.methods.path import Path as SolutionPath
+    from stepstone.tasks import get_task
+
+    files = sorted((REPRO / adaptation.FOLDER / "paths").glob("*.json"))
+    assert len(files) >= 6
+    failed = []
+    for f in files:
+        path = SolutionPath.from_json(json.loads(f.read_text()))
+        task = get_task(path.task, "planar")
+        results = BatchedEvaluator(character="planar").evaluate(
+            task, [Candidate(q.gamma, tuple(q.vector(task.parameter_names))) for q in path.points])
+        failed += [(f.name, q.gamma, r.reason) for q, r in zip(path.points, results, strict=True) if r.failed]
+    assert failed == []
