@@ -39,6 +39,8 @@ class Candidate:
     # every scene surface's friction scaled (a task axis of multidimensional continuation, stepstone.region);
     # a perturbation's friction multiplies it
     friction_scale: float = 1.0
+    # a load strapped to the torso's back, kg (ICE's backpack axis); 0: none
+    backpack_kg: float = 0.0
     # a drawn scenario of the perturbation family (stepstone.perturb), on top of the fields above;
     # None runs exactly as a candidate without it
     perturbation: perturb.Perturbation | None = None
@@ -85,24 +87,43 @@ class Evaluator(Protocol):
         """One result per candidate, in order."""
 
 
+BACKPACK = "backpack"  # the geom a backpack load adds to the torso
+BACKPACK_HALF_M = (0.06, 0.14, 0.13)  # its box's half sizes (a 12 × 28 × 26 cm pack)
+BACKPACK_POS_M = (-0.18, 0.0, 0.3)  # its centre in the torso's frame: on the back, between the shoulder blades
+
+
+def add_backpack(spec: mujoco.MjSpec, kg: float) -> None:
+    """Strap a `kg` load to the torso's back: a box of that mass in the torso's body (so it moves
+    with the torso and adds to its inertia), that touches nothing (contype and conaffinity 0: a
+    fall is decided by the torso and head, as without it)."""
+    torso = spec.body("torso")
+    torso.add_geom(name=BACKPACK, type=mujoco.mjtGeom.mjGEOM_BOX, size=list(BACKPACK_HALF_M), pos=list(BACKPACK_POS_M),
+                   mass=float(kg), contype=0, conaffinity=0, rgba=[0.55, 0.35, 0.2, 1.0])
+
+
 def scene_spec(task_name: str, character_name: str, gamma: float, shift_m: float = 0.0,
-               friction_scale: float = 1.0, mass_scales: tuple[tuple[str, float], ...] = ()) -> mujoco.MjSpec:
+               friction_scale: float = 1.0, mass_scales: tuple[tuple[str, float], ...] = (),
+               backpack_kg: float = 0.0) -> mujoco.MjSpec:
     """The scene of a task at gamma, as a fresh MjSpec: the character and the task's world, its
-    surfaces' friction and the character's segment masses scaled as a perturbation says."""
+    surfaces' friction and the character's segment masses scaled as a perturbation says, and a
+    backpack of `backpack_kg` on the torso (none at 0)."""
     task = get_task(task_name, character_name)
     spec = get_character(character_name).make_spec()
     task.build_scene(spec, gamma, layout(character_name, shift_m))
     if friction_scale != 1.0 or mass_scales:
         perturb.apply_to_spec(spec, character_name, friction_scale, mass_scales)
+    if backpack_kg > 0:
+        add_backpack(spec, backpack_kg)
     return spec
 
 
 @functools.lru_cache(maxsize=1024)
 def scene_model(task_name: str, character_name: str, gamma: float, shift_m: float = 0.0,
-                friction_scale: float = 1.0, mass_scales: tuple[tuple[str, float], ...] = ()) -> mujoco.MjModel:
+                friction_scale: float = 1.0, mass_scales: tuple[tuple[str, float], ...] = (),
+                backpack_kg: float = 0.0) -> mujoco.MjModel:
     """The compiled scene of a task at gamma (one model per gamma keeps contacts exact), and
-    per perturbed friction and masses."""
-    return scene_spec(task_name, character_name, gamma, shift_m, friction_scale, mass_scales).compile()
+    per perturbed friction and masses and per backpack."""
+    return scene_spec(task_name, character_name, gamma, shift_m, friction_scale, mass_scales, backpack_kg).compile()
 
 
 def candidate_model(task_name: str, character_name: str, c: Candidate) -> mujoco.MjModel:
@@ -112,6 +133,9 @@ def candidate_model(task_name: str, character_name: str, c: Candidate) -> mujoco
     if float(c.friction_scale) != 1.0:  # the candidate's own friction, a perturbation's on top
         friction, masses = (key[0], key[1]) if key else (1.0, ())
         key = (float(c.friction_scale) * friction, masses)
+    if float(c.backpack_kg) > 0:
+        friction, masses = (key[0], key[1]) if key else (1.0, ())
+        key = (friction, masses, float(c.backpack_kg))
     return scene_model(task_name, character_name, float(c.gamma), c.shift_m, *key)
 
 
@@ -284,6 +308,11 @@ def _joint_limit(joint: str, limits: dict[str, float]) -> float:
     return float(limits[kind])
 
 
+def _layout(model: mujoco.MjModel) -> tuple:
+    """What models stepped in one MuJoCo batch must share."""
+    return (model.nq, model.nv, model.nu, model.nbody, model.ngeom, model.nsensordata, model.nuserdata)
+
+
 class BatchedEvaluator:
     """Steps up to `max_batch` candidates at once on `nthread` threads.
 
@@ -298,14 +327,22 @@ class BatchedEvaluator:
         self.sim_steps = 0
 
     def evaluate(self, task: Task | str, candidates: Sequence[Candidate]) -> list[Result]:
+        """Candidates whose models share a layout step together (a MuJoCo batch needs one; a
+        backpack adds a geom), in chunks of `max_batch`; results in the candidates' order (each
+        simulation is independent of its batch, so the grouping changes no result)."""
         task = _task(task, self.character)
-        out: list[Result] = []
-        for start in range(0, len(candidates), self.max_batch):
-            chunk = list(candidates[start: start + self.max_batch])
-            inputs = episode_inputs(task, chunk)
-            episodes = simulation.run_episodes(inputs, nthread=self.nthread)
-            self.sim_steps += episodes.sim_steps
-            out.extend(score(task, chunk, episodes))
+        groups: dict[tuple, list[int]] = {}
+        for i, c in enumerate(candidates):
+            groups.setdefault(_layout(candidate_model(task.name, task.character, c)), []).append(i)
+        out: list[Result | None] = [None] * len(candidates)
+        for idx in groups.values():
+            for start in range(0, len(idx), self.max_batch):
+                mine = idx[start: start + self.max_batch]
+                chunk = [candidates[i] for i in mine]
+                episodes = simulation.run_episodes(episode_inputs(task, chunk), nthread=self.nthread)
+                self.sim_steps += episodes.sim_steps
+                for i, r in zip(mine, score(task, chunk, episodes), strict=True):
+                    out[i] = r
         self.evaluations += len(candidates)
         return out
 

@@ -39,7 +39,7 @@ class Parameter:
                 "upper": self.upper, "window": self.window}
 
 
-AXIS_ACTS_ON = ("placement", "friction")
+AXIS_ACTS_ON = ("placement", "friction", "backpack")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,7 +48,8 @@ class Axis:
     what it changes in the scene, where it starts, its step and how far it may go. `placement`
     moves the task's obstacle along x (metres; STEPUP: the step edge's distance from the footfall
     that invokes the controller), `friction` sets every scene surface's sliding friction
-    coefficient (the floor's is gait.FLOOR_FRICTION at value0)."""
+    coefficient (the floor's is gait.FLOOR_FRICTION at value0), `backpack` straps a load of that
+    many kg to the torso's back (`evaluation.add_backpack`; none at 0)."""
 
     name: str
     title: str
@@ -72,6 +73,8 @@ class Axis:
 
         if self.acts_on == "placement":
             return {"obstacle_shift_m": float(value) - self.value0}
+        if self.acts_on == "backpack":
+            return {"backpack_kg": float(value)}
         return {"friction_scale": float(value) / gait.FLOOR_FRICTION}
 
     def check(self, value: float, field: str) -> float:

@@ -13,7 +13,7 @@ import numpy as np
 from stepstone import gait
 from stepstone.characters import kernel as kn
 from stepstone.completion import Goal
-from stepstone.tasks.base import Layout, Task, state_parameters
+from stepstone.tasks.base import Axis, Layout, Task, state_parameters
 
 _N_WARM = 1
 _ICE_AHEAD_M = 0.25  # the ice's edge, ahead of the invoking footfall
@@ -91,6 +91,13 @@ def make(character: str = "planar") -> Task:
         parameters=state_parameters(nominal, _FIELDS, [(0,), (1,), (2,), (3,)], character),
         n_warm=_N_WARM, n_task=8, n_active=10**6, invoke_on_hand=False, horizon_s=16.0,
         build_scene=_build, scene_row=_row, style=_style, goal=_GOAL,
-        region_x=_region_x, gamma_name="friction",
+        region_x=_region_x, gamma_name="friction", axes=(backpack_axis(),),
     )
+
+
+def backpack_axis() -> Axis:
+    """A load on the torso's back, 0 to 20 kg in steps of 1 (c0: 10 kg earns what the task's whole
+    range of friction does, 0.1)."""
+    return Axis(name="backpack", title="a load strapped to the torso's back", unit="kg", acts_on="backpack",
+                value0=0.0, delta=1.0, lower=0.0, upper=20.0, c0=0.01)
 
