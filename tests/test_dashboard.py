@@ -439,7 +439,7 @@ def test_a_robust_job_from_the_form(page, server):
     shot(page, "job-robust")
 
 
-def test_a_region_job_draws_its_map_live_and_replays_a_picked_point(page, server):
+def test_a_region_job_draws_its_map_live_and_replays_a_picked_point(page, server, rendering):
     """A 2-D continuation (POST /api/regions): its page draws the region as a map that grows while the
     job runs, the dense check once it has finished, and replays the controller at a picked point."""
     made = _post(f"{server}/api/regions", {"task": "STEPUP", "axis": "edge", "axis_range": [-0.02, 0.04],
@@ -486,6 +486,11 @@ def test_a_region_job_draws_its_map_live_and_replays_a_picked_point(page, server
     assert canvas_colours(page) > 5, "the replay canvas looks blank"
     assert page.evaluate("""() => document.querySelector('#region-map').data
         .some((t) => t.meta && t.meta.role === 'region-picked')""")
+    # the picked point's video: MuJoCo's render of the same run, in the scene at that point
+    page.click("#render-video")
+    page.locator("#replay-video[data-loaded='1']").wait_for(timeout=120_000)
+    assert float(page.get_attribute("#replay-video", "data-value")) == pytest.approx(rib["value"])
+    assert "edge =" in page.inner_text("#video-status") and "camera" in page.inner_text("#video-status")
     with page.expect_download() as dl:
         page.click("#download-region")
     doc = json.loads(Path(dl.value.path()).read_text())

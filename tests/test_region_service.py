@@ -8,12 +8,14 @@ import json
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
+from media import decode_video
 from test_api import _sse, _wait
 from test_faults import _env, _kill, _spawn, _wait_for
 from test_region import _facts
 
-from stepstone import region
+from stepstone import region, replay
 from stepstone.evaluation import BatchedEvaluator
+from stepstone.tasks import get_task
 from stepstone_service import regions
 from stepstone_service.api.app import create_app
 from stepstone_service.runner import Runner
@@ -22,6 +24,7 @@ from stepstone_service.storage import Storage
 
 SMALL = dict(task="STEPUP", axis="edge", axis_range=[-0.02, 0.04], gamma_target=0.06, rib_spacing=0.03,
              spine_budget=60, rib_budget=25, seed=3)
+VIDEO_SIZE = (160, 96)
 
 
 
@@ -36,14 +39,14 @@ def reference():
 @pytest.fixture
 def parts(tmp_path):
     settings = Settings(database_url=f"sqlite:///{tmp_path / 'api.db'}", embedded_runner=False, poll_s=0.05,
-                        max_budget=5000)
+                        max_budget=5000, video_size=VIDEO_SIZE, video_dir=str(tmp_path / "videos"))
     storage = Storage(settings.database_url)
     with TestClient(create_app(settings, storage=storage)) as client:
         yield client, storage
     storage.close()
 
 
-def test_a_region_job_is_the_region_the_cli_makes_and_serves_its_map(parts, reference):
+def test_a_region_job_is_the_region_the_cli_makes_and_serves_its_map(parts, reference, rendering, tmp_path):
     client, storage = parts
     r = client.post("/api/regions", json=SMALL)
     assert r.status_code == 201, r.text
@@ -99,6 +102,18 @@ def test_a_region_job_is_the_region_the_cli_makes_and_serves_its_map(parts, refe
     # the motion at a stored point replays it in the scene at that point: the step moved by v
     m = client.get(f"/api/jobs/{job['id']}/region/motion", params={"gamma": g, "value": v}).json()
     assert m["value"] == v and m["frames"] and not m["result"]["failed"], m["result"]
+    # and its video is that run, rendered in the scene at that point (the step moved by v)
+    r = client.get(f"/api/jobs/{job['id']}/region/video", params={"gamma": g, "value": v, "download": 1})
+    assert r.status_code == 200, r.text[:300]
+    assert r.headers["content-type"] == "video/mp4" and r.headers["x-stepstone-video"] == "rendered"
+    assert f"-edge{v:g}-side.mp4" in r.headers["content-disposition"]
+    (tmp_path / "region.mp4").write_bytes(r.content)
+    rec = replay.record("STEPUP", g, q.vector(names), fields=get_task("STEPUP").axis("edge").candidate_fields(v))
+    assert decode_video(tmp_path / "region.mp4")[:2] == (len(rec.qpos), VIDEO_SIZE) and not rec.result.failed
+    bare = client.get(f"/api/jobs/{job['id']}/region/video", params={"gamma": g, "value": 0.0})
+    assert bare.status_code == 200 and bare.content != r.content  # another point, another scene and video
+    far = client.get(f"/api/jobs/{job['id']}/region/video", params={"gamma": 0.3, "value": 0.0})
+    assert far.status_code == 422 and far.json()["detail"][0]["loc"] == ["query", "gamma"]
 
     # a region is not one path: the path routes say so and where to look
     for url in ("path", "controller?gamma=0.03", "motion?gamma=0.03"):

@@ -91,3 +91,34 @@ def test_without_egl_rendering_fails_with_a_clear_message(tmp_path):
     assert proc.stderr.startswith("stepstone: error: MuJoCo cannot render here")
     assert "apt-get install libegl1" in proc.stderr and "Traceback" not in proc.stderr
     assert not out.exists()
+
+
+REGION = ROOT / "docs" / "reproduction" / "regions" / "stepup-edge-refined.json"
+
+
+def test_a_region_point_renders_in_the_scene_at_that_point(rendering, run_cli, tmp_path):
+    """`stepstone render --region`: theta(gamma, value) of a stored region, simulated with the step moved
+    by the axis value, so the video's verdict is the region's own dense check's at that random point."""
+    spots = json.loads(REGION.read_text())["check"]["spot"]["cells"]
+    done = next(c for c in spots if c["done"])
+    riser = next(c for c in spots if c["reason"] and c["reason"].startswith("footfall on the riser"))
+    for cell in (done, riser):
+        out = tmp_path / "point.mp4"
+        proc = run_cli("render", "--task", "stepup", "--region", str(REGION), "--at-gamma", repr(cell["gamma"]),
+                       "--value", repr(cell["value"]), "--seconds", "1", "--size", "96x64", "--out", str(out),
+                       "--quiet", "--json")
+        assert proc.returncode == 0, proc.stderr
+        clip = json.loads(proc.stdout)["clips"][0]
+        assert (clip["done"], clip["reason"]) == (cell["done"], cell["reason"])
+        assert clip["label"].startswith("edge ") and decode_video(out)[:2] == (30, (96, 64))
+
+
+@pytest.mark.parametrize(("args", "needle"), [
+    (["--region", str(REGION), "--at-gamma", "0.1"], "--value"),
+    (["--value", "0.01"], "--value goes with --region"),
+    (["--region", str(REGION), "--at-gamma", "0.9", "--value", "0"], "outside"),
+    (["--region", str(HILL), "--at-gamma", "0.1", "--value", "0"], "not a region file"),
+])
+def test_bad_region_render_input_is_one_line(run_cli, tmp_path, args, needle):
+    proc = run_cli("render", "--task", "stepup", *args, "--out", str(tmp_path / "x.mp4"), "--quiet")
+    assert proc.returncode == 2 and needle in proc.stderr and "Traceback" not in proc.stderr, proc.stderr

@@ -53,7 +53,8 @@ def region_document(job: JobRecord, checkpoint: dict | None) -> dict:
     return doc
 
 
-def _point(job: JobRecord, checkpoint: dict | None, gamma: float, value: float):
+def point(job: JobRecord, checkpoint: dict | None, gamma: float, value: float):
+    """The region and theta(gamma, value) (an InvalidInput where the family does not reach)."""
     r = _region(job, checkpoint)
     theta = r.family().theta_at(float(gamma), float(value))  # InvalidInput where the family does not reach
     return r, theta
@@ -61,7 +62,7 @@ def _point(job: JobRecord, checkpoint: dict | None, gamma: float, value: float):
 
 def controller_at(job: JobRecord, checkpoint: dict | None, gamma: float, value: float) -> dict:
     """theta(gamma, value), interpolated between the region's lines (on a line: its controller)."""
-    r, theta = _point(job, checkpoint, gamma, value)
+    r, theta = point(job, checkpoint, gamma, value)
     return {"job_id": job.id, "task": job.task, "gamma": float(gamma), "gamma_unit": r.task.gamma_unit,
             "axis": r.axis.name, "value": float(value), "axis_unit": r.axis.unit, "theta": r.task.named(theta),
             "units": {p.name: p.unit for p in r.task.parameters}}
@@ -70,7 +71,7 @@ def controller_at(job: JobRecord, checkpoint: dict | None, gamma: float, value: 
 def motion_at(job: JobRecord, checkpoint: dict | None, gamma: float, value: float, *,
               slots: threading.Semaphore | None = None) -> dict:
     """The motion of theta(gamma, value) in the scene at that point of the box."""
-    r, theta = _point(job, checkpoint, gamma, value)
+    r, theta = point(job, checkpoint, gamma, value)
     out = motion.simulated(job, gamma, theta, fields=r.axis.candidate_fields(value), slots=slots)
     out["axis"], out["value"] = r.axis.name, float(value)
     return out

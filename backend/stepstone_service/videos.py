@@ -79,6 +79,9 @@ class VideoRequest:
     theta: tuple[float, ...]
     camera: str
     size: tuple[int, int]
+    # a region's point: its axis (name, value) and the Candidate fields that put the scene there
+    axis: tuple[str, float] | None = None
+    fields: tuple[tuple[str, float], ...] = ()
 
     @functools.cached_property
     def key(self) -> str:
@@ -86,6 +89,9 @@ class VideoRequest:
                  "gamma": repr(float(self.gamma)), "theta": [repr(float(t)) for t in self.theta],
                  "camera": self.camera, "size": list(self.size), "format": SUFFIX,
                  "renderer": _renderer_digest(), "version": __version__}
+        if self.axis is not None:
+            ident["axis"] = [self.axis[0], repr(float(self.axis[1]))]
+            ident["fields"] = [[k, repr(float(v))] for k, v in self.fields]
         return hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()
 
     @property
@@ -96,11 +102,13 @@ class VideoRequest:
     @property
     def filename(self) -> str:
         """The name a download suggests."""
-        return f"stepstone-job{self.job_id}-{self.task.lower()}-g{self.gamma:g}-{self.camera}{SUFFIX}"
+        where = "" if self.axis is None else f"-{self.axis[0]}{self.axis[1]:g}"
+        return f"stepstone-job{self.job_id}-{self.task.lower()}-g{self.gamma:g}{where}-{self.camera}{SUFFIX}"
 
     @property
     def label(self) -> str:
-        return f"job {self.job_id} \u00b7 {self.method}"
+        where = "" if self.axis is None else f" \u00b7 {self.axis[0]} {self.axis[1]:.3g}"
+        return f"job {self.job_id} \u00b7 {self.method}{where}"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -121,6 +129,20 @@ def request_for(job: JobRecord, points: list[PointRecord], gamma: float, camera:
                         size=render.check_size(*size))
 
 
+def request_for_region(job: JobRecord, checkpoint: dict | None, gamma: float, value: float, camera: str,
+                       size: tuple[int, int]) -> VideoRequest:
+    """The video of a region job's theta(gamma, value), in the scene at that point of its box; an
+    InvalidInput where the family does not reach it."""
+    from stepstone_service import regions
+
+    render.check_camera(camera)
+    r, theta = regions.point(job, checkpoint, gamma, value)
+    fields = tuple(sorted((k, float(v)) for k, v in r.axis.candidate_fields(value).items()))
+    return VideoRequest(job_id=job.id, task=job.task, character=job.character, method=job.method,
+                        gamma=float(gamma), theta=tuple(float(t) for t in theta), camera=camera,
+                        size=render.check_size(*size), axis=(r.axis.name, float(value)), fields=fields)
+
+
 def default_folder(database_url: str | None) -> Path | None:
     """`stepstone-videos/` beside a SQLite database's file; None (a temporary folder) otherwise."""
     if not database_url or not database_url.startswith("sqlite"):
@@ -134,13 +156,13 @@ def default_folder(database_url: str | None) -> Path | None:
 
 
 def _render_in_worker(task: str, character: str, gamma: float, theta: tuple[float, ...], label: str,
-                      camera: str, size: tuple[int, int], out: str) -> dict:
+                      camera: str, size: tuple[int, int], out: str, fields: tuple = ()) -> dict:
     """Runs in a worker process: render one clip into `out` (render.write: a temporary name, renamed)."""
     started = time.perf_counter()
     try:
         render.check_available()
-        info = render.render_video([render.Clip(task, gamma, theta, character, label)], out, camera=camera,
-                                   size=size)
+        info = render.render_video([render.Clip(task, gamma, theta, character, label, tuple(fields))], out,
+                                   camera=camera, size=size)
     except RenderUnavailable:
         raise
     except Exception as err:  # noqa: BLE001 - whatever it was, as a plain error that pickles back
@@ -258,7 +280,8 @@ class VideoStore:
                 raise Busy("every motion slot is busy")
             try:
                 tmp = self.folder() / f"{_TEMP_PREFIX}{uuid.uuid4().hex}{SUFFIX}"
-                args = (req.task, req.character, req.gamma, req.theta, req.label, req.camera, req.size, str(tmp))
+                args = (req.task, req.character, req.gamma, req.theta, req.label, req.camera, req.size, str(tmp),
+                        req.fields)
                 pool, job = self._submit(args)
             except BaseException:
                 self.slots.release()

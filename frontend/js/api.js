@@ -73,10 +73,12 @@ export function createApi({ base = "", fetchImpl = (...a) => fetch(...a), storag
     try { return text ? JSON.parse(text) : null; } catch { return null; }
   }
   /** A job's video at gamma (rendered by the server, which can take tens of seconds), fetched with
-   * the token like every guarded request: {blob, filename, cached}. */
-  async function video(id, gamma, camera = "side") {
-    const res = await send("GET", `/api/jobs/${id}/video${query({ gamma, camera, download: 1 })}`, undefined,
-      "video/mp4");
+   * the token like every guarded request: {blob, filename, cached}. With `value`, a region job's
+   * video of theta(gamma, value). */
+  async function video(id, gamma, camera = "side", value = null) {
+    const path = value === null ? `/api/jobs/${id}/video${query({ gamma, camera, download: 1 })}`
+      : `/api/jobs/${id}/region/video${query({ gamma, value, camera, download: 1 })}`;
+    const res = await send("GET", path, undefined, "video/mp4");
     const blob = await res.blob();
     return { blob, filename: filenameFrom(res.headers?.get?.("content-disposition"), `stepstone-job${id}-${camera}.mp4`),
       cached: res.headers?.get?.("x-stepstone-video") === "cached" };

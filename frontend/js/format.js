@@ -21,10 +21,11 @@ export function fmt(x, digits = 3) {
 }
 
 /** A rendered video's status line: its γ, camera and size, and whether it was rendered or cached. */
-export function videoSummary({ gamma, unit = "", camera, bytes = 0, cached = false, seconds = 0 }) {
+export function videoSummary({ gamma, unit = "", camera, bytes = 0, cached = false, seconds = 0, place = null }) {
+  // place: where the video is, said instead of the γ (a region's point: "γ = …, edge = …")
   const size = bytes >= 1e6 ? `${fmt(bytes / 1e6)} MB` : `${Math.max(1, Math.round(bytes / 1e3))} kB`;
   const how = cached ? "from the server's cache" : `rendered in ${Math.max(1, Math.round(seconds))} s`;
-  return `γ = ${fmt(gamma)}${unit ? ` ${unit}` : ""} · ${camera} camera · ${size} · ${how}`;
+  return `${place ?? `γ = ${fmt(gamma)}${unit ? ` ${unit}` : ""}`} · ${camera} camera · ${size} · ${how}`;
 }
 
 export function fmtGamma(g, unit) {

@@ -355,6 +355,10 @@ def _clips(args):
     must be of one task and character, and are rendered at one gamma."""
     from stepstone import render
 
+    if args.region:
+        return [_region_clip(args)]
+    if args.value is not None:
+        raise UsageError("--value goes with --region: the point (--at-gamma, --value) of a region file")
     clips = []
     for params in args.params or [None]:
         one = argparse.Namespace(**{**vars(args), "params": params})
@@ -367,6 +371,32 @@ def _clips(args):
     if len({c.gamma for c in clips}) > 1:
         raise UsageError("--params files side by side need one gamma: pass --at-gamma")
     return clips
+
+
+def _region_clip(args):
+    """The clip of a region file's theta(--at-gamma, --value), in the scene at that point."""
+    from stepstone import region, render
+
+    if args.params:
+        raise UsageError("--region and --params are two sources of a controller: pass one")
+    if args.at_gamma is None or args.value is None:
+        raise UsageError("--region needs the point: --at-gamma GAMMA --value VALUE")
+    doc = _read_json(args.region)
+    if not isinstance(doc, dict) or doc.get("schema") != region.SCHEMA:
+        raise UsageError(f"{args.region} is not a region file (stepstone region --out)")
+    character = (doc.get("spec") or {}).get("character", "planar")
+    task = get_task(args.task, character)
+    if task.name != doc.get("task"):
+        raise UsageError(f"{args.region} is a {doc.get('task')} region, not {task.name}")
+    try:
+        point = region.theta_document(doc, args.at_gamma, args.value)
+    except InvalidInput as err:
+        raise UsageError(str(err)) from None
+    axis = task.axis(point["axis"])
+    theta = tuple(point["theta"][n] for n in task.parameter_names)
+    fields = tuple(sorted((k, float(v)) for k, v in axis.candidate_fields(args.value).items()))
+    return render.Clip(task.name, float(args.at_gamma), theta, task.character,
+                       f"{axis.name} {args.value:.3g}{' ' + axis.unit if axis.unit else ''}", fields)
 
 
 def cmd_render(args) -> int:
@@ -992,9 +1022,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="JSON object of parameter values, or a path file (default: theta0); repeat it for "
                         "controllers side by side (one task, one gamma)")
     p.add_argument("--at-gamma", type=_gamma, help="with a path file: the controller interpolated there "
-                   "(default: the path's last point)")
+                   "(default: the path's last point); with --region: the point's gamma")
     p.add_argument("--gamma", type=_gamma, help="the task's gamma to render at (default: --at-gamma's, or the "
                    "path's last point, or gamma0)")
+    p.add_argument("--region", help="a region file (stepstone region --out): render theta(--at-gamma, --value) "
+                   "in the scene at that point")
+    p.add_argument("--value", type=_gamma, help="with --region: the value on the region's further axis")
     p.add_argument("--character", type=_character, help=character_from_path)
     # render.CAMERAS, not imported to build the parser (it imports MuJoCo); render_video checks it again
     p.add_argument("--camera", default="side", choices=("side", "front", "track"),

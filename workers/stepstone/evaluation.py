@@ -126,9 +126,10 @@ def scene_model(task_name: str, character_name: str, gamma: float, shift_m: floa
     return scene_spec(task_name, character_name, gamma, shift_m, friction_scale, mass_scales, backpack_kg).compile()
 
 
-def candidate_model(task_name: str, character_name: str, c: Candidate) -> mujoco.MjModel:
-    """The compiled scene a candidate runs in: one cached model per distinct scenario (a
-    candidate whose perturbation leaves the model alone shares the unperturbed one)."""
+def _scene_args(c: Candidate) -> tuple:
+    """scene_spec's / scene_model's arguments after the names for a candidate: gamma, the
+    obstacle's shift, then only what differs from the plain scene (so a candidate whose
+    perturbation leaves the model alone shares the unperturbed one's cache entry)."""
     key = c.perturbation.model_key if c.perturbation is not None else ()
     if float(c.friction_scale) != 1.0:  # the candidate's own friction, a perturbation's on top
         friction, masses = (key[0], key[1]) if key else (1.0, ())
@@ -136,7 +137,17 @@ def candidate_model(task_name: str, character_name: str, c: Candidate) -> mujoco
     if float(c.backpack_kg) > 0:
         friction, masses = (key[0], key[1]) if key else (1.0, ())
         key = (friction, masses, float(c.backpack_kg))
-    return scene_model(task_name, character_name, float(c.gamma), c.shift_m, *key)
+    return (float(c.gamma), c.shift_m, *key)
+
+
+def candidate_spec(task_name: str, character_name: str, c: Candidate) -> mujoco.MjSpec:
+    """The scene a candidate runs in, as a fresh MjSpec (what a renderer dresses)."""
+    return scene_spec(task_name, character_name, *_scene_args(c))
+
+
+def candidate_model(task_name: str, character_name: str, c: Candidate) -> mujoco.MjModel:
+    """The compiled scene a candidate runs in: one cached model per distinct scenario."""
+    return scene_model(task_name, character_name, *_scene_args(c))
 
 
 @functools.cache

@@ -54,13 +54,15 @@ class RenderUnavailable(InvalidInput):
 
 @dataclasses.dataclass(frozen=True)
 class Clip:
-    """One controller to render: theta (the task's parameter order) at gamma."""
+    """One controller to render: theta (the task's parameter order) at gamma; `fields`: further
+    `Candidate` fields, as (name, value) pairs (a region's point: `Axis.candidate_fields`)."""
 
     task: str
     gamma: float
     theta: tuple[float, ...]
     character: str = "planar"
-    label: str = ""  # what the caption adds (a method's name, a job's id)
+    label: str = ""  # what the caption adds (a method's name, a job's id, a region's axis value)
+    fields: tuple[tuple[str, float], ...] = ()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -129,7 +131,8 @@ def check_available() -> None:
 def _dressed_model(clip: Clip) -> mujoco.MjModel:
     """The clip's scene as the evaluator builds it, with visuals added (materials, a sky, a
     light on the pelvis); the bodies, joints and qpos are the evaluator's."""
-    return _dress(evaluation.scene_spec(clip.task, clip.character, float(clip.gamma)))
+    cand = evaluation.Candidate(float(clip.gamma), tuple(clip.theta), **dict(clip.fields))
+    return _dress(evaluation.candidate_spec(clip.task, clip.character, cand))
 
 
 def _dress(spec: mujoco.MjSpec) -> mujoco.MjModel:
@@ -275,7 +278,7 @@ def frames(clips: Sequence[Clip], *, camera: str = "side", size: tuple[int, int]
         raise InvalidInput(f"{len(clips)} tiles of {width}x{height} exceed {MAX_PIXELS} pixels a frame")
     check_available()
     recs = list(recordings) if recordings is not None else [
-        replay.record(c.task, c.gamma, c.theta, character=c.character) for c in clips]
+        replay.record(c.task, c.gamma, c.theta, character=c.character, fields=dict(c.fields)) for c in clips]
     limit = None if max_seconds is None else max(1, int(round(max_seconds * FPS)))
     if sequence:
         for clip, rec in zip(clips, recs, strict=True):

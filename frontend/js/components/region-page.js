@@ -12,6 +12,7 @@ import { clear, errorBox, h, loading, stateBadge } from "../dom.js";
 import { jobCard } from "./run-cards.js";
 import { mountPlot } from "./plot.js";
 import { createPlayer, showChecks } from "./replay.js";
+import { mountVideo } from "./video.js";
 
 function subrunRow(s, k, axes) {
   const along = s.along === "gamma" ? axes[0].name : s.along;
@@ -53,6 +54,9 @@ export function mountRegionPage(el, { api, id, job: first }) {
   const status = h("p", { class: "replay-status", id: "replay-status", role: "status" }, "Pick a point on the map.");
   const checks = h("table", { class: "replay-checks", id: "replay-checks", "aria-label": "completion checks" });
   const player = createPlayer({ id: "replay-canvas", character: first.character });
+  const videoEl = h("section", { class: "replay-video-panel", id: "replay-video-panel", "aria-label": "video" },
+    h("h3", {}, "Video"));
+  let videoPanel = null;
   const replayButton = h("button", { type: "button", id: "region-replay", onclick: () => pick(
     parseNumber(gammaIn.value), parseNumber(valueIn.value)) }, "Replay");
 
@@ -62,6 +66,7 @@ export function mountRegionPage(el, { api, id, job: first }) {
     picked = { gamma, value };
     gammaIn.value = String(gamma);
     valueIn.value = String(value);
+    videoPanel?.setPoint(gamma, value);
     render();
     const [ga, va] = view.axes;
     const where = `${ga.name} = ${fmt(gamma)} ${ga.unit}, ${va.name} = ${fmt(value)} ${va.unit}`;
@@ -176,6 +181,7 @@ export function mountRegionPage(el, { api, id, job: first }) {
     }
     if (stopped) return;
     const [ga, va] = view.axes;
+    videoPanel = mountVideo(videoEl, { api, job: { ...job, gamma_unit: ga.unit }, axis: va });
     clear(el).append(head, card, actions, message,
       h("section", { class: "figure" },
         h("h2", {}, `The region: ${ga.name} × ${va.title || va.name}`),
@@ -188,7 +194,7 @@ export function mountRegionPage(el, { api, id, job: first }) {
         h("div", { class: "replay-layout" }, h("div", { class: "replay" }, player.canvas,
           h("div", { class: "replay-controls" }, player.play,
             h("label", {}, `${ga.name} `, gammaIn), h("label", {}, `${va.name} `, valueIn), replayButton, player.views),
-          status, checks)),
+          status, checks), videoEl),
         h("h2", {}, "Sub-runs"),
         h("div", { class: "table-wrap" }, h("table", { id: "region-subruns" },
           h("thead", {}, h("tr", {}, ["#", "role", "along", "at", "reached", "budget", "state"].map((c) => h("th", {}, c)))),
@@ -202,6 +208,7 @@ export function mountRegionPage(el, { api, id, job: first }) {
     stopped = true;
     close?.();
     player.destroy();
+    videoPanel?.destroy();
     mapPlot.destroy();
   };
 }

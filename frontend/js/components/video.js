@@ -9,9 +9,13 @@ import { h } from "../dom.js";
 
 export const CAMERAS = [["side", "Side"], ["front", "Front"], ["track", "Tracking"]];
 
-export function mountVideo(el, { api, job, gamma: initial = null }) {
+export function mountVideo(el, { api, job, gamma: initial = null, axis = null }) {
+  // axis: a region's further axis ({name, unit}): the video is of theta(gamma, value) at a point
   const unit = job.gamma_unit || "";
   let gamma = initial;
+  let value = null;
+  const where = (g, v) => (axis ? `γ = ${fmt(g)}, ${axis.name} = ${fmt(v)}${axis.unit ? ` ${axis.unit}` : ""}`
+    : `γ = ${fmt(g)}`);
   let url = null;  // the object URL shown, revoked when replaced
   let request = 0;
   let stopped = false;
@@ -21,7 +25,8 @@ export function mountVideo(el, { api, job, gamma: initial = null }) {
     ...CAMERAS.map(([value, label]) => h("option", { value }, label)));
   const button = h("button", { type: "button", id: "render-video", onclick: () => load() }, "Render video");
   const status = h("p", { class: "replay-status", id: "video-status", role: "status" },
-    "A video of this γ, rendered by MuJoCo on the server (it takes a while).");
+    axis ? "A video of the picked point, rendered by MuJoCo on the server (it takes a while)."
+      : "A video of this γ, rendered by MuJoCo on the server (it takes a while).");
   const video = h("video", { id: "replay-video", class: "replay-video", controls: true, muted: true, loop: true,
     playsInline: true, preload: "metadata", hidden: true, dataset: { loaded: "0" } });
   const download = h("a", { class: "button", id: "download-video", hidden: true }, "Download video");
@@ -43,49 +48,51 @@ export function mountVideo(el, { api, job, gamma: initial = null }) {
     status.replaceChildren(...(spinner ? [h("span", { class: "spinner" })] : []), text);
   }
 
-  async function videoWhenFree(g, cam, mine) {
+  async function videoWhenFree(g, v, cam, mine) {
     for (let tries = 1; ; tries++) {
       try {
-        return await api.video(job.id, g, cam);
+        return await api.video(job.id, g, cam, axis ? v : null);
       } catch (err) {
         if (err.status !== 503 || tries >= 90 || stopped || mine !== request) throw err;
-        show(`The server is busy; rendering γ = ${fmt(g)} shortly…`, "loading", true);
+        show(`The server is busy; rendering ${where(g, v)} shortly…`, "loading", true);
         await new Promise((resolve) => setTimeout(resolve, 2000));
       }
     }
   }
 
   async function load() {
-    if (gamma === null) return;
+    if (gamma === null || (axis && value === null)) return;
     const mine = ++request;
     const g = gamma;
+    const v = value;
     const cam = camera.value;
     const started = Date.now();
     button.disabled = true;
     camera.disabled = true;
-    const rendering = () => show(`Rendering γ = ${fmt(g)} ${unit} (${cam} camera)… ${
+    const rendering = () => show(`Rendering ${where(g, v)} ${axis ? "" : unit} (${cam} camera)… ${
       Math.round((Date.now() - started) / 1000)} s`, "loading", true);
     rendering();
     clearInterval(timer);
     timer = setInterval(() => { if (status.classList.contains("loading") && mine === request) rendering(); }, 1000);
     try {
-      const got = await videoWhenFree(g, cam, mine);
+      const got = await videoWhenFree(g, v, cam, mine);
       if (stopped || mine !== request) return;
       if (url) URL.revokeObjectURL(url);
       url = URL.createObjectURL(got.blob);
       video.dataset.loaded = "0";
       video.dataset.gamma = String(g);
+      if (axis) video.dataset.value = String(v);
       video.dataset.camera = cam;
       video.src = url;
       video.hidden = false;
       download.href = url;
       download.download = got.filename;
       download.hidden = false;
-      show(videoSummary({ gamma: g, unit, camera: cam, bytes: got.blob.size, cached: got.cached,
+      show(videoSummary({ gamma: g, unit, camera: cam, bytes: got.blob.size, cached: got.cached, place: axis ? where(g, v) : null,
         seconds: (Date.now() - started) / 1000 }), "ok");
     } catch (err) {
       if (stopped || mine !== request) return;
-      show(`Could not render γ = ${fmt(g)}: ${err.message}`, "failed");
+      show(`Could not render ${where(g, v)}: ${err.message}`, "failed");
     } finally {
       if (mine === request) {
         clearInterval(timer);
@@ -98,6 +105,8 @@ export function mountVideo(el, { api, job, gamma: initial = null }) {
   return {
     /** The replay moved to another γ: the next render is of that one (the shown video stays). */
     setGamma: (g) => { gamma = g; },
+    /** A region's point picked: the next render is of theta(g, v). */
+    setPoint: (g, v) => { gamma = g; value = v; },
     destroy: () => {
       stopped = true;
       clearInterval(timer);

@@ -271,6 +271,14 @@ async def job_video(job_id: JobId, gamma: Gamma, request: Request, storage: Stor
         return req, store.cached(req)
 
     req, video = await run_in_threadpool(look_up)
+    return await serve_video(request, settings, req, video, download=download)
+
+
+async def serve_video(request: Request, settings, req: videos.VideoRequest, video: videos.Video | None, *,
+                      download: bool) -> Response:
+    """A video request answered: 304 for the ETag it already has, the cached file, or a render (503
+    when every slot is busy, 501 when the server cannot render, 500 when the render failed)."""
+    store: videos.VideoStore = request.app.state.videos
     headers = {"ETag": f'"{req.key}"', "Cache-Control": "private, no-cache"}
     if request.headers.get("if-none-match") in (headers["ETag"], f"W/{headers['ETag']}"):
         return Response(status_code=304, headers=headers)  # the key is the content: no render needed

@@ -1,21 +1,22 @@
 """Region jobs: POST /api/regions queues a 2-D continuation (stepstone.region); the job is an ordinary
 job (listed, followed, cancelled like any: /api/jobs/{id}, /events, /cancel, /resume) whose solution
-is read here: the live map, the region document, the controller and its motion at (gamma, value)."""
+is read here: the live map, the region document, the controller, its motion and its video at
+(gamma, value)."""
 
 import json
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Request
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import Response
+from fastapi.responses import FileResponse, Response
 
 from stepstone.errors import InvalidInput
 from stepstone.runspec import InvalidRun
-from stepstone_service import motion, regions
+from stepstone_service import motion, regions, videos
 from stepstone_service.api.convert import invalid, invalid_run, job_public
 from stepstone_service.api.deps import Guard, JobId, SettingsDep, StorageDep
 from stepstone_service.api.errors import ApiError, responses
-from stepstone_service.api.routes.jobs import QUEUED, queue_room, slots_busy
+from stepstone_service.api.routes.jobs import QUEUED, VIDEO, Camera, queue_room, serve_video, slots_busy
 from stepstone_service.api.schemas import JobPublic, RegionControllerPublic, RegionCreate, RegionPublic
 
 router = APIRouter(tags=["regions"])
@@ -101,3 +102,25 @@ async def region_motion(job_id: JobId, gamma: Gamma, value: Value, request: Requ
         raise _outside(err) from None
     except motion.Busy:
         raise slots_busy(settings) from None
+
+
+@router.get("/api/jobs/{job_id}/region/video", tags=["jobs"], dependencies=[Guard], response_class=FileResponse,
+            responses={**VIDEO, **responses(401, 404, 409, 422, 500, 501, 503)})
+async def region_video(job_id: JobId, gamma: Gamma, value: Value, request: Request, storage: StorageDep,
+                       settings: SettingsDep, camera: Camera = "side",
+                       download: Annotated[bool, Query(description="as an attachment, with a file name")] = False
+                       ) -> Response:
+    """A video of theta(gamma, value) in the scene at that point of the box, as /api/jobs/{id}/video
+    (rendered by MuJoCo in a worker process, cached, the same slots, 503 / 501 / 500 alike)."""
+    store: videos.VideoStore = request.app.state.videos
+
+    def look_up():
+        job, checkpoint = _job(storage, job_id)
+        try:
+            req = videos.request_for_region(job, checkpoint, gamma, value, camera, store.size)
+        except InvalidInput as err:
+            raise _outside(err) from None
+        return req, store.cached(req)
+
+    req, video = await run_in_threadpool(look_up)
+    return await serve_video(request, settings, req, video, download=download)
