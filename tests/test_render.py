@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import imageio.v2 as imageio
+import mujoco
 import pytest
 from media import decode_video
 
@@ -101,8 +102,9 @@ def test_a_region_point_renders_in_the_scene_at_that_point(rendering, run_cli, t
     by the axis value, so the video's verdict is the region's own dense check's at that random point."""
     spots = json.loads(REGION.read_text())["check"]["spot"]["cells"]
     done = next(c for c in spots if c["done"])
-    riser = next(c for c in spots if c["reason"] and c["reason"].startswith("footfall on the riser"))
-    for cell in (done, riser):
+    # this point's controller walks on in the unshifted scene (measured): only the moved step fails it
+    moved = next(c for c in spots if c["reason"] and c["reason"].startswith("stepped in place"))
+    for cell in (done, moved):
         out = tmp_path / "point.mp4"
         proc = run_cli("render", "--task", "stepup", "--region", str(REGION), "--at-gamma", repr(cell["gamma"]),
                        "--value", repr(cell["value"]), "--seconds", "1", "--size", "96x64", "--out", str(out),
@@ -122,3 +124,20 @@ def test_a_region_point_renders_in_the_scene_at_that_point(rendering, run_cli, t
 def test_bad_region_render_input_is_one_line(run_cli, tmp_path, args, needle):
     proc = run_cli("render", "--task", "stepup", *args, "--out", str(tmp_path / "x.mp4"), "--quiet")
     assert proc.returncode == 2 and needle in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+
+
+def test_a_clips_fields_put_its_scene_and_its_run_at_that_point(rendering, tmp_path):
+    """θ0 on ICE's starting ice walks bare and slips with 10 kg on its back: the clip's fields reach
+    both the simulated run (its verdict) and the rendered scene (the backpack is drawn)."""
+    from stepstone import evaluation
+    from stepstone.tasks import get_task
+
+    task = get_task("ICE")
+    theta = tuple(task.theta0())
+    bare = render.Clip("ICE", task.gamma0, theta, "planar", "bare")
+    loaded = render.Clip("ICE", task.gamma0, theta, "planar", "backpack 10 kg", (("backpack_kg", 10.0),))
+    info = render.render_video([bare, loaded], tmp_path / "both.png", size=(96, 64))
+    assert [c["done"] for c in info.clips] == [True, False] and info.clips[1]["reason"].startswith("slipped")
+    assert render._dressed_model(loaded).ngeom == render._dressed_model(bare).ngeom + 1
+    model = render._dressed_model(loaded)
+    assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, evaluation.BACKPACK) >= 0

@@ -128,6 +128,11 @@ def check_available() -> None:
         raise RenderUnavailable(why)
 
 
+def _record(clip: Clip) -> replay.Recording:
+    """The clip's run, in its scene (its further Candidate fields included)."""
+    return replay.record(clip.task, clip.gamma, clip.theta, character=clip.character, fields=dict(clip.fields))
+
+
 def _dressed_model(clip: Clip) -> mujoco.MjModel:
     """The clip's scene as the evaluator builds it, with visuals added (materials, a sky, a
     light on the pelvis); the bodies, joints and qpos are the evaluator's."""
@@ -277,8 +282,7 @@ def frames(clips: Sequence[Clip], *, camera: str = "side", size: tuple[int, int]
     if width * columns * height * rows > MAX_PIXELS:
         raise InvalidInput(f"{len(clips)} tiles of {width}x{height} exceed {MAX_PIXELS} pixels a frame")
     check_available()
-    recs = list(recordings) if recordings is not None else [
-        replay.record(c.task, c.gamma, c.theta, character=c.character, fields=dict(c.fields)) for c in clips]
+    recs = list(recordings) if recordings is not None else [_record(c) for c in clips]
     limit = None if max_seconds is None else max(1, int(round(max_seconds * FPS)))
     if sequence:
         for clip, rec in zip(clips, recs, strict=True):
@@ -358,7 +362,7 @@ def render_video(clips: Sequence[Clip], out: str | os.PathLike, *, camera: str =
     check_camera(camera)
     check_size(*size)
     check_available()
-    recs = [replay.record(c.task, c.gamma, c.theta, character=c.character) for c in clips]
+    recs = [_record(c) for c in clips]
     total = frame_count(recs, sequence=sequence, max_seconds=max_seconds)
     stream = frames(clips, camera=camera, size=size, sequence=sequence, max_seconds=max_seconds, recordings=recs)
     if on_frame is not None:
