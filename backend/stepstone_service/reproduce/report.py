@@ -418,8 +418,9 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
     o = doc["robust"]
     lines += [f"HYBRID and STOC2 with robust evaluation on (`options.robust`: every candidate on K = {o['scenarios']} "
               f"scenarios of the perturbation family, {o['magnitude']} magnitudes, the same {o['scenarios']} for "
-              "every candidate of a continuation step and redrawn per step; a candidate fails when more than "
-              f"{o['max_fail_share']:g} of its scenarios fail, else f is the survivors' mean plus "
+              "every candidate of a continuation step and redrawn per step, and once unperturbed; a candidate "
+              f"fails when it fails the unperturbed scene or more than {o['max_fail_share']:g} of its scenarios "
+              "fail, else f is the survivors' mean plus "
               f"{o['fail_penalty']:g} × the failed share; STOC re-scores its incumbent on each step's scenarios), "
               f"seed {doc['seed']}, the reproduction's budgets, beside the non-robust runs of the same method and "
               f"seed. *Survival*: the final controller under the {doc['report_runs']} perturbed runs of the "
@@ -454,9 +455,10 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
     lines.append("")
     absent = [f"{t} {m}" for t in adaptation.TASKS for m in adaptation.METHODS if f"{t}/{m}" not in doc["entries"]]
     if absent:
+        k = int(o["scenarios"]) + 1
         lines += [f"Not run (no stored robust path): {', '.join(absent)}. A robust run simulates each candidate "
-                  f"K times; at STEPUP's and STEPOVER's budgets (8000 and 12000 evaluations) that is up to 64000 "
-                  "and 96000 simulations, hours on this machine's two cores, not afforded yet.", ""]
+                  f"K + 1 times; at STEPUP's and STEPOVER's budgets (8000 and 12000 evaluations) that is up to "
+                  f"{8000 * k} and {12000 * k} simulations, hours on this machine's two cores, not afforded yet.", ""]
     lines += [f"The goal (≥ {100 * robust.GOAL:.0f} % survival at the paper's γT, task done): met by "
               f"{'; '.join(met) if met else 'none'}; not met by {'; '.join(missed) if missed else 'none'}.", ""]
     for name, v in (doc.get("course_videos") or {}).items():
