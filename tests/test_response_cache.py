@@ -1,10 +1,13 @@
 """The hot reads (job list, job, path) come from a cache keyed on the event log, and a reader
 still sees every change at once: each change writes an event."""
 
+import time
+
 from fastapi.testclient import TestClient
 
 from stepstone.runspec import RunSpec
 from stepstone_service.api.app import create_app
+from stepstone_service.api.cache import VERSION_S
 from stepstone_service.settings import Settings
 
 
@@ -19,6 +22,7 @@ def test_reads_are_served_from_the_cache_until_something_changes(storage):
         cache = c.app.state.response_cache
         first = c.get(f"/api/jobs/{job.id}").json()
         hits = cache.hits
+        time.sleep(2 * VERSION_S)  # the log is looked at again: the job's creation is the start, not a change
         assert c.get(f"/api/jobs/{job.id}").json()["state"] == first["state"] == "queued"
         assert cache.hits == hits + 1  # the second read was not built again
         storage.claim_job("runner-1", lease_s=60)  # a runner in another process: only the database changed
@@ -47,11 +51,14 @@ def test_requests_that_arrive_together_share_one_build():
 
     from stepstone_service.api.cache import ResponseCache
 
-    class Store:  # the two things the cache asks of storage
+    class Store:  # the things the cache asks of storage
         writes = 0
 
         def latest_event_id(self):
             return 1
+
+        def changes_since(self, after):
+            return {}
 
     cache, built = ResponseCache(ttl_s=10), []
 

@@ -55,8 +55,9 @@ class ResponseCache:
         Called in the event loop: one grouped, indexed range query, cheaper than a thread hop."""
         now, writes = time.monotonic(), storage.writes
         if now - self._read_at > VERSION_S or writes != self._writes:
-            if self._seen < 0:
+            if self._seen < 0:  # the first look: what is in the log now is the start, not a change
                 self._seen = storage.latest_event_id()
+                self._known.update(storage.changes_since(max(0, self._seen - LOOKBACK)))
             else:
                 rows = storage.changes_since(max(0, self._seen - LOOKBACK))
                 changed = {j: last for j, last in rows.items() if last > self._known.get(j, -1)}
