@@ -137,10 +137,10 @@ def request_for_region(job: JobRecord, checkpoint: dict | None, gamma: float, va
 
     render.check_camera(camera)
     r, theta = regions.point(job, checkpoint, gamma, value)
-    fields = tuple(sorted((k, float(v)) for k, v in r.axis.candidate_fields(value).items()))
     return VideoRequest(job_id=job.id, task=job.task, character=job.character, method=job.method,
                         gamma=float(gamma), theta=tuple(float(t) for t in theta), camera=camera,
-                        size=render.check_size(*size), axis=(r.axis.name, float(value)), fields=fields)
+                        size=render.check_size(*size), axis=(r.axis.name, float(value)),
+                        fields=r.axis.field_items(value))
 
 
 def default_folder(database_url: str | None) -> Path | None:

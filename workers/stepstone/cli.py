@@ -394,9 +394,9 @@ def _region_clip(args):
         raise UsageError(str(err)) from None
     axis = task.axis(point["axis"])
     theta = tuple(point["theta"][n] for n in task.parameter_names)
-    fields = tuple(sorted((k, float(v)) for k, v in axis.candidate_fields(args.value).items()))
     return render.Clip(task.name, float(args.at_gamma), theta, task.character,
-                       f"{axis.name} {args.value:.3g}{' ' + axis.unit if axis.unit else ''}", fields)
+                       f"{axis.name} {args.value:.3g}{' ' + axis.unit if axis.unit else ''}",
+                       axis.field_items(args.value))
 
 
 def cmd_render(args) -> int:

@@ -90,13 +90,12 @@ def batch_fn(task, evaluator, options, seed: int, place=None):
     fields (a region's sub-run walks along an axis: its points' "gamma" is the axis value);
     default: (g, {})."""
     place = place or (lambda g: (g, {}))
-    plain = [None]
 
     def run(points, step):
         scen = scenarios(task, options, seed=seed, step=step)
         k, m = len(scen), len(scen) + 1
         cands = [Candidate(gamma, tuple(t), perturbation=p, **fields)
-                 for gamma, fields, t in ((*place(g), t) for g, t in points) for p in [*scen, *plain]]
+                 for gamma, fields, t in ((*place(g), t) for g, t in points) for p in [*scen, None]]
         results = evaluator.evaluate(task, cands)
         out = []
         for i in range(len(points)):

@@ -77,6 +77,10 @@ class Axis:
             return {"backpack_kg": float(value)}
         return {"friction_scale": float(value) / gait.FLOOR_FRICTION}
 
+    def field_items(self, value: float) -> tuple[tuple[str, float], ...]:
+        """`candidate_fields` as sorted (name, value) pairs: hashable, for a render clip or a cache key."""
+        return tuple(sorted((k, float(v)) for k, v in self.candidate_fields(value).items()))
+
     def check(self, value: float, field: str) -> float:
         if not math.isfinite(value) or not self.lower - 1e-12 <= value <= self.upper + 1e-12:
             raise InvalidInput(f"{field}: {value!r} is outside axis {self.name}'s range "
