@@ -19,7 +19,7 @@ test: $(STAMP)
 	node --test frontend/tests/*.test.js
 	sh scripts/ensure-chromium.sh || echo "make test: no browser, so tests/test_dashboard.py is skipped"
 	sh scripts/ensure-egl.sh $(BIN)/python || echo "make test: MuJoCo cannot render here, so the rendering tests are skipped"
-	$(BIN)/pytest -q
+	$(BIN)/pytest -q --durations=40
 
 lint: $(STAMP)
 	$(BIN)/ruff check workers backend tests scripts
