@@ -146,8 +146,10 @@ def test_a_bad_region_spec_is_a_422_naming_the_field_and_stores_nothing(parts, c
     assert client.get("/api/jobs").json()["count"] == before
 
 
-def test_a_region_whose_runner_is_killed_resumes_to_the_same_family(tmp_path, reference):
-    url = f"sqlite:///{tmp_path / 'faults.db'}"
+def test_a_region_whose_runner_is_killed_resumes_to_the_same_family(database_url, tmp_path, reference):
+    """On SQLite and on PostgreSQL: the runner's checkpoint (spine, planned ribs, finished ribs) is
+    what a second runner resumes from, to the family the direct run makes."""
+    url = database_url
     storage = Storage(url)
     spec = region.RegionSpec.build(**SMALL).check()
     job = storage.create_region_job(spec, budget=regions.budget_of(spec))
