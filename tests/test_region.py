@@ -185,6 +185,31 @@ def test_a_robust_region_runs_every_candidate_on_its_scenarios_and_resumes_bit_f
     assert [r.reason for r in results if r.failed] == []
 
 
+def test_a_margin_region_stores_controllers_that_also_do_the_task_farther_along_gamma():
+    """gamma_margin: every stored controller also does the task `margin` higher, same theta and edge;
+    without the margin some of the same small region's controllers do not."""
+    margin = 0.03
+    spec = region.RegionSpec.build(**{**SMALL, "rib_budget": 15}, gamma_margin=margin).check()
+    r = region.Region(spec, BatchedEvaluator(character="planar"))
+    r.run()
+    assert r.simulations() >= 2 * r.evaluations() > 0  # each candidate here and farther along
+    reasons = [q["reason"] for s in r.subruns for q in (s.path or {}).get("points", []) if q.get("reason")]
+    assert reasons == []  # stored points carry no failure
+
+    def failing_ahead(run):
+        points = [(g, v, q) for g, v, q in run.family().points() if q.kind != "start"]
+        assert points
+        results = BatchedEvaluator(character="planar").evaluate(run.task, [
+            Candidate(g + dg, tuple(q.vector(run.task.parameter_names)), **run.axis.candidate_fields(v))
+            for g, v, q in points for dg in (0.0, margin)])
+        return [(x.failed, y.failed) for x, y in zip(results[::2], results[1::2], strict=True)]
+
+    assert all(not here and not ahead for here, ahead in failing_ahead(r))
+    plain = region.Region(spec.model_copy(update={"gamma_margin": 0.0}), BatchedEvaluator(character="planar"))
+    plain.run()
+    assert any(ahead for _, ahead in failing_ahead(plain))
+
+
 @pytest.mark.parametrize("fields,where,needle", [
     (dict(axis="height"), "axis", "no axis 'height'"),
     (dict(task="ICE", axis="edge"), "axis", "ICE has no axis"),
@@ -196,6 +221,9 @@ def test_a_robust_region_runs_every_candidate_on_its_scenarios_and_resumes_bit_f
     (dict(strategy="lines", refine=1), "refine", "refines ribs only"),
     (dict(refine=9), "refine", "less than or equal to 3"),
     (dict(robust={"scenarios": 0}), "robust", "greater than or equal to 1"),
+    (dict(gamma_margin=-0.01), "gamma_margin", "greater than or equal to 0"),
+    (dict(gamma_target=0.6, gamma_margin=0.25), "gamma_margin", "past STEPUP's range [0, 0.8]"),
+    (dict(gamma_margin=0.02, robust={"scenarios": 2}), "gamma_margin", "cannot be combined with robust"),
 ])
 def test_bad_region_specs_name_their_field(fields, where, needle):
     with pytest.raises(region.InvalidRun) as err:

@@ -134,6 +134,8 @@ def test_a_region_job_is_the_region_the_cli_makes_and_serves_its_map(parts, refe
     ({"rib_spacing": 0.0001}, "rib_spacing", "at most"),
     ({"spine_budget": 6000}, "spine_budget", "at most 5000"),
     ({"strategy": "grid"}, "strategy", "ribs"),
+    ({"gamma_margin": 0.76}, "gamma_margin", "past STEPUP's range"),
+    ({"gamma_margin": "wide"}, "gamma_margin", "valid number"),
 ])
 def test_a_bad_region_spec_is_a_422_naming_the_field_and_stores_nothing(parts, change, field, needle):
     client, storage = parts

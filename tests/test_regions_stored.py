@@ -57,7 +57,7 @@ def test_the_dense_checks_verdicts_come_out_again(name, every):
 def test_the_report_says_what_regions_json_holds():
     doc = regions.load(ROOT)
     assert doc is not None
-    assert set(doc["entries"]) == {f"{n}-{v}" for n in regions.REGIONS for v in regions.VARIANTS}
+    assert set(doc["entries"]) == {f"{n}-{v}" for n in regions.REGIONS for v in regions.variants_for(n)}
     text = "\n".join(report.regions_section(doc, root=ROOT, out=ROOT.parent.parent / "REPRODUCTION.md"))
     for key, e in doc["entries"].items():
         ch = e["check"]

@@ -199,6 +199,7 @@ export const REGION_NUMBERS = [
   { key: "spine_budget", label: "spine budget (evaluations; lines: each line's)" },
   { key: "rib_budget", label: "rib budget (evaluations of each rib)" },
   { key: "refine", label: "refinement rounds (ribs)" },
+  { key: "gamma_margin", label: "γ margin (each controller also does the task this much farther along γ; 0: off)" },
   { key: "seed", label: "seed" },
 ];
 
@@ -215,7 +216,7 @@ export function regionDefaults(task, axis) {
   const high = Math.min(axis.upper, axis.value0 + 5 * axis.delta);
   return { axis: axis.name, low: round(low), high: round(high), strategy: "ribs", method: "STOC2",
     gamma_target: round(task.gamma_target), rib_spacing: round(5 * Math.abs(task.delta_gamma)),
-    spine_budget: "2000", rib_budget: "300", refine: "0", seed: "0" };
+    spine_budget: "2000", rib_budget: "300", refine: "0", gamma_margin: "0", seed: "0" };
 }
 
 /** The request body from the inputs (text); an empty number is left out (the server's default),

@@ -153,7 +153,8 @@ test("a region's request body: numbers parsed, empty ones left to the server, ba
   const { url, body } = buildRegion(values);
   assert.equal(url, "/api/regions");
   assert.deepEqual(body, { task: "STEPUP", character: "planar", axis: "edge", axis_range: [-0.1, "far"],
-    strategy: "ribs", method: "STOC2", gamma_target: 0.65, rib_spacing: 0.05, spine_budget: 2000, refine: 0, seed: 0 });
+    strategy: "ribs", method: "STOC2", gamma_target: 0.65, rib_spacing: 0.05, spine_budget: 2000, refine: 0,
+    gamma_margin: 0, seed: 0 });
   assert.equal("refine" in buildRegion({ ...values, strategy: "lines" }).body, false);
   assert.equal(fieldOf(["body", "axis_range", 1]), "axis_range");
 });

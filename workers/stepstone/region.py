@@ -79,6 +79,10 @@ class RegionSpec(BaseModel):
                                     "centres and adds ribs inside the gamma cells where one fails")
     batch_size: int = Field(16, ge=1, le=256, strict=True)
     seed: int = Field(0, ge=0, le=MAX_SEED, strict=True)
+    gamma_margin: float = Field(0.0, ge=0, strict=True, allow_inf_nan=False,
+                                description="every candidate must also do the task this much farther along "
+                                            "gamma (same theta, same axis value), so a stored controller "
+                                            "works from its own gamma to gamma + margin (0: off)")
     robust: RobustOptions | None = Field(None, description="robust evaluation of every sub-run's candidates, as "
                                                             "a run's (each sub-run draws its scenarios from its "
                                                             "own seed), and each must also do the task in the "
@@ -132,6 +136,14 @@ class RegionSpec(BaseModel):
         fixed["gamma_target"] = float(target)
         spacing = 5 * abs(task.delta_gamma) if self.rib_spacing is None else self.rib_spacing
         fixed["rib_spacing"] = float(spacing)
+        if self.gamma_margin:
+            lo_g, hi_g = sorted((task.gamma0, task.gamma_limit))
+            ahead = float(target) + math.copysign(self.gamma_margin, task.delta_gamma)
+            if not lo_g <= ahead <= hi_g:
+                problems.append((("gamma_margin",), f"takes the target {float(target):g} past {task.name}'s "
+                                                    f"range [{lo_g:g}, {hi_g:g}] {task.gamma_unit}"))
+            if self.robust is not None:
+                problems.append((("gamma_margin",), "cannot be combined with robust evaluation yet: use one"))
         if self.refine and self.strategy != "ribs":
             problems.append((("refine",), "refines ribs only: use strategy 'ribs' or refine 0"))
         n_lines = (abs(target - task.gamma0) / spacing if self.strategy == "ribs"
@@ -313,9 +325,18 @@ class Region:
             batch_fn = robust_evaluation.batch_fn(t, ev, robust, sub.seed, place=place)
             scenarios = robust_evaluation.simulations(robust)
         else:
+            margin = math.copysign(self.spec.gamma_margin, t.delta_gamma)
+
             def batch_fn(points, step):
-                return _outcomes(ev.evaluate(t, [Candidate(gamma, tuple(th), **extra)
-                                                 for gamma, extra, th in ((*place(g), th) for g, th in points)]))
+                cands = [Candidate(gamma, tuple(th), **extra)
+                         for gamma, extra, th in ((*place(g), th) for g, th in points)]
+                if not margin:
+                    return _outcomes(ev.evaluate(t, cands))
+                results = ev.evaluate(t, cands + [dataclasses.replace(c, gamma=c.gamma + margin) for c in cands])
+                return [_with_margin(here, ahead, margin) for here, ahead in zip(results[:len(cands)],
+                                                                                  results[len(cands):], strict=True)]
+
+            scenarios = 2 if margin else 1
 
         return Problem(name=t.name, gamma0=sub.start, delta_gamma=delta, gamma_target=sub.target,
                        theta0=np.asarray(sub.theta0, dtype=float), lower=t.lower(), upper=t.upper(),
@@ -469,6 +490,15 @@ class Region:
 
 def _outcomes(results) -> list[Outcome]:
     return [Outcome(f=r.f, failed=r.failed, terms=r.terms, reason=r.reason) for r in results]
+
+
+def _with_margin(here, ahead, margin: float) -> Outcome:
+    """A candidate's outcome under a gamma margin: its own, failed where it fails there or
+    `margin` farther along gamma (f is its own gamma's: the margin only gates)."""
+    if here.failed or not ahead.failed:
+        return _outcomes([here])[0]
+    return Outcome(f=math.nan, failed=True, terms={},
+                   reason=f"does the task but not {margin:+g} farther along gamma: {ahead.reason}")
 
 
 # --- the covering set and theta(gamma, value)

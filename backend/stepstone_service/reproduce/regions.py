@@ -35,11 +35,19 @@ REGIONS = {
     "hill-friction": dict(task="HILL", axis="friction", axis_range=(0.4, 1.0), gamma_target=25.0, rib_spacing=5.0),
 }
 VARIANTS = {"ribs": dict(strategy="ribs"), "refined": dict(strategy="ribs", refine=2), "lines": dict(strategy="lines")}
+# further variants of one region only: STEPUP's controllers are knife-edge along the height (a stored
+# controller fails 6 mm higher a quarter of the time), so its ribs are also run with a gamma margin
+EXTRA_VARIANTS = {"stepup-edge": {"margin25": dict(strategy="ribs", refine=2, gamma_margin=0.025),
+                                  "margin50": dict(strategy="ribs", refine=2, gamma_margin=0.05)}}
 COMMON = dict(method="STOC2", seed=0, spine_budget=4000, rib_budget=300)
 
 
+def variants_for(name: str) -> dict[str, dict]:
+    return {**VARIANTS, **EXTRA_VARIANTS.get(name, {})}
+
+
 def spec_for(name: str, variant: str) -> region.RegionSpec:
-    return region.RegionSpec.build(**REGIONS[name], **COMMON, **VARIANTS[variant]).check()
+    return region.RegionSpec.build(**REGIONS[name], **COMMON, **variants_for(name)[variant]).check()
 
 
 def doc_file(root: Path, name: str, variant: str) -> Path:
@@ -50,6 +58,7 @@ def label(spec: dict) -> str:
     """A variant as the report names it: its strategy, its refinement rounds and robust scenarios if any."""
     robust = spec.get("robust")
     return (spec["strategy"] + (f", refined ×{spec['refine']}" if spec.get("refine") else "")
+            + (f", margin {spec['gamma_margin']:g}" if spec.get("gamma_margin") else "")
             + (f", robust K={robust['scenarios']} {robust['magnitude']}" if robust else ""))
 
 
@@ -116,14 +125,18 @@ def summary(doc: dict, alt: dict) -> dict:
             "nearest_line": _counts(alt)}
 
 
-def measure(root: Path, *, names=tuple(REGIONS), variants=tuple(VARIANTS), command: str = "stepstone reproduce",
+def measure(root: Path, *, names=tuple(REGIONS), variants=None, command: str = "stepstone reproduce",
             log: Callable[[str], None] = lambda _: None) -> dict:
+    """Runs (or reads back) every variant of every named region (`variants`: only these, where the
+    region has them) and writes regions.json."""
     t0 = time.perf_counter()
     out = {"schema": SCHEMA, "command": command, "goal": GOAL, "common": COMMON, "entries": {}}
     old = load(root) or {}
     out["entries"].update(old.get("entries", {}))
     for name in names:
-        for variant in variants:
+        for variant in variants_for(name):
+            if variants is not None and variant not in variants:
+                continue
             doc = run_one(root, name, variant, log=log)
             spec = region.RegionSpec.model_validate(doc["spec"]).check()
             alt = region.dense_check(region.Family.from_document(doc), spec, BatchedEvaluator(character=spec.character),
