@@ -205,6 +205,14 @@ def test_a_margin_region_stores_controllers_that_also_do_the_task_farther_along_
         return [(x.failed, y.failed) for x, y in zip(results[::2], results[1::2], strict=True)]
 
     assert all(not here and not ahead for here, ahead in failing_ahead(r))
+    # theta between two ribs is the controller of the rib nearer gamma0 (which the margin made cover it)
+    fam = r.family()
+    assert fam.interpolation == "line-before-up"
+    assert region.Family.from_document(r.document()).interpolation == "line-before-up"
+    a, b = fam.lines[0], fam.lines[1]
+    mid = (a.at + b.at) / 2
+    assert np.array_equal(fam.theta_at(mid, 0.01), a.theta(0.01))
+    assert not np.allclose(fam.theta_at(mid, 0.01), fam.blend_theta(mid, 0.01))
     plain = region.Region(spec.model_copy(update={"gamma_margin": 0.0}), BatchedEvaluator(character="planar"))
     plain.run()
     assert any(ahead for _, ahead in failing_ahead(plain))

@@ -18,13 +18,15 @@ def _doc(name: str) -> dict:
     return json.loads((ROOT / regions.FOLDER / f"{name}.json").read_text())
 
 
-@pytest.mark.parametrize("name,every", [("hill-friction-ribs", 1), ("stepup-edge-ribs", 3), ("stepup-edge-refined", 7)])
+@pytest.mark.parametrize("name,every", [("hill-friction-ribs", 1), ("stepup-edge-ribs", 3), ("stepup-edge-refined", 7),
+                                        ("stepup-edge-margin50", 5)])
 def test_every_stored_controller_of_a_region_does_the_task(name, every):
+    """Where it was stored, and (a margin family) its margin farther along gamma too."""
     doc = _doc(name)
     spec = region.RegionSpec.model_validate(doc["spec"]).check()
     task, fam = spec.task_for(), region.Family.from_document(doc)
     axis = task.axis(spec.axis)
-    points = fam.points()[::every]
+    points = [(g + dg, v, q) for g, v, q in fam.points()[::every] for dg in {0.0, spec.gamma_margin}]
     results = BatchedEvaluator(character=spec.character).evaluate(task, [
         Candidate(g, tuple(q.vector(task.parameter_names)), **axis.candidate_fields(v)) for g, v, q in points])
     assert [(g, v, r.reason) for (g, v, _), r in zip(points, results, strict=True) if r.failed] == []
@@ -35,7 +37,8 @@ def test_every_stored_controller_of_a_region_does_the_task(name, every):
     assert max(values) >= spec.axis_range[1] - 0.1 * (spec.axis_range[1] - spec.axis_range[0])
 
 
-@pytest.mark.parametrize("name,every", [("hill-friction-ribs", 1), ("stepup-edge-refined", 4)])
+@pytest.mark.parametrize("name,every", [("hill-friction-ribs", 1), ("stepup-edge-refined", 4),
+                                        ("stepup-edge-margin50", 4)])
 def test_the_dense_checks_verdicts_come_out_again(name, every):
     doc = _doc(name)
     spec = region.RegionSpec.model_validate(doc["spec"]).check()
@@ -62,7 +65,9 @@ def test_the_report_says_what_regions_json_holds():
     for key, e in doc["entries"].items():
         ch = e["check"]
         assert f"| {regions.label(e['spec'])} | {e['lines']} | {e['evaluations']} |" in text
-        assert f"{ch['done']} of {ch['centres']} ({100 * ch['share_done']:.0f} %) | {ch['spot']['done']} of " in text
+        assert f"{ch['done']} of {ch['centres']} ({100 * ch['share_done']:.0f} %" in text
+        assert f"{report._region_cell(ch['share_done'], ch['done'], ch['centres'], ch['reached'])} | " \
+               f"{ch['spot']['done']} of " in text
         assert "\n".join(e["map"]) in text and key in text
     # the stored documents are the ones summarised
     for key, e in doc["entries"].items():

@@ -14,7 +14,9 @@ other (its *line*), run by the ordinary methods (STOC2, HYBRID, CMA, ...) on an 
 * `lines`: separate 1-D paths along gamma from theta0, one per axis value on a grid of the
   axis's delta: what running separate 1-D jobs for the same coverage costs.
 
-theta(gamma, value) is linear between the two lines around the point, each line's own path
+theta(gamma, value) is linear between the two lines around the point (a ribs family run with a
+`gamma_margin`: the controller of the line nearer gamma0, which the margin made cover the point;
+`interpolation_for`), each line's own path
 interpolated as a 1-D path is (`Path.theta_at`); it is defined where both lines reach the
 point, and on a line it is that line's controller (at a path point, the stored one).
 
@@ -532,6 +534,10 @@ class Family:
     along: str  # "gamma" (lines) or the axis (ribs)
     lines: tuple[Line, ...]  # sorted by at
     splits: tuple[float, ...] = ()  # the lines added by refinement: they cut the check's cells
+    # how theta(gamma, value) is made between two lines (`interpolation_for`): "linear", or the
+    # controller of the line nearer gamma0, which a gamma margin made cover the point
+    # ("line-before-up" where the task's gamma rises, "line-before-down" where it falls)
+    interpolation: str = "linear"
 
     @classmethod
     def from_subruns(cls, spec: RegionSpec, subs: list[SubRun], axis) -> Family:
@@ -540,16 +546,18 @@ class Family:
             groups.setdefault(s.at, []).append(Path.from_json(s.path))
         along = axis.name if spec.strategy == "ribs" else "gamma"
         splits = tuple(sorted({s.at for s in subs if s.round > 0}))
-        return cls(along, tuple(Line(at, tuple(ps)) for at, ps in sorted(groups.items())), splits)
+        return cls(along, tuple(Line(at, tuple(ps)) for at, ps in sorted(groups.items())), splits,
+                   interpolation_for(spec))
 
     @classmethod
     def from_document(cls, doc: dict) -> Family:
         if doc.get("schema") != SCHEMA:
             raise InvalidInput(f"not a Stepstone region (schema {doc.get('schema')!r}, expected {SCHEMA!r})")
         try:
+            spec = RegionSpec.model_validate(doc["spec"])
             return cls(doc["lines_along"], tuple(Line(float(ln["at"]), tuple(Path.from_json(p) for p in ln["paths"]))
                                                  for ln in doc["lines"]),
-                       tuple(sorted(float(x) for x in doc.get("splits", []))))
+                       tuple(sorted(float(x) for x in doc.get("splits", []))), interpolation_for(spec))
         except (KeyError, TypeError, ValueError) as err:
             raise InvalidInput(f"malformed region file: {err}") from None
 
@@ -580,18 +588,37 @@ class Family:
         return br is not None and br[0].covers(p) and br[1].covers(p)
 
     def theta_at(self, gamma: float, value: float) -> np.ndarray:
-        """theta(gamma, value): linear between the lines around the point, each line's path
-        interpolated along it; InvalidInput where the family does not reach."""
+        """theta(gamma, value), the family's own interpolation: linear between the lines around
+        the point, or (`line-before-*`) the line nearer gamma0; each line's path interpolated along
+        it; InvalidInput where the family does not reach (both lines must reach the point)."""
+        if self.interpolation == "linear":
+            return self.blend_theta(gamma, value)
+        return self.line_before_theta(gamma, value)
+
+    def _between(self, gamma: float, value: float) -> tuple[Line, Line, float, float]:
         if not (math.isfinite(gamma) and math.isfinite(value)):
             raise InvalidInput("gamma and the axis value must be finite numbers")
         u, p = self._coords(gamma, value)
         br = self._bracket(u)
         if br is None or not (br[0].covers(p) and br[1].covers(p)):
             raise InvalidInput(f"({gamma:g}, {value:g}) is outside the region this family reached")
-        a, b, w = br
+        return (*br, p)
+
+    def blend_theta(self, gamma: float, value: float) -> np.ndarray:
+        """Linear between the two lines around the point (on a line: its controller)."""
+        a, b, w, p = self._between(gamma, value)
         if w == 0.0:
             return a.theta(p)
         return (1 - w) * a.theta(p) + w * b.theta(p)
+
+    def line_before_theta(self, gamma: float, value: float) -> np.ndarray:
+        """The controller of the line around the point nearer gamma0 (`interpolation`
+        "line-before-up": the lower gamma's, "line-before-down": the higher's, as the task's gamma
+        rises or falls); a ribs family's only (its lines sit at gammas)."""
+        if self.along == "gamma":
+            raise InvalidInput("the line before a point is a ribs family's (lines at gammas), not a lines family's")
+        a, b, _, p = self._between(gamma, value)
+        return (b if self.interpolation == "line-before-down" else a).theta(p)
 
     def nearest_line_theta(self, gamma: float, value: float) -> np.ndarray:
         """The nearer of the two lines' own controller (ties: the lower line), for comparison."""
@@ -615,6 +642,15 @@ class Family:
         """Per line, how far each of its paths got."""
         return [{"at": ln.at, "reached": [p.gamma_reached if p.points else None for p in ln.paths],
                  "stop_reasons": [p.stop_reason for p in ln.paths]} for ln in self.lines]
+
+
+def interpolation_for(spec: RegionSpec) -> str:
+    """A family's theta(gamma, value) between two lines: linear, unless its ribs were run with a
+    gamma margin — then every controller of the line nearer gamma0 also does the task `margin`
+    farther along gamma, and that line's controller is the one used up to the next line."""
+    if spec.gamma_margin and spec.strategy == "ribs":
+        return "line-before-up" if spec.task_for().delta_gamma > 0 else "line-before-down"
+    return "linear"
 
 
 def check_grid(spec: RegionSpec, task, axis, *, splits=()) -> tuple[list[float], list[float]]:
@@ -660,7 +696,7 @@ def _tally(cells: list[dict]) -> dict:
             "share_done_of_reached": done / len(reached) if reached else 0.0}
 
 
-INTERPOLATIONS = ("linear", "nearest-line")
+INTERPOLATIONS = ("family", "linear", "nearest-line")
 SPOT_SEED = 20_080_811  # the spot check's own draws, apart from every run's seed
 
 
@@ -674,20 +710,22 @@ def spot_points(spec: RegionSpec, task, n: int) -> list[tuple[float, float]]:
     return [(float(a), float(b)) for a, b in zip(g, v, strict=True)]
 
 
-def dense_check(family: Family, spec: RegionSpec, evaluator, *, interpolation: str = "linear",
+def dense_check(family: Family, spec: RegionSpec, evaluator, *, interpolation: str = "family",
                 spots: int | None = None) -> dict:
     """Does theta(gamma, value) do the task at every cell centre of the box? One batch (the
     centres and the spots below together). The share
     is over every centre (one the family does not reach counts as not done) and over the
-    reached ones. `nearest-line` instead takes the nearer line's own controller (no blend
-    between lines): the alternative the blend is measured against.
+    reached ones. `family` judges the family's own theta(gamma, value) (`Family.interpolation`);
+    `linear` the blend between lines whatever the family's, and `nearest-line` the nearer line's
+    own controller (no blend between lines): the alternatives it is measured against.
 
     `spots` (default: as many as the box's unrefined cells) points drawn at random over the box
     are judged too, apart (`spot`): a refined family chose where to add lines by its failing
     centres, the spots were never looked at."""
     if interpolation not in INTERPOLATIONS:
         raise InvalidInput(f"interpolation must be one of {', '.join(INTERPOLATIONS)}")
-    theta_at = family.theta_at if interpolation == "linear" else family.nearest_line_theta
+    theta_at = {"family": family.theta_at, "linear": family.blend_theta,
+                "nearest-line": family.nearest_line_theta}[interpolation]
     spec = spec.check()
     task = spec.task_for()
     axis = task.axis(spec.axis)

@@ -38,7 +38,10 @@ VARIANTS = {"ribs": dict(strategy="ribs"), "refined": dict(strategy="ribs", refi
 # further variants of one region only: STEPUP's controllers are knife-edge along the height (a stored
 # controller fails 6 mm higher a quarter of the time), so its ribs are also run with a gamma margin
 EXTRA_VARIANTS = {"stepup-edge": {"margin25": dict(strategy="ribs", refine=2, gamma_margin=0.025),
-                                  "margin50": dict(strategy="ribs", refine=2, gamma_margin=0.05)}}
+                                  "margin50": dict(strategy="ribs", refine=2, gamma_margin=0.05),
+                                  # "margin50ribs900": dict(strategy="ribs", refine=2, gamma_margin=0.05,
+                                  #                         rib_budget=900),
+                                  }}
 COMMON = dict(method="STOC2", seed=0, spine_budget=4000, rib_budget=300)
 
 
@@ -47,7 +50,7 @@ def variants_for(name: str) -> dict[str, dict]:
 
 
 def spec_for(name: str, variant: str) -> region.RegionSpec:
-    return region.RegionSpec.build(**REGIONS[name], **COMMON, **variants_for(name)[variant]).check()
+    return region.RegionSpec.build(**REGIONS[name], **{**COMMON, **variants_for(name)[variant]}).check()
 
 
 def doc_file(root: Path, name: str, variant: str) -> Path:
@@ -59,6 +62,8 @@ def label(spec: dict) -> str:
     robust = spec.get("robust")
     return (spec["strategy"] + (f", refined ×{spec['refine']}" if spec.get("refine") else "")
             + (f", margin {spec['gamma_margin']:g}" if spec.get("gamma_margin") else "")
+            + (f", ribs {spec['rib_budget']}" if spec.get("rib_budget", COMMON["rib_budget"]) != COMMON["rib_budget"]
+               else "")
             + (f", robust K={robust['scenarios']} {robust['magnitude']}" if robust else ""))
 
 
@@ -110,7 +115,7 @@ def _counts(check: dict) -> dict:
     return out
 
 
-def summary(doc: dict, alt: dict) -> dict:
+def summary(doc: dict, alt: dict, blend: dict | None = None) -> dict:
     check = doc["check"]
     reasons = collections.Counter((c["reason"] or "").split(" (")[0].split(":")[0] for c in check["cells"]
                                   if not c["done"])
@@ -122,7 +127,8 @@ def summary(doc: dict, alt: dict) -> dict:
             "reached": doc["reached"], "axes": doc["axes"],
             "refinement": doc.get("refinement", []),
             "check": _counts(check), "map": _map(check), "reasons": dict(reasons.most_common()),
-            "nearest_line": _counts(alt)}
+            "interpolation": region.Family.from_document(doc).interpolation,
+            "nearest_line": _counts(alt), "blend": None if blend is None else _counts(blend)}
 
 
 def measure(root: Path, *, names=tuple(REGIONS), variants=None, command: str = "stepstone reproduce",
@@ -139,9 +145,11 @@ def measure(root: Path, *, names=tuple(REGIONS), variants=None, command: str = "
                 continue
             doc = run_one(root, name, variant, log=log)
             spec = region.RegionSpec.model_validate(doc["spec"]).check()
-            alt = region.dense_check(region.Family.from_document(doc), spec, BatchedEvaluator(character=spec.character),
-                                     interpolation="nearest-line")
-            out["entries"][f"{name}-{variant}"] = summary(doc, alt)
+            fam, ev = region.Family.from_document(doc), BatchedEvaluator(character=spec.character)
+            alt = region.dense_check(fam, spec, ev, interpolation="nearest-line")
+            # a family whose own theta is not the blend (a margin's: the line before) is measured against it too
+            blend = None if fam.interpolation == "linear" else region.dense_check(fam, spec, ev, interpolation="linear")
+            out["entries"][f"{name}-{variant}"] = summary(doc, alt, blend)
     out["wall_s"] = time.perf_counter() - t0
     (root / FILE).write_text(json.dumps(out, indent=1) + "\n")
     return out

@@ -469,8 +469,10 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
     return lines
 
 
-def _region_cell(share: float, done: int, n: int) -> str:
-    return f"{done} of {n} ({100 * share:.0f} %)"
+def _region_cell(share: float, done: int, n: int, reached: int | None = None) -> str:
+    """done of n (share), and the share of the reached ones where the lines do not reach them all."""
+    of_reached = f"; {100 * done / reached:.0f} % of {reached} reached" if reached and reached < n else ""
+    return f"{done} of {n} ({100 * share:.0f} %{of_reached})"
 
 
 def regions_section(doc: dict | None, *, root: Path, out: Path | None = None) -> list[str]:
@@ -489,18 +491,22 @@ def regions_section(doc: dict | None, *, root: Path, out: Path | None = None) ->
               "axis each way, warm-started from the spine point's controller. *refined*: the same ribs, then "
               "rounds that simulate θ(γ, value) at the centres of the current cells and add a rib pair (from "
               "the spine point nearest the middle) inside every γ cell where a centre fails; the added ribs cut "
-              "those cells, so the check's centres there are new points between the lines. *lines*: separate "
+              "those cells, so the check's centres there are new points between the lines. *margin M*: "
+              "refined ribs whose every candidate must also do the task M farther along γ (same θ, same axis "
+              "value; 2 simulations a candidate), so each stored controller covers a stretch of γ; θ(γ, value) "
+              "between two ribs is then the controller of the rib nearer γ0, not the blend. *lines*: separate "
               "1-D paths along γ from θ0, one per axis step (the cost of separate 1-D jobs for the same "
               "coverage). *Cell centres*: the box cut every rib spacing in γ (and at a refined family's added "
-              "ribs) and every axis step, each centre simulated once with θ(γ, value) blended linearly between "
-              "the two lines around it (*blend*) and, for comparison, with the nearer line's own controller "
-              "(*nearest line*); a centre the lines do not reach counts as not done. *Random points*: as many "
+              "ribs) and every axis step, each centre simulated once with the family's θ(γ, value) — blended "
+              "linearly between the two lines around it, or a margin family's line before — and, for comparison, "
+              "with the nearer line's own controller (*nearest line*); a centre the lines do not reach counts "
+              "as not done. *Random points*: as many "
               "points as the box has unrefined cells, drawn uniformly over the box with the spec's seed, "
               "judged the same way: points nobody chose, which refinement never looked at. Every stored "
               f"controller of a family does the task where it is stored (tested). Goal: ≥ {100 * doc['goal']:.0f} % "
               f"of the cell centres. Data: `{where}`, the region documents in `regions/`.", "",
-              "| region | strategy | lines | evaluations | lines reaching the box's edge | cell centres done (blend) "
-              "| random points (blend) | nearest line | most common failures |",
+              "| region | strategy | lines | evaluations | lines reaching the box's edge | cell centres done "
+              "| random points | nearest line | most common failures |",
               "|---|---|---|---|---|---|---|---|---|"]
     for _key, e in sorted(doc["entries"].items()):
         s = e["spec"]
@@ -511,15 +517,16 @@ def regions_section(doc: dict | None, *, root: Path, out: Path | None = None) ->
         ch, nl = e["check"], e["nearest_line"]
         fails = ", ".join(f"{k} {v}" for k, v in list(e["reasons"].items())[:3]) or "–"
         spot = ch.get("spot")
-        spot_cell = _region_cell(spot["share_done"], spot["done"], spot["points"]) if spot else "–"
+        spot_cell = _region_cell(spot["share_done"], spot["done"], spot["points"], spot["reached"]) if spot else "–"
         lines.append(f"| {box} | {regions.label(s)} | {e['lines']} | {e['evaluations']} "
                      f"| {full} of {len(e['reached'])} "
-                     f"| {_region_cell(ch['share_done'], ch['done'], ch['centres'])} | {spot_cell} "
+                     f"| {_region_cell(ch['share_done'], ch['done'], ch['centres'], ch['reached'])} | {spot_cell} "
                      f"| {_region_cell(nl['share_done'], nl['done'], nl['centres'])} | {fails} |")
     lines.append("")
     for name in sorted({k.rsplit("-", 1)[0] for k in doc["entries"]}):
         base = doc["entries"].get(f"{name}-ribs")
-        for variant in ("refined",):
+        for variant in ("refined", *sorted(k.rsplit("-", 1)[1] for k in doc["entries"]
+                                           if k.startswith(f"{name}-margin"))):
             e = doc["entries"].get(f"{name}-{variant}")
             if not (base and e and "spot" in e["check"] and "spot" in base["check"]):
                 continue
@@ -528,7 +535,13 @@ def regions_section(doc: dict | None, *, root: Path, out: Path | None = None) ->
                          f"{100 * c['share_done']:.0f} %, random points {100 * b['spot']['share_done']:.0f} % → "
                          f"{100 * c['spot']['share_done']:.0f} %, at {e['evaluations'] / base['evaluations']:.1f}× "
                          f"the evaluations ({e['simulations'] / base['simulations']:.1f}× the simulations).")
-            if b["spot"]["share_done"] < doc["goal"] and c["spot"]["share_done"] <= b["spot"]["share_done"] + 0.02:
+            if e.get("blend"):
+                bl = e["blend"]
+                lines.append(f"{name}: {variant} with the blend between ribs instead of the line before — cell "
+                             f"centres {100 * bl['share_done']:.0f} %, random points "
+                             f"{100 * bl['spot']['share_done']:.0f} %.")
+            if (variant == "refined" and b["spot"]["share_done"] < doc["goal"]
+                    and c["spot"]["share_done"] <= b["spot"]["share_done"] + 0.02):
                 lines.append(f"{name}: {variant} ribs do not make θ(γ, value) work more often at points nobody chose "
                              "(the random points): the centre share rises partly because a cell whose centre "
                              "passed is kept as it is and judged again at that same point.")
