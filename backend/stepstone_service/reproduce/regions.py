@@ -39,9 +39,8 @@ VARIANTS = {"ribs": dict(strategy="ribs"), "refined": dict(strategy="ribs", refi
 # controller fails 6 mm higher a quarter of the time), so its ribs are also run with a gamma margin
 EXTRA_VARIANTS = {"stepup-edge": {"margin25": dict(strategy="ribs", refine=2, gamma_margin=0.025),
                                   "margin50": dict(strategy="ribs", refine=2, gamma_margin=0.05),
-                                  # "margin50ribs900": dict(strategy="ribs", refine=2, gamma_margin=0.05,
-                                  #                         rib_budget=900),
-                                  }}
+                                  "margin50ribs900": dict(strategy="ribs", refine=2, gamma_margin=0.05,
+                                                          rib_budget=900)}}
 COMMON = dict(method="STOC2", seed=0, spine_budget=4000, rib_budget=300)
 
 
