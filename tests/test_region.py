@@ -193,8 +193,10 @@ def test_a_margin_region_stores_controllers_that_also_do_the_task_farther_along_
     r = region.Region(spec, BatchedEvaluator(character="planar"))
     r.run()
     assert r.simulations() >= 2 * r.evaluations() > 0  # each candidate here and farther along
-    reasons = [q["reason"] for s in r.subruns for q in (s.path or {}).get("points", []) if q.get("reason")]
-    assert reasons == []  # stored points carry no failure
+    # a candidate that does the task where it is but not the margin farther is a failed one, and says so
+    wide = region.Region(spec.model_copy(update={"gamma_margin": 0.3}), BatchedEvaluator(character="planar"))
+    (here,) = wide.problem(wide.subruns[0]).batch_fn([(0.0, r.task.theta0())], 0)
+    assert here.failed and here.reason.startswith("does the task but not +0.3 farther along gamma: "), here.reason
 
     def failing_ahead(run):
         points = [(g, v, q) for g, v, q in run.family().points() if q.kind != "start"]

@@ -114,7 +114,7 @@ def _counts(check: dict) -> dict:
     return out
 
 
-def summary(doc: dict, alt: dict, blend: dict | None = None) -> dict:
+def summary(doc: dict, family: region.Family, alt: dict, blend: dict | None = None) -> dict:
     check = doc["check"]
     reasons = collections.Counter((c["reason"] or "").split(" (")[0].split(":")[0] for c in check["cells"]
                                   if not c["done"])
@@ -126,7 +126,7 @@ def summary(doc: dict, alt: dict, blend: dict | None = None) -> dict:
             "reached": doc["reached"], "axes": doc["axes"],
             "refinement": doc.get("refinement", []),
             "check": _counts(check), "map": _map(check), "reasons": dict(reasons.most_common()),
-            "interpolation": region.Family.from_document(doc).interpolation,
+            "interpolation": family.interpolation,
             "nearest_line": _counts(alt), "blend": None if blend is None else _counts(blend)}
 
 
@@ -148,7 +148,7 @@ def measure(root: Path, *, names=tuple(REGIONS), variants=None, command: str = "
             alt = region.dense_check(fam, spec, ev, interpolation="nearest-line")
             # a family whose own theta is not the blend (a margin's: the line before) is measured against it too
             blend = None if fam.interpolation == "linear" else region.dense_check(fam, spec, ev, interpolation="linear")
-            out["entries"][f"{name}-{variant}"] = summary(doc, alt, blend)
+            out["entries"][f"{name}-{variant}"] = summary(doc, fam, alt, blend)
     out["wall_s"] = time.perf_counter() - t0
     (root / FILE).write_text(json.dumps(out, indent=1) + "\n")
     return out

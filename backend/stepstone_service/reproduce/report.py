@@ -525,8 +525,7 @@ def regions_section(doc: dict | None, *, root: Path, out: Path | None = None) ->
     lines.append("")
     for name in sorted({k.rsplit("-", 1)[0] for k in doc["entries"]}):
         base = doc["entries"].get(f"{name}-ribs")
-        for variant in ("refined", *sorted(k.rsplit("-", 1)[1] for k in doc["entries"]
-                                           if k.startswith(f"{name}-margin"))):
+        for variant in ("refined", *regions.EXTRA_VARIANTS.get(name, {})):
             e = doc["entries"].get(f"{name}-{variant}")
             if not (base and e and "spot" in e["check"] and "spot" in base["check"]):
                 continue
