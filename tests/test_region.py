@@ -12,6 +12,7 @@ import pytest
 from stepstone import region
 from stepstone.errors import InvalidInput
 from stepstone.evaluation import BatchedEvaluator, Candidate, SerialEvaluator
+from stepstone.methods import Path
 
 SMALL = dict(task="STEPUP", axis="edge", axis_range=(-0.02, 0.04), gamma_target=0.06, rib_spacing=0.03,
              spine_budget=60, rib_budget=25, seed=3)
@@ -141,7 +142,7 @@ def test_refinement_adds_ribs_inside_the_cells_whose_centre_fails(refined):
     # the probes are counted: evaluations = the sub-runs' + one per probed centre
     assert r.evaluations() == sum(s.path["evaluations"] for s in r.subruns) + len(first["probed"])
     assert r.document()["refinement"] == [{"round": 1, "probed": len(first["probed"]), "failed": len(failed),
-                                           "added": first["added"]}]
+                                           "added": first["added"], "extended": []}]
     # the random points are the box's, the same whatever the family
     spots = [(c["gamma"], c["value"]) for c in check["spot"]["cells"]]
     assert sorted(spots) == sorted(region.spot_points(spec, r.task, 5)) and check["spot"]["points"] == 5
@@ -220,6 +221,57 @@ def test_a_margin_region_stores_controllers_that_also_do_the_task_farther_along_
     assert any(ahead for _, ahead in failing_ahead(plain))
 
 
+def test_extend_ribs_continues_the_ribs_that_ran_out_of_budget_and_resumes_bit_for_bit():
+    """extend_ribs: a refinement round continues every rib that spent its budget short of the box's
+    edge, from its last controller towards the same end; the line then reaches farther."""
+    spec = region.RegionSpec.build(**{**SMALL, "rib_budget": 6}, refine=1, extend_ribs=True).check()
+    r = region.Region(spec, BatchedEvaluator(character="planar"))
+    while not r.rounds:
+        r.step()
+    short = [s for s in r.subruns if s.role == "rib" and s.path["stop_reason"] == "budget spent"
+             and s.path["points"][-1]["gamma"] != s.target]
+    assert short, "ribs of 6 evaluations stop short of the box's edge"
+    ext = [s for s in r.subruns if s.role == "extension"]
+    assert r.rounds[0]["extended"] == [s.at for s in short] and len(ext) == len(short)
+    names = r.task.parameter_names
+    for parent, e in zip(short, ext, strict=True):
+        last = Path.from_json(parent.path).points[-1]
+        assert (e.at, e.start, e.target, e.theta0, e.budget, e.round) == (
+            parent.at, last.gamma, parent.target, list(last.vector(names)), 6, 1)
+    saved = json.loads(json.dumps(r.checkpoint()))
+    r.run()
+    resumed = region.Region(spec, SerialEvaluator(character="planar"), checkpoint=saved)
+    resumed.run()
+    assert _facts(resumed.document()) == _facts(r.document()) and resumed.evaluations() == r.evaluations()
+    fam = r.family()
+    assert not set(fam.splits) & {s.at for s in ext} - set(r.rounds[0]["added"])  # an extension cuts no cell
+    assert r.evaluations() == sum(s.path["evaluations"] for s in r.subruns) + len(r.rounds[0]["probed"])
+    for parent, e in zip(short, ext, strict=True):
+        line = next(ln for ln in fam.lines if ln.at == parent.at)
+        end = Path.from_json(e.path).points[-1]
+        assert len(e.path["points"]) > 1 and line.covers(end.gamma) and not _covers(parent, end.gamma)
+        assert np.array_equal(line.theta(end.gamma), end.vector(names))
+    # the line's summary lists its two ends, an extended rib by where its extension got
+    for ln in r.document()["reached"]:
+        assert len(ln["reached"]) == 2
+    for parent, e in zip(short, ext, strict=True):
+        summary = next(ln for ln in fam.reached_summary() if ln["at"] == parent.at)
+        assert e.path["points"][-1]["gamma"] in summary["reached"]
+        assert parent.path["points"][-1]["gamma"] not in summary["reached"]
+    # the extensions' controllers do the task where they were stored
+    points = [(e.at, q) for e in ext for q in Path.from_json(e.path).points[1:]]
+    results = BatchedEvaluator(character="planar").evaluate(r.task, [
+        Candidate(g, tuple(q.vector(names)), **r.axis.candidate_fields(q.gamma)) for g, q in points])
+    assert [x.reason for x in results if x.failed] == []
+    plain = region.Region(spec.model_copy(update={"extend_ribs": False}), None)
+    assert plain.budget() < region.Region(spec, None).budget()  # the extensions are budgeted
+
+
+def _covers(sub, value: float) -> bool:
+    gs = [p["gamma"] for p in sub.path["points"]]
+    return min(gs) <= value <= max(gs)
+
+
 @pytest.mark.parametrize("fields,where,needle", [
     (dict(axis="height"), "axis", "no axis 'height'"),
     (dict(task="ICE", axis="edge"), "axis", "ICE has no axis"),
@@ -232,6 +284,7 @@ def test_a_margin_region_stores_controllers_that_also_do_the_task_farther_along_
     (dict(refine=9), "refine", "less than or equal to 3"),
     (dict(robust={"scenarios": 0}), "robust", "greater than or equal to 1"),
     (dict(gamma_margin=-0.01), "gamma_margin", "greater than or equal to 0"),
+    (dict(extend_ribs=True), "extend_ribs", "refine of 1 or more"),
     (dict(gamma_target=0.6, gamma_margin=0.25), "gamma_margin", "past STEPUP's range [0, 0.8]"),
     (dict(gamma_margin=0.02, robust={"scenarios": 2}), "gamma_margin", "cannot be combined with robust"),
 ])

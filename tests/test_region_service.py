@@ -136,6 +136,8 @@ def test_a_region_job_is_the_region_the_cli_makes_and_serves_its_map(parts, refe
     ({"strategy": "grid"}, "strategy", "ribs"),
     ({"gamma_margin": 0.76}, "gamma_margin", "past STEPUP's range"),
     ({"gamma_margin": "wide"}, "gamma_margin", "valid number"),
+    ({"extend_ribs": True}, "extend_ribs", "refine of 1 or more"),
+    ({"extend_ribs": "yes"}, "extend_ribs", "valid boolean"),
 ])
 def test_a_bad_region_spec_is_a_422_naming_the_field_and_stores_nothing(parts, change, field, needle):
     client, storage = parts

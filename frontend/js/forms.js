@@ -220,7 +220,8 @@ export function regionDefaults(task, axis) {
 }
 
 /** The request body from the inputs (text); an empty number is left out (the server's default),
- * text that is no number sent as is so the API names the field; `values.robust` as buildRun's. */
+ * text that is no number sent as is so the API names the field; `values.extend_ribs` a checkbox's
+ * boolean, sent only when on; `values.robust` as buildRun's. */
 export function buildRegion(values) {
   const body = { task: values.task, axis: values.axis, axis_range: [parseNumber(values.low), parseNumber(values.high)],
     strategy: values.strategy, method: values.method };
@@ -230,6 +231,7 @@ export function buildRegion(values) {
     if (v !== null) body[f.key] = v;
   }
   if (body.strategy === "lines" && body.refine === 0) delete body.refine;
+  if (values.extend_ribs) body.extend_ribs = true;  // off: not sent (the server's default)
   const robust = buildRobust(values.robust);
   if (robust) body.robust = robust;
   return { url: "/api/regions", body };

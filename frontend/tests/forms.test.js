@@ -156,6 +156,8 @@ test("a region's request body: numbers parsed, empty ones left to the server, ba
     strategy: "ribs", method: "STOC2", gamma_target: 0.65, rib_spacing: 0.05, spine_budget: 2000, refine: 0,
     gamma_margin: 0, seed: 0 });
   assert.equal("refine" in buildRegion({ ...values, strategy: "lines" }).body, false);
+  assert.equal("extend_ribs" in body, false);  // the checkbox off: the server's default
+  assert.equal(buildRegion({ ...values, refine: "2", extend_ribs: true }).body.extend_ribs, true);
   assert.equal(fieldOf(["body", "axis_range", 1]), "axis_range");
 });
 

@@ -500,8 +500,8 @@ def _region_fields(args) -> dict:
     return dict(task=args.task, character=args.character, method=args.method, axis=args.axis,
                 axis_range=tuple(args.range), gamma_target=args.gamma_target, strategy=args.strategy,
                 rib_spacing=args.rib_spacing, spine_budget=args.spine_budget, rib_budget=args.rib_budget,
-                refine=args.refine, gamma_margin=args.gamma_margin, batch_size=args.batch_size, seed=args.seed,
-                robust=_robust(args))
+                refine=args.refine, extend_ribs=args.extend_ribs, gamma_margin=args.gamma_margin,
+                batch_size=args.batch_size, seed=args.seed, robust=_robust(args))
 
 
 def _submit_region(args) -> int:
@@ -934,6 +934,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--refine", type=int, default=0, metavar="ROUNDS",
                    help="ribs: rounds of refinement, each adding ribs inside the gamma cells whose centre the "
                         "interpolated controller fails (default 0)")
+    p.add_argument("--extend-ribs", action="store_true",
+                   help="with --refine: every round also continues each rib that spent its budget short of the "
+                        "box's edge, from its last controller, with another --rib-budget")
     p.add_argument("--gamma-margin", type=float, default=0.0, metavar="M",
                    help="every candidate must also do the task M farther along gamma (same controller, same "
                         "axis value), so each stored controller covers its gamma to gamma + M; 0: off")

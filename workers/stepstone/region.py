@@ -38,7 +38,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from stepstone.errors import InvalidInput
-from stepstone.methods import Outcome, Path, PathPoint, Problem, get_method
+from stepstone.methods import Outcome, Path, PathPoint, Problem, StopReason, get_method
 from stepstone.runspec import (
     MAX_BUDGET,
     MAX_SEED,
@@ -79,6 +79,10 @@ class RegionSpec(BaseModel):
     refine: int = Field(0, ge=0, le=MAX_REFINE, strict=True,
                         description="ribs: rounds of refinement; each probes theta(gamma, value) at the cell "
                                     "centres and adds ribs inside the gamma cells where one fails")
+    extend_ribs: bool = Field(False, strict=True,
+                              description="ribs: every refinement round also continues each rib that spent its "
+                                          "budget short of the box's edge, from its last controller, with "
+                                          "another rib_budget")
     batch_size: int = Field(16, ge=1, le=256, strict=True)
     seed: int = Field(0, ge=0, le=MAX_SEED, strict=True)
     gamma_margin: float = Field(0.0, ge=0, strict=True, allow_inf_nan=False,
@@ -148,6 +152,9 @@ class RegionSpec(BaseModel):
                 problems.append((("gamma_margin",), "cannot be combined with robust evaluation yet: use one"))
         if self.refine and self.strategy != "ribs":
             problems.append((("refine",), "refines ribs only: use strategy 'ribs' or refine 0"))
+        if self.extend_ribs and not (self.refine and self.strategy == "ribs"):
+            problems.append((("extend_ribs",), "ribs are extended by refinement rounds: use strategy 'ribs' "
+                                               "with refine of 1 or more"))
         n_lines = (abs(target - task.gamma0) / spacing if self.strategy == "ribs"
                    else (hi - lo) / axis.delta) if not problems else 0
         if n_lines + 1 > MAX_LINES:
@@ -173,7 +180,7 @@ class SubRun:
     """One 1-D path of the family: along `along` ("gamma" or the axis) at `at` on the other,
     from `start` with theta0 `theta0`, towards `target`."""
 
-    role: str  # spine, rib, line
+    role: str  # spine, rib, line, extension (a rib's continuation past where its budget ran out)
     along: str  # "gamma" or the axis's name
     at: float  # the fixed coordinate (the axis's value for a line, gamma for a rib)
     start: float
@@ -270,12 +277,13 @@ class Region:
     def refined(self) -> bool:
         """No refinement round is left to run (none asked, all run, or the last one added nothing)."""
         return (self.spec.strategy != "ribs" or len(self.rounds) >= self.spec.refine
-                or bool(self.rounds and not self.rounds[-1]["added"]))
+                or bool(self.rounds and not self.rounds[-1]["added"] and not self.rounds[-1].get("extended")))
 
     def _refine(self) -> None:
         """One refinement round: theta(gamma, value) at the centres of today's cells not probed
         before (one batch), then, in every gamma cell where a centre the family reaches fails, a
-        rib pair at the spine point nearest the cell's middle (strictly inside it, on no line yet)."""
+        rib pair at the spine point nearest the cell's middle (strictly inside it, on no line yet);
+        with `extend_ribs`, also an extension of every rib that spent its budget short of its end."""
         s, t, a = self.spec, self.task, self.axis
         fam = self.family()
 
@@ -301,7 +309,30 @@ class Region:
                 q = min(inside, key=lambda q: abs(q.gamma - mid))
                 self._add_ribs(spine, q, len(self.rounds) + 1)
                 added.append(q.gamma)
-        self.rounds.append({"probed": probed, "added": added})
+        extended = self._extend_ribs(len(self.rounds) + 1) if s.extend_ribs else []
+        self.rounds.append({"probed": probed, "added": added, "extended": extended})
+
+    def _extend_ribs(self, round_: int) -> list[float]:
+        """An extension (a sub-run on the same line, towards the same end) from the last controller
+        of every finished rib or extension that stopped on its budget short of its end; the gammas
+        of the lines extended."""
+        s, a = self.spec, self.axis
+        out: list[float] = []
+        begun = {(x.at, x.start, x.target) for x in self.subruns if x.role == "extension"}
+        for sub in list(self.subruns):
+            if sub.role not in ("rib", "extension") or sub.path is None:
+                continue
+            path = Path.from_json(sub.path)
+            if not path.points or path.stop_reason != StopReason.BUDGET or path.gamma_reached == sub.target:
+                continue
+            last = path.points[-1]
+            if (sub.at, last.gamma, sub.target) in begun:  # extended already
+                continue
+            self.subruns.append(SubRun("extension", a.name, sub.at, last.gamma, sub.target,
+                                       [float(x) for x in last.vector(path.parameter_names)], s.rib_budget,
+                                       sub_seed(s.seed, len(self.subruns)), round=round_))
+            out.append(sub.at)
+        return out
 
     def problem(self, sub: SubRun) -> Problem:
         """The 1-D problem a sub-run's method sees: the task's bounds and windows, its own axis."""
@@ -375,6 +406,8 @@ class Region:
         if method.done:
             path = method.path()
             path.meta["parameters"] = [p.public() for p in self.task.parameters]
+            if sub.role == "extension":  # its first point is the last of the path it carries on
+                path.meta["extends"] = True
             sub.path, sub.checkpoint, self._method = path.to_json(), None, None
             if sub.role == "spine":
                 if path.points:
@@ -413,6 +446,8 @@ class Region:
         extra = 0
         for _ in range(max(0, left)):
             extra += cells * axis_cells + 2 * min(cells, MAX_LINES) * s.rib_budget
+            if s.extend_ribs:  # at most every rib of every line extended
+                extra += 2 * min(2 * cells + 1, MAX_LINES) * s.rib_budget
             cells *= 2
         return planned + extra
 
@@ -455,7 +490,7 @@ class Region:
     def refinement_summary(self) -> list[dict]:
         """Per refinement round: centres probed, how many failed, the gammas of the ribs it added."""
         return [{"round": k + 1, "probed": len(r["probed"]), "failed": sum(not c["done"] for c in r["probed"]),
-                 "added": r["added"]} for k, r in enumerate(self.rounds)]
+                 "added": r["added"], "extended": r.get("extended", [])} for k, r in enumerate(self.rounds)]
 
     def gamma_reached(self) -> float | None:
         """The farthest gamma any line or the spine holds a controller at."""
@@ -545,7 +580,7 @@ class Family:
         for s in subs:
             groups.setdefault(s.at, []).append(Path.from_json(s.path))
         along = axis.name if spec.strategy == "ribs" else "gamma"
-        splits = tuple(sorted({s.at for s in subs if s.round > 0}))
+        splits = tuple(sorted({s.at for s in subs if s.round > 0 and s.role == "rib"}))
         return cls(along, tuple(Line(at, tuple(ps)) for at, ps in sorted(groups.items())), splits,
                    interpolation_for(spec))
 
@@ -639,9 +674,23 @@ class Family:
         return out
 
     def reached_summary(self) -> list[dict]:
-        """Per line, how far each of its paths got."""
-        return [{"at": ln.at, "reached": [p.gamma_reached if p.points else None for p in ln.paths],
-                 "stop_reasons": [p.stop_reason for p in ln.paths]} for ln in self.lines]
+        """Per line, how far each of its paths got (a path an extension carried on: where the
+        extension got, so a rib's line lists its two ends)."""
+        out = []
+        for ln in self.lines:
+            ends = [p for p in ln.paths if not _continued(p, ln.paths)]
+            out.append({"at": ln.at, "reached": [p.gamma_reached if p.points else None for p in ends],
+                        "stop_reasons": [p.stop_reason for p in ends]})
+        return out
+
+
+def _continued(path: Path, paths: tuple[Path, ...]) -> bool:
+    """Whether an extension among `paths` starts from `path`'s last point (its place and controller)."""
+    if not path.points:
+        return False
+    last = path.points[-1]
+    return any(q is not path and q.meta.get("extends") and q.points and q.points[0].gamma == last.gamma
+               and q.points[0].theta == last.theta for q in paths)
 
 
 def interpolation_for(spec: RegionSpec) -> str:

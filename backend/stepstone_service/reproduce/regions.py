@@ -61,6 +61,7 @@ def label(spec: dict) -> str:
     robust = spec.get("robust")
     return (spec["strategy"] + (f", refined ×{spec['refine']}" if spec.get("refine") else "")
             + (f", margin {spec['gamma_margin']:g}" if spec.get("gamma_margin") else "")
+            + (", short ribs extended" if spec.get("extend_ribs") else "")
             + (f", ribs {spec['rib_budget']}" if spec.get("rib_budget", COMMON["rib_budget"]) != COMMON["rib_budget"]
                else "")
             + (f", robust K={robust['scenarios']} {robust['magnitude']}" if robust else ""))

@@ -494,7 +494,9 @@ def regions_section(doc: dict | None, *, root: Path, out: Path | None = None) ->
               "those cells, so the check's centres there are new points between the lines. *margin M*: "
               "refined ribs whose every candidate must also do the task M farther along γ (same θ, same axis "
               "value; 2 simulations a candidate), so each stored controller covers a stretch of γ; θ(γ, value) "
-              "between two ribs is then the controller of the rib nearer γ0, not the blend. *lines*: separate "
+              "between two ribs is then the controller of the rib nearer γ0, not the blend. *short ribs extended*: "
+              "every refinement round also continues each rib that spent its budget short of the box's edge, "
+              "from its last controller, with another rib budget. *lines*: separate "
               "1-D paths along γ from θ0, one per axis step (the cost of separate 1-D jobs for the same "
               "coverage). *Cell centres*: the box cut every rib spacing in γ (and at a refined family's added "
               "ribs) and every axis step, each centre simulated once with the family's θ(γ, value) — blended "
@@ -549,6 +551,9 @@ def regions_section(doc: dict | None, *, root: Path, out: Path | None = None) ->
         for r in e.get("refinement", []):
             added = (f"added ribs at {e['axes'][0]['name']} " + ", ".join(f"{g:.3g}" for g in r["added"])
                      if r["added"] else "added no ribs")
+            if r.get("extended"):
+                added += (f", continued the ribs at {e['axes'][0]['name']} "
+                          + ", ".join(f"{g:.3g}" for g in r["extended"]) + " that had spent their budget")
             lines.append(f"{key}: round {r['round']} probed {r['probed']} centres, {r['failed']} failed, {added}.")
         if e.get("refinement"):
             lines.append("")

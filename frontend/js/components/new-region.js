@@ -9,7 +9,7 @@ import { clear, empty, h } from "../dom.js";
 import { field, numberInput, robustGroup, showFieldErrors } from "./fields.js";
 
 const FIELDS = ["task", "character", "axis", "axis_range", "strategy", "method", ...REGION_NUMBERS.map((f) => f.key),
-  "robust", ...ROBUST_FIELDS.map((f) => `robust.${f.key}`)];
+  "extend_ribs", "robust", ...ROBUST_FIELDS.map((f) => `robust.${f.key}`)];
 
 export function mountNewRegion(el, { api, catalogue, params, navigate }) {
   const characters = catalogue.characters || [{ name: "planar" }];
@@ -34,6 +34,7 @@ export function mountNewRegion(el, { api, catalogue, params, navigate }) {
   low.setAttribute("aria-label", "low");
   high.setAttribute("aria-label", "high");
   const numbers = Object.fromEntries(REGION_NUMBERS.map((f) => [f.key, numberInput(f.key, "")]));
+  const extend = h("input", { type: "checkbox", id: "f-extend_ribs", name: "extend_ribs" });
   const axisHint = h("small", { class: "hint", id: "axis-hint" });
   const robust = robustGroup({ prefix: "robust", rules: catalogue.robustRules || robustRules(null), fields: ROBUST_FIELDS,
     start: robustDefaults(), label: "Judge every candidate of every sub-run on K perturbed scenarios" });
@@ -67,7 +68,8 @@ export function mountNewRegion(el, { api, catalogue, params, navigate }) {
     e.preventDefault();
     const values = { task: taskSelect.value, character: characterSelect.value, axis: axisSelect.value,
       low: low.value, high: high.value, strategy: strategySelect.value, method: methodSelect.value,
-      ...Object.fromEntries(REGION_NUMBERS.map((f) => [f.key, numbers[f.key].value])), robust: robust.values() };
+      ...Object.fromEntries(REGION_NUMBERS.map((f) => [f.key, numbers[f.key].value])), extend_ribs: extend.checked,
+      robust: robust.values() };
     const { body } = buildRegion(values);
     const own = checkRegion(body, catalogue.robustRules || robustRules(null));
     showFieldErrors(form, general, own);
@@ -91,7 +93,8 @@ export function mountNewRegion(el, { api, catalogue, params, navigate }) {
       field("axis_range", "The box along the axis (low, high)", h("div", { class: "pair" }, low, high), axisHint),
       field("strategy", "Strategy", strategySelect),
       field("method", "Method", methodSelect),
-      ...REGION_NUMBERS.map((f) => field(f.key, f.label, numbers[f.key]))),
+      ...REGION_NUMBERS.map((f) => field(f.key, f.label, numbers[f.key])),
+      field("extend_ribs", "Refinement also continues ribs that ran out of budget short of the box's edge", extend)),
     robust.node, general, h("div", { class: "actions" }, submit));
   characterSelect.addEventListener("change", fillTasks);
   taskSelect.addEventListener("change", fillAxes);
