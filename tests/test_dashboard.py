@@ -520,16 +520,20 @@ def test_a_region_from_the_form(page, server):
     assert _get(f"{server}/api/jobs?limit=200")["count"] == before and "#/new-region" in page.url
     shot(page, "region-form-validation")
     for name, value in {"axis_range\\.low": "-0.02", "gamma_target": "0.06", "rib_spacing": "0.03",
-                        "spine_budget": "60", "rib_budget": "25", "refine": "1", "seed": "3"}.items():
+                        "spine_budget": "60", "rib_budget": "25", "refine": "1", "gamma_margin": "0.02",
+                        "seed": "3"}.items():
         page.fill(f"#f-{name}", value)
+    page.check("#f-extend_ribs")
     page.click("button[type=submit]")
     page.wait_for_url("**/#/jobs/*")
     job_id = int(page.url.rsplit("/", 1)[1])
     page.locator("#region-map").wait_for()
     spec = _get(f"{server}/api/jobs/{job_id}")["region"]
-    assert (spec["task"], spec["axis"], spec["axis_range"], spec["refine"], spec["seed"]) == (
-        "STEPUP", "edge", [-0.02, 0.04], 1, 3)
+    assert (spec["task"], spec["axis"], spec["axis_range"], spec["refine"], spec["seed"], spec["gamma_margin"],
+            spec["extend_ribs"]) == ("STEPUP", "edge", [-0.02, 0.04], 1, 3, 0.02, True)
+    # the page says how its theta(gamma, value) is made: a margin family's is the rib before's
     page.locator("#region-summary").filter(has_text="Refinement").wait_for()
+    assert "the controller of the rib nearer γ0" in page.inner_text("#region-summary")
     _post(f"{server}/api/jobs/{job_id}/cancel", {})
     wait_job(server, job_id)
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import threading
 
-from stepstone.region import Region, RegionSpec
+from stepstone.region import Region, RegionSpec, interpolation_for
 from stepstone_service import motion
 from stepstone_service.records import JobRecord
 
@@ -39,7 +39,8 @@ def region_map(job: JobRecord, checkpoint: dict | None) -> dict:
             "axes": [{"name": t.gamma_name, "unit": t.gamma_unit, "from": t.gamma0, "to": s.gamma_target},
                      {"name": a.name, "unit": a.unit, "title": a.title, "value0": a.value0,
                       "from": s.axis_range[0], "to": s.axis_range[1]}],
-            "points": r.map_points(), "subruns": r.subrun_summary(), "refine": s.refine,
+            "points": r.map_points(), "subruns": r.subrun_summary(), "refine": s.refine, "extend_ribs": s.extend_ribs,
+            "gamma_margin": s.gamma_margin, "interpolation": interpolation_for(s),
             "robust": None if s.robust is None else s.robust.model_dump(mode="json"),
             "refinement": r.refinement_summary(), "evaluations": r.evaluations(),
             "budget": r.budget(), "check": (job.final or {}).get("check")}

@@ -150,9 +150,15 @@ class RegionPublic(BaseModel):
     points: list[RegionPointPublic]
     subruns: list[dict[str, Any]]
     refine: int = Field(..., description="rounds of refinement asked for")
+    extend_ribs: bool = Field(False, description="whether refinement also continues ribs that ran out of budget")
+    gamma_margin: float = Field(0.0, description="how much farther along gamma every controller also does the task")
+    interpolation: str = Field("linear", description="theta(gamma, value) between two lines: 'linear' (blended), "
+                                                     "or 'line-before-up' / 'line-before-down' (a gamma margin's: "
+                                                     "the controller of the line nearer gamma0)")
     robust: RobustOptions | None = Field(None, description="the robust evaluation of every sub-run (null: off)")
     refinement: list[dict[str, Any]] = Field(..., description="per round run so far: centres probed, "
-                                                              "how many failed, the gammas of the ribs it added")
+                                                              "how many failed, the gammas of the ribs it added "
+                                                              "and of the ribs it continued (extended)")
     evaluations: int
     budget: int
     check: dict[str, Any] | None

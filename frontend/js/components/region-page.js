@@ -24,6 +24,13 @@ function subrunRow(s, k, axes) {
     h("td", {}, s.finished ? (s.stop_reason || "ended") : s.reached === null ? "waiting" : "running"));
 }
 
+/** How the page's θ(γ, value) is made between two lines (the API's `interpolation`). */
+function interpolationText(view) {
+  if ((view.interpolation || "linear") === "linear") return "θ(γ, value): blended linearly between the two lines around a point.";
+  return `θ(γ, value): the controller of the rib nearer γ0, each of whose controllers also does the task `
+    + `${view.gamma_margin} farther along γ (γ margin).`;
+}
+
 export function mountRegionPage(el, { api, id, job: first }) {
   let stopped = false;
   let close = null;
@@ -121,9 +128,12 @@ export function mountRegionPage(el, { api, id, job: first }) {
     const lines = view.subruns.filter((s) => s.role !== "spine");
     const rounds = view.refinement || [];
     const refined = rounds.reduce((n, r) => n + r.added.length, 0);
+    const extended = rounds.reduce((n, r) => n + (r.extended || []).length, 0);
     summary.textContent = `${view.points.length} controllers so far on ${view.subruns.length} sub-runs (${view.strategy}`
       + `${lines.length ? `, ${lines.length} ${lines[0].role}s` : ""}); ${view.evaluations} of ${view.budget} evaluations.`
-      + (view.refine ? ` Refinement: ${rounds.length} of ${view.refine} rounds run, ${refined} rib pairs added.` : "");
+      + (view.refine ? ` Refinement: ${rounds.length} of ${view.refine} rounds run, ${refined} rib pairs added`
+        + (view.extend_ribs ? `, ${extended} ribs that ran out of budget continued.` : ".") : "")
+      + ` ${interpolationText(view)}`;
     const c = view.check;
     checkEl.hidden = !c;
     if (c) {
