@@ -533,7 +533,7 @@ def test_a_region_from_the_form(page, server):
             spec["extend_ribs"]) == ("STEPUP", "edge", [-0.02, 0.04], 1, 3, 0.02, True)
     # the page says how its theta(gamma, value) is made: a margin family's is the rib before's
     page.locator("#region-summary").filter(has_text="Refinement").wait_for()
-    assert "the controller of the rib nearer γ0" in page.inner_text("#region-summary")
+    assert "the controller of the rib before the point" in page.inner_text("#region-summary")
     _post(f"{server}/api/jobs/{job_id}/cancel", {})
     wait_job(server, job_id)
 

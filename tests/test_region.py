@@ -3,6 +3,7 @@ edge's distance, run for real in MuJoCo. Deterministic, resumable bit for bit, t
 value) equal to the stored controller on its lines, every stored controller doing the task,
 and bad input refused with its field."""
 
+import dataclasses
 import itertools
 import json
 
@@ -78,6 +79,35 @@ def test_theta_on_a_line_is_the_stored_controller_and_between_lines_a_blend(whol
         fam.theta_at(0.2, 0.0)
     with pytest.raises(InvalidInput, match="outside the region"):
         fam.theta_at(0.03, 0.09)
+
+
+def test_a_margin_familys_theta_needs_only_a_line_before_it_within_the_margin(whole):
+    """theta of a margin family is a line before the point's controller: defined where the line right
+    before it reaches the point's value (whether or not the line after does), else a line farther
+    back within the margin; the blend keeps needing both lines around the point."""
+    spec, r = whole
+    fam = r.family()
+    a, b, c = fam.lines[0], fam.lines[1], fam.lines[2]
+    v = 0.03  # past the middle line's cut-down reach, inside the others'
+    cut = dataclasses.replace(b, paths=tuple(dataclasses.replace(p, points=[q for q in p.points if q.gamma < 0.01])
+                                             for p in b.paths))
+    assert a.covers(v) and c.covers(v) and not cut.covers(v)
+    lines = (a, cut, *fam.lines[2:])
+    margin = dataclasses.replace(fam, lines=lines, interpolation="line-before-up", margin=1.1 * (c.at - a.at))
+    g = (a.at + cut.at) / 2  # between a and the cut line: a is right before it
+    assert margin.covers(g, v) and not margin.bracketed(g, v)
+    assert np.array_equal(margin.theta_at(g, v), a.theta(v))
+    g = (cut.at + c.at) / 2  # right before it, the cut line does not reach v: a does, within the margin
+    assert margin.covers(g, v) and np.array_equal(margin.theta_at(g, v), a.theta(v))
+    narrow = dataclasses.replace(margin, margin=0.5 * (g - a.at))  # a is farther back than the margin
+    assert not narrow.covers(g, v)
+    with pytest.raises(InvalidInput, match="outside the region"):
+        narrow.theta_at(g, v)
+    with pytest.raises(InvalidInput, match="outside the region"):
+        margin.blend_theta(g, v)
+    # where both lines reach, the margin family's theta is the line right before's, as it always was
+    assert np.array_equal(margin.theta_at((a.at + cut.at) / 2, 0.0), a.theta(0.0))
+    assert not margin.covers(fam.lines[-1].at + 0.01, 0.0)  # past the last line: outside the family
 
 
 def test_a_region_resumes_bit_for_bit_on_another_evaluator(whole):

@@ -19,7 +19,7 @@ def _doc(name: str) -> dict:
 
 
 @pytest.mark.parametrize("name,every", [("hill-friction-ribs", 1), ("stepup-edge-ribs", 3), ("stepup-edge-refined", 7),
-                                        ("stepup-edge-margin50", 5)])
+                                        ("stepup-edge-margin50ribs900", 6), ("ice-backpack-extended", 2)])
 def test_every_stored_controller_of_a_region_does_the_task(name, every):
     """Where it was stored, and (a margin family) its margin farther along gamma too."""
     doc = _doc(name)
@@ -32,13 +32,14 @@ def test_every_stored_controller_of_a_region_does_the_task(name, every):
     assert [(g, v, r.reason) for (g, v, _), r in zip(points, results, strict=True) if r.failed] == []
     # the region is a region: its lines span the box along both axes
     gammas, values = {g for g, _, _ in points}, {v for _, v, _ in points}
-    assert min(gammas) == task.gamma0 and max(gammas) >= 0.9 * spec.gamma_target
+    span = abs(spec.gamma_target - task.gamma0)  # gamma0 to the target, rising (STEPUP) or falling (ICE)
+    assert task.gamma0 in gammas and min(abs(g - spec.gamma_target) for g in gammas) <= 0.1 * span
     assert min(values) <= spec.axis_range[0] + 0.1 * (spec.axis_range[1] - spec.axis_range[0])
     assert max(values) >= spec.axis_range[1] - 0.1 * (spec.axis_range[1] - spec.axis_range[0])
 
 
 @pytest.mark.parametrize("name,every", [("hill-friction-ribs", 1), ("stepup-edge-refined", 4),
-                                        ("stepup-edge-margin50", 4)])
+                                        ("stepup-edge-margin50ribs900", 3), ("ice-backpack-extended", 1)])
 def test_the_dense_checks_verdicts_come_out_again(name, every):
     doc = _doc(name)
     spec = region.RegionSpec.model_validate(doc["spec"]).check()

@@ -115,7 +115,7 @@ def cmd_reproduce(args) -> int:
               args.json, f"measured {len(doc['entries'])} robust runs into {adaptation.file_path(root)} "
               f"({doc['wall_s'] / 60:.1f} min) and wrote {args.report}")
         return 0
-    if args.regions_only:  # issue #16's two regions, ribs and lines (those not stored yet), then the report
+    if args.regions_only:  # issue #16's regions, ribs and lines (those not stored yet), then the report
         from stepstone_service.reproduce import regions
 
         names = [n for n, r in regions.REGIONS.items() if not args.task or r["task"] in tasks]
@@ -212,7 +212,7 @@ def add_commands(sub) -> None:
                         "(runs not stored in <out-dir>/robust/paths yet; long), the courses of every robust and "
                         "non-robust path (<out-dir>/robust.json), then the report")
     p.add_argument("--regions-only", action="store_true",
-                   help="issue #16's multidimensional continuation: the STEPUP and HILL regions, each by ribs and "
+                   help="issue #16's multidimensional continuation: the STEPUP, HILL and ICE regions, each by ribs and "
                         "by separate lines (those not stored in <out-dir>/regions yet; tens of minutes), "
                         "<out-dir>/regions.json, then the report")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -14,11 +14,12 @@ other (its *line*), run by the ordinary methods (STOC2, HYBRID, CMA, ...) on an 
 * `lines`: separate 1-D paths along gamma from theta0, one per axis value on a grid of the
   axis's delta: what running separate 1-D jobs for the same coverage costs.
 
-theta(gamma, value) is linear between the two lines around the point (a ribs family run with a
-`gamma_margin`: the controller of the line nearer gamma0, which the margin made cover the point;
-`interpolation_for`), each line's own path
-interpolated as a 1-D path is (`Path.theta_at`); it is defined where both lines reach the
-point, and on a line it is that line's controller (at a path point, the stored one).
+theta(gamma, value) is linear between the two lines around the point, defined where both reach
+it (a ribs family run with a `gamma_margin`: the controller of the line before the point, nearer
+gamma0, which the margin made cover it — the one right before, or one farther back within the
+margin where that one does not reach the point's value; `interpolation_for`), each line's own
+path interpolated as a 1-D path is (`Path.theta_at`); on a line it is that line's controller (at
+a path point, the stored one).
 
 A region runs one sub-run at a time, one continuation step per `step()`, each step's batch one
 evaluator call (so Ray spreads it). Its checkpoint holds the finished sub-runs' paths and the
@@ -292,7 +293,7 @@ class Region:
 
         seen = {(c["gamma"], c["value"], tuple(c["lines"])): c for r in self.rounds for c in r["probed"]}
         gs, vs = check_grid(s, t, a, splits=fam.splits)
-        todo = [(g, v) for g, v in centres(gs, vs) if fam.covers(g, v) and key(g, v) not in seen]
+        todo = [(g, v) for g, v in centres(gs, vs) if fam.bracketed(g, v) and key(g, v) not in seen]
         probed = [{**c, "lines": list(fam.bracketing(c["gamma"], c["value"]))}
                   for c in _verdicts(fam, t, a, todo, self.evaluator)]
         seen.update({(c["gamma"], c["value"], tuple(c["lines"])): c for c in probed})
@@ -301,7 +302,7 @@ class Region:
         for g0, g1 in itertools.pairwise(gs):
             mid = (g0 + g1) / 2
             if not any(not seen[key(mid, v)]["done"] for v in centres_1d(vs)
-                       if fam.covers(mid, v) and key(mid, v) in seen):
+                       if fam.bracketed(mid, v) and key(mid, v) in seen):
                 continue
             inside = [q for q in spine.points if min(g0, g1) < q.gamma < max(g0, g1) and q.gamma not in ats
                       and q.gamma not in added]
@@ -573,6 +574,7 @@ class Family:
     # controller of the line nearer gamma0, which a gamma margin made cover the point
     # ("line-before-up" where the task's gamma rises, "line-before-down" where it falls)
     interpolation: str = "linear"
+    margin: float = 0.0  # a margin family's gamma_margin: how far past its line each controller does the task
 
     @classmethod
     def from_subruns(cls, spec: RegionSpec, subs: list[SubRun], axis) -> Family:
@@ -582,7 +584,7 @@ class Family:
         along = axis.name if spec.strategy == "ribs" else "gamma"
         splits = tuple(sorted({s.at for s in subs if s.round > 0 and s.role == "rib"}))
         return cls(along, tuple(Line(at, tuple(ps)) for at, ps in sorted(groups.items())), splits,
-                   interpolation_for(spec))
+                   interpolation_for(spec), float(spec.gamma_margin))
 
     @classmethod
     def from_document(cls, doc: dict) -> Family:
@@ -592,7 +594,8 @@ class Family:
             spec = RegionSpec.model_validate(doc["spec"])
             return cls(doc["lines_along"], tuple(Line(float(ln["at"]), tuple(Path.from_json(p) for p in ln["paths"]))
                                                  for ln in doc["lines"]),
-                       tuple(sorted(float(x) for x in doc.get("splits", []))), interpolation_for(spec))
+                       tuple(sorted(float(x) for x in doc.get("splits", []))), interpolation_for(spec),
+                       float(spec.gamma_margin))
         except (KeyError, TypeError, ValueError) as err:
             raise InvalidInput(f"malformed region file: {err}") from None
 
@@ -612,20 +615,49 @@ class Family:
         return a, b, (u - a.at) / (b.at - a.at)
 
     def bracketing(self, gamma: float, value: float) -> tuple[float, float]:
-        """The `at` of the two lines theta(gamma, value) blends (one line twice on it); only where
-        the family covers the point."""
+        """The `at` of the two lines around the point (one line twice on it), which the blend
+        blends; only inside the lines' span."""
         a, b, _ = self._bracket(self._coords(gamma, value)[0])
         return a.at, b.at
 
-    def covers(self, gamma: float, value: float) -> bool:
+    def bracketed(self, gamma: float, value: float) -> bool:
+        """Both lines around the point reach it (where the blend is defined; what refinement probes)."""
         u, p = self._coords(gamma, value)
         br = self._bracket(u)
         return br is not None and br[0].covers(p) and br[1].covers(p)
 
+    def covers(self, gamma: float, value: float) -> bool:
+        """theta(gamma, value) is defined: both lines around reach the point, or (a margin family)
+        a line before it does (`_line_before`)."""
+        if self.interpolation == "linear":
+            return self.bracketed(gamma, value)
+        return self._line_before(gamma, value) is not None
+
+    def _line_before(self, gamma: float, value: float) -> tuple[Line, float] | None:
+        """A margin family's line for the point, with the point's place along it: the nearest line
+        before the point (nearer gamma0) that reaches its axis value — the one right before it, or
+        one farther back but within the margin, whose controllers also do the task that much
+        farther along gamma. None outside the lines' span or where no such line reaches."""
+        if not (math.isfinite(gamma) and math.isfinite(value)):
+            return None
+        u, p = self._coords(gamma, value)
+        ats = [ln.at for ln in self.lines]
+        if not ats or not ats[0] <= u <= ats[-1]:
+            return None
+        down = self.interpolation == "line-before-down"
+        before = [ln for ln in self.lines if (ln.at >= u if down else ln.at <= u)]
+        before.sort(key=lambda ln: ln.at, reverse=not down)  # nearest first
+        for k, ln in enumerate(before):
+            if k > 0 and abs(u - ln.at) > self.margin + 1e-12:
+                return None
+            if ln.covers(p):
+                return ln, p
+        return None
+
     def theta_at(self, gamma: float, value: float) -> np.ndarray:
         """theta(gamma, value), the family's own interpolation: linear between the lines around
         the point, or (`line-before-*`) the line nearer gamma0; each line's path interpolated along
-        it; InvalidInput where the family does not reach (both lines must reach the point)."""
+        it; InvalidInput where the family does not reach (`covers`)."""
         if self.interpolation == "linear":
             return self.blend_theta(gamma, value)
         return self.line_before_theta(gamma, value)
@@ -647,13 +679,19 @@ class Family:
         return (1 - w) * a.theta(p) + w * b.theta(p)
 
     def line_before_theta(self, gamma: float, value: float) -> np.ndarray:
-        """The controller of the line around the point nearer gamma0 (`interpolation`
-        "line-before-up": the lower gamma's, "line-before-down": the higher's, as the task's gamma
-        rises or falls); a ribs family's only (its lines sit at gammas)."""
+        """The controller of the line before the point, nearer gamma0 (`interpolation`
+        "line-before-up": a lower gamma's, "line-before-down": a higher's, as the task's gamma rises
+        or falls; `_line_before`: the nearest that reaches the point's axis value, within the margin
+        where it is not the one right before); a ribs family's only (its lines sit at gammas)."""
         if self.along == "gamma":
             raise InvalidInput("the line before a point is a ribs family's (lines at gammas), not a lines family's")
-        a, b, _, p = self._between(gamma, value)
-        return (b if self.interpolation == "line-before-down" else a).theta(p)
+        if not (math.isfinite(gamma) and math.isfinite(value)):
+            raise InvalidInput("gamma and the axis value must be finite numbers")
+        found = self._line_before(gamma, value)
+        if found is None:
+            raise InvalidInput(f"({gamma:g}, {value:g}) is outside the region this family reached")
+        line, p = found
+        return line.theta(p)
 
     def nearest_line_theta(self, gamma: float, value: float) -> np.ndarray:
         """The nearer of the two lines' own controller (ties: the lower line), for comparison."""
@@ -785,7 +823,10 @@ def dense_check(family: Family, spec: RegionSpec, evaluator, *, interpolation: s
     points = centres(gs, vs)
     n_centres = len(points)
     points += spot_points(spec, task, n_spots)
-    reached = [c for c in points if family.covers(*c)]
+    # the family's own theta is defined where it covers the point; the blend and the nearer line
+    # where both lines around it reach (the same for a linear family)
+    inside = family.covers if interpolation == "family" else family.bracketed
+    reached = [c for c in points if inside(*c)]
     verdict = dict(zip(reached, _verdicts(family, task, axis, reached, evaluator, theta_at), strict=True))
     judged = [verdict.get((g, v)) or {"gamma": g, "value": v, "done": False, "reason": "not reached"}
               for g, v in points]

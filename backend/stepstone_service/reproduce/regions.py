@@ -1,8 +1,9 @@
 """The reproduction's multidimensional continuation step (`stepstone reproduce --regions-only`):
-issue #16's two regions, each covered two ways, measured.
+issue #16's regions, each covered several ways, measured.
 
-* `REGIONS`: STEPUP over heights 0-0.5 m x the step edge 0.1 m nearer or farther, and HILL over
-  0-25 deg x every surface's friction 0.4-1.0, STOC2, seed 0.
+* `REGIONS`: STEPUP over heights 0-0.5 m x the step edge 0.1 m nearer or farther, HILL over
+  0-25 deg x every surface's friction 0.4-1.0 (the issue's two), and ICE over friction down to
+  0.08 x a backpack of 0-10 kg (the paper's own example of a further axis), STOC2, seed 0.
 * Each is covered three ways (`VARIANTS`): `ribs` (a spine along gamma, ribs along the axis
   from its points), `refined` (the same ribs, then refinement rounds adding ribs inside the
   gamma cells where a centre fails) and `lines` (separate 1-D paths along gamma, one per axis
@@ -33,6 +34,8 @@ GOAL = 0.95  # the issue's share of cell centres where the interpolated controll
 REGIONS = {
     "stepup-edge": dict(task="STEPUP", axis="edge", axis_range=(-0.1, 0.1), gamma_target=0.5, rib_spacing=0.05),
     "hill-friction": dict(task="HILL", axis="friction", axis_range=(0.4, 1.0), gamma_target=25.0, rib_spacing=5.0),
+    # the paper's own example beside friction: a load in a backpack (0-10 kg on the torso's back)
+    "ice-backpack": dict(task="ICE", axis="backpack", axis_range=(0.0, 10.0), gamma_target=0.08, rib_spacing=0.03),
 }
 VARIANTS = {"ribs": dict(strategy="ribs"), "refined": dict(strategy="ribs", refine=2), "lines": dict(strategy="lines")}
 # further variants of one region only: STEPUP's controllers are knife-edge along the height (a stored
@@ -40,7 +43,13 @@ VARIANTS = {"ribs": dict(strategy="ribs"), "refined": dict(strategy="ribs", refi
 EXTRA_VARIANTS = {"stepup-edge": {"margin25": dict(strategy="ribs", refine=2, gamma_margin=0.025),
                                   "margin50": dict(strategy="ribs", refine=2, gamma_margin=0.05),
                                   "margin50ribs900": dict(strategy="ribs", refine=2, gamma_margin=0.05,
-                                                          rib_budget=900)}}
+                                                          rib_budget=900),
+                                  # and a third round, every round also extending the ribs that ran out
+                                  # of budget short of the box's edge (the top ribs of margin50ribs900)
+                                  "margin50ribs900ext": dict(strategy="ribs", refine=3, gamma_margin=0.05,
+                                                             rib_budget=900, extend_ribs=True)},
+                 # ICE's ribs towards a heavy backpack run out of budget on the slippery end
+                 "ice-backpack": {"extended": dict(strategy="ribs", refine=2, extend_ribs=True)}}
 COMMON = dict(method="STOC2", seed=0, spine_budget=4000, rib_budget=300)
 
 

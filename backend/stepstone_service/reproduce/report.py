@@ -482,8 +482,8 @@ def regions_section(doc: dict | None, *, root: Path, out: Path | None = None) ->
     lines = ["## Multidimensional continuation", ""]
     where = _rel(root / regions.FILE, out) if out is not None else regions.FILE
     if not doc:
-        return lines + ["Not measured yet: `stepstone reproduce --regions-only` covers the STEPUP and HILL regions "
-                        f"by ribs and by separate lines and writes `{where}` (tens of minutes).", ""]
+        return lines + ["Not measured yet: `stepstone reproduce --regions-only` covers the STEPUP, HILL and ICE "
+                        f"regions by ribs and by separate lines and writes `{where}` (tens of minutes).", ""]
     c = doc["common"]
     lines += [f"One skill over a box of two task axes (`stepstone region`), {c['method']}, seed {c['seed']}, "
               f"spine and lines {c['spine_budget']} evaluations each, ribs {c['rib_budget']}. *ribs*: a spine "
@@ -494,7 +494,9 @@ def regions_section(doc: dict | None, *, root: Path, out: Path | None = None) ->
               "those cells, so the check's centres there are new points between the lines. *margin M*: "
               "refined ribs whose every candidate must also do the task M farther along γ (same θ, same axis "
               "value; 2 simulations a candidate), so each stored controller covers a stretch of γ; θ(γ, value) "
-              "between two ribs is then the controller of the rib nearer γ0, not the blend. *short ribs extended*: "
+              "between two ribs is then the controller of the rib before the point, nearer γ0, not the blend (the "
+              "one right before it, or, where that one does not reach the point's axis value, one farther back "
+              "within the margin), so it is defined where that rib reaches the point. *short ribs extended*: "
               "every refinement round also continues each rib that spent its budget short of the box's edge, "
               "from its last controller, with another rib budget. *lines*: separate "
               "1-D paths along γ from θ0, one per axis step (the cost of separate 1-D jobs for the same "
@@ -561,8 +563,8 @@ def regions_section(doc: dict | None, *, root: Path, out: Path | None = None) ->
         a0, a1 = e["axes"]
         short = []
         for ln in e["reached"]:
-            ends = [f"{r:.3g}" for r, why in zip(ln["reached"], ln["stop_reasons"], strict=True)
-                    if why != "reached target"]
+            ends = ["nowhere (its first controller failed)" if r is None else f"{r:.3g}"
+                    for r, why in zip(ln["reached"], ln["stop_reasons"], strict=True) if why != "reached target"]
             if ends:
                 at = a1["name"] if e["lines_along"] == "gamma" else a0["name"]
                 short.append(f"at {at} {ln['at']:.3g} to {', '.join(ends)}")

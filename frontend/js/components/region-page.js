@@ -27,7 +27,7 @@ function subrunRow(s, k, axes) {
 /** How the page's θ(γ, value) is made between two lines (the API's `interpolation`). */
 function interpolationText(view) {
   if ((view.interpolation || "linear") === "linear") return "θ(γ, value): blended linearly between the two lines around a point.";
-  return `θ(γ, value): the controller of the rib nearer γ0, each of whose controllers also does the task `
+  return `θ(γ, value): the controller of the rib before the point, nearer γ0, each of whose controllers also does the task `
     + `${view.gamma_margin} farther along γ (γ margin).`;
 }
 
