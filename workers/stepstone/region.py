@@ -637,9 +637,7 @@ class Family:
         """A margin family's line for the point, with the point's place along it: the nearest line
         before the point (nearer gamma0) that reaches its axis value — the one right before it, or
         one farther back but within the margin, whose controllers also do the task that much
-        farther along gamma. None outside the lines' span or where no such line reaches."""
-        if not (math.isfinite(gamma) and math.isfinite(value)):
-            return None
+        farther along gamma. None outside the lines' span (a NaN included) or where no such line reaches."""
         u, p = self._coords(gamma, value)
         ats = [ln.at for ln in self.lines]
         if not ats or not ats[0] <= u <= ats[-1]:

@@ -154,7 +154,7 @@ class RegionPublic(BaseModel):
     gamma_margin: float = Field(0.0, description="how much farther along gamma every controller also does the task")
     interpolation: str = Field("linear", description="theta(gamma, value) between two lines: 'linear' (blended), "
                                                      "or 'line-before-up' / 'line-before-down' (a gamma margin's: "
-                                                     "the controller of the line nearer gamma0)")
+                                                     "the controller of a line before the point, nearer gamma0)")
     robust: RobustOptions | None = Field(None, description="the robust evaluation of every sub-run (null: off)")
     refinement: list[dict[str, Any]] = Field(..., description="per round run so far: centres probed, "
                                                               "how many failed, the gammas of the ribs it added "
