@@ -21,7 +21,8 @@ from setuptools import find_namespace_packages, setup
 CODE = {"stepstone": "workers", "stepstone_service": "backend"}
 # package in the wheel: (folder in the repository, the files it ships, as globs inside the folder)
 DATA = {
-    "stepstone_service.frontend": ("frontend", ["index.html", "css/*.css", "js/*.js", "js/*/*.js"]),
+    "stepstone_service.frontend": ("frontend", ["index.html", "css/*.css", "js/*.js", "js/*/*.js",
+                                                "vendor/three/*.js", "vendor/three/LICENSE"]),
     "stepstone_service.reproduction": ("docs/reproduction", ["paths/*.json", "*/paths/*.json"]),
 }
 

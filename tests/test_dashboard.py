@@ -80,9 +80,12 @@ def curves_with_points(pg) -> int:
 
 
 def canvas_colours(pg) -> int:
-    """Distinct colours on the replay canvas (a sample of its pixels): a blank canvas has one or two."""
+    """Distinct colours on the replay canvas (a sample of its pixels): a blank canvas has one or two.
+    The canvas is copied onto a 2D one first, so a WebGL canvas (the 3D replay) is read the same way."""
     return pg.evaluate("""() => {
-        const c = document.querySelector('#replay-canvas');
+        const src = document.querySelector('#replay-canvas');
+        const c = Object.assign(document.createElement('canvas'), { width: src.width, height: src.height });
+        c.getContext('2d').drawImage(src, 0, 0);
         const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
         const seen = new Set();
         for (let i = 0; i < d.length; i += 4 * 97) seen.add((d[i] << 16) | (d[i + 1] << 8) | d[i + 2]);
@@ -355,6 +358,7 @@ def test_a_3d_job_from_the_form_replays_in_3d(page, server):
     wait_until(lambda: int(canvas.get_attribute("data-drawn")) > 10 and canvas.get_attribute("data-gamma"),
                60, "the 3D replay to draw frames")
     assert canvas.get_attribute("data-view") == "turned"  # a 3D character starts with a turned camera
+    assert canvas.get_attribute("data-renderer") == "webgl"  # drawn in 3D (three.js), not the 2D fallback
 
     assert canvas_colours(page) > 5, "the 3D replay canvas looks blank"
     shot(page, "job-replay-3d")

@@ -126,6 +126,9 @@ def test_stepstone_serve_from_the_wheel_serves_the_dashboard_and_the_examples(in
         assert page.content == (ROOT / "frontend" / "index.html").read_bytes()
         assert httpx.get(f"{base}/js/main.js", timeout=10).status_code == 200
         assert httpx.get(f"{base}/vendor/plotly.min.js", timeout=10).status_code == 200
+        for f in ("three.module.min.js", "three.core.min.js"):  # the 3D replay's three.js, from the wheel
+            assert httpx.get(f"{base}/vendor/three/{f}", timeout=10).content == (
+                ROOT / "frontend" / "vendor" / "three" / f).read_bytes()
         listing = httpx.get(f"{base}/api/experiments", params={"limit": 200}, timeout=30).json()
         assert listing["count"] == _example_groups() > 0
         assert {e["character"] for e in listing["data"]} >= {"planar", "3d"}

@@ -68,17 +68,27 @@ export function showChecks(table, inspect) {
 }
 
 /** A motion document played on a canvas, the one renderer of the replay and of a course's run: a
- * Play/Pause button, camera buttons (side, front, 3D) and dragging to orbit. The canvas carries
- * data-frame, data-drawn and data-view for the tests. Nothing is drawn until `setMotion`. */
+ * Play/Pause button, camera buttons (side, front, 3D) and dragging to orbit. A 3D character's
+ * motion is drawn with WebGL (view3d.js: meshes, shadows, a ground grid, a following perspective
+ * camera), loaded on first use; without WebGL, and for the planar character, on a 2D canvas. The
+ * canvas carries data-frame, data-drawn, data-view and data-renderer ("webgl" or "2d") for the
+ * tests. Nothing is drawn until `setMotion`. */
 export function createPlayer({ id = "replay-canvas", character = "planar" } = {}) {
   let motion = null;
+  let view3d = null;  // the WebGL renderer, once loaded
+  let renderer = character === "3d" ? "pending" : "2d";
   let frame = 0;
   let playing = true;
   let raf = 0;
   let last = 0;
   let stopped = false;
   const canvas = h("canvas", { class: "replay-canvas", id, width: 640, height: 360,
-    dataset: { frame: "0", drawn: "0" } });
+    dataset: { frame: "0", drawn: "0", renderer } });
+  if (renderer === "pending") {  // three.js only where it is used: a 3D character's replay
+    import("../view3d.js").then(({ createView3d }) => { view3d = stopped ? null : createView3d(canvas); })
+      .catch(() => { view3d = null; })
+      .finally(() => { renderer = view3d ? "webgl" : "2d"; canvas.dataset.renderer = renderer; });
+  }
   const play = h("button", { type: "button", onclick: () => { playing = !playing; play.textContent = playing ? "Pause" : "Play"; } }, "Pause");
   let view = character === "3d" ? { ...VIEWS.turned } : null;
   const viewButtons = Object.keys(VIEWS).map((name) => h("button", {
@@ -115,8 +125,10 @@ export function createPlayer({ id = "replay-canvas", character = "planar" } = {}
       last = t;
       frame = (frame + 1) % motion.frames.length;
     }
+    if (renderer === "pending") return;
     resize();
-    drawFrame(canvas, motion, frame, view);
+    if (view3d) view3d.draw(motion, frame, view || VIEWS.side);
+    else drawFrame(canvas, motion, frame, view);
     canvas.dataset.frame = String(frame);
     canvas.dataset.drawn = String(Number(canvas.dataset.drawn) + 1);
   }
@@ -132,6 +144,7 @@ export function createPlayer({ id = "replay-canvas", character = "planar" } = {}
       stopped = true;
       cancelAnimationFrame(raf);
       window.removeEventListener("pointerup", release);
+      view3d?.dispose();
     },
   };
 }
