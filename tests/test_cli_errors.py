@@ -61,6 +61,7 @@ def test_service_commands_are_mounted_into_stepstone(run_cli, command):
 @pytest.mark.parametrize("args,needle", [
     (["reproduce", "--methods", "stoc2"], "needs HYBRID"),
     (["reproduce", "--task", "moonwalk"], "unknown task"),
+    (["reproduce", "--robust-only", "--robust-setting", "lax"], "the settings are strict, tolerant"),
     (["runner", "--jobs", "0"], "at least 1"),
 ])
 def test_service_commands_errors_are_one_line(run_cli, args, needle):

@@ -177,3 +177,17 @@ def test_the_stored_robust_hill_path_walks_the_changing_slope():
     run = continuation.walk_course(path, course.named("changing-slope"))
     assert run.done, run.reason
     assert [o["passed"] for o in run.obstacles] == [True, True, True]
+
+
+def test_the_stored_robust_stepup_path_walks_the_low_staircase():
+    """The robust STEPUP STOC2 path (`stepstone reproduce --robust-only`, 0.591 m) climbs the four
+    rising steps of 0.1-0.4 m; its video is docs/reproduction/videos/course-low-staircase.mp4. The
+    0.6 m staircase is beyond what it reached, and says so."""
+    path = Path.from_json(json.loads((ROBUST_PATHS / "stepup-stoc2-seed0.json").read_text()))
+    assert path.meta["spec"]["options"]["robust"]["max_fail_share"] == 0.0
+    run = continuation.walk_course(path, course.named("low-staircase"))
+    assert run.done, run.reason
+    assert [o["passed"] for o in run.obstacles] == [True] * 4
+    assert run.footfalls >= 40 and max(run.footfall_z) >= 0.99  # on top of the fourth step: 0.1 + ... + 0.4 m
+    with pytest.raises(InvalidInput, match="beyond what the path reached"):
+        continuation.walk_course(path, course.named("staircase"))

@@ -20,6 +20,11 @@ def test_the_robust_runs_spec():
     assert spec.options.robust.max_fail_share == 0.0 and spec.options.robust.magnitude == "mixed"
     assert spec.options.robustness_report_runs == 40 and spec.budget == 2500 and spec.seed == 0
     assert RunSpec.model_validate(spec.model_dump(mode="json")) == spec
+    tolerant = adaptation.spec_for("HILL", "STOC2", setting="tolerant")
+    assert tolerant.options.robust.max_fail_share == 0.125 and tolerant.options.robust.scenarios == 8
+    assert not adaptation.current(adaptation.path_file(REPRO, "HILL", "STOC2", robust=True), tolerant)
+    assert adaptation.path_file(REPRO, "HILL", "STOC2", robust=True, setting="tolerant").name == \
+        "hill-stoc2-seed0-tolerant.json"
 
 
 def test_a_stored_path_counts_only_if_this_spec_made_it(tmp_path):
@@ -47,16 +52,17 @@ def test_robust_json_and_its_report_section(tmp_path):
     out = adaptation.measure(root, run_missing=False, videos=False, command="test")
     assert list(out["entries"]) == ["HILL/STOC2"]
     e = out["entries"]["HILL/STOC2"]
-    assert e["robust"]["gamma_reached"] == 30 and e["baseline"]["evaluations"] == doc["evaluations"]
-    assert e["robust_courses"]["changing-slope"]["done"] is True
+    assert list(e["robust"]) == ["strict"]  # no tolerant run stored here
+    assert e["robust"]["strict"]["run"]["gamma_reached"] == 30 and e["baseline"]["evaluations"] == doc["evaluations"]
+    assert e["robust"]["strict"]["courses"]["changing-slope"]["done"] is True
     assert e["baseline_courses"]["changing-slope"]["footfalls"] == 44
     assert adaptation.load(root) == json.loads(json.dumps(out))
     lines = report.adaptation_section(out, root=root, out=tmp_path / "REPRODUCTION.md")
     text = "\n".join(lines)
-    assert "## Robust adaptation" in text and "| HILL | STOC2 | robust | 30 deg |" in text
+    assert "## Robust adaptation" in text and "| HILL | STOC2 | robust, strict | 30 deg |" in text
     assert "changing-slope: **done** (44 footfalls)" in text
     # the goal line names who met it: this copy has no robustness report, so nobody
-    assert "met by none; not met by HILL STOC2" in text
+    assert "met by none; not met by HILL STOC2 strict" in text
     assert report.adaptation_section(None, root=root)[2].startswith("Not measured yet")
 
 

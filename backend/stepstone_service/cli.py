@@ -107,8 +107,12 @@ def cmd_reproduce(args) -> int:
         robust_methods = [m for m in adaptation.METHODS if not args.methods or m in methods]
         if not robust_methods:
             raise UsageError(f"--robust-only runs {' and '.join(adaptation.METHODS)}; --methods names neither")
+        settings = list(dict.fromkeys(args.robust_setting or [adaptation.STRICT]))
+        unknown = [n for n in settings if n not in adaptation.SETTINGS]
+        if unknown:
+            raise UsageError(f"--robust-setting {unknown[0]!r}: the settings are {', '.join(adaptation.SETTINGS)}")
         doc = adaptation.measure(root, tasks=[t for t in adaptation.TASKS if t in tasks], methods=robust_methods,
-                                 jobs=args.jobs, command=command,
+                                 settings=settings, jobs=args.jobs, command=command,
                                  log=(lambda _: None) if args.quiet else (lambda line: print(line, file=sys.stderr)))
         report.report(common.load_summaries(root), root=root, out=Path(args.report))
         _emit({"report": args.report, "robust": str(adaptation.file_path(root)), "wall_s": doc["wall_s"]},
@@ -211,6 +215,10 @@ def add_commands(sub) -> None:
                    help="issue #14's robust adaptation: HYBRID and STOC2 with robust evaluation on every planar task "
                         "(runs not stored in <out-dir>/robust/paths yet; long), the courses of every robust and "
                         "non-robust path (<out-dir>/robust.json), then the report")
+    p.add_argument("--robust-setting", action="append", metavar="NAME",
+                   help="with --robust-only: the robust evaluation to run, strict (no scenario of 8 may fail) or "
+                        "tolerant (one may, at a penalty); repeatable (default: strict). Every stored run of either "
+                        "setting is measured")
     p.add_argument("--regions-only", action="store_true",
                    help="issue #16's multidimensional continuation: the STEPUP, HILL and ICE regions, each by ribs and "
                         "by separate lines (those not stored in <out-dir>/regions yet; tens of minutes), "

@@ -415,20 +415,23 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
     if not doc:
         return lines + ["Not measured yet: `stepstone reproduce --robust-only` runs HYBRID and STOC2 with robust "
                         f"evaluation on every planar task, walks the courses and writes `{where}` (hours).", ""]
-    o = doc["robust"]
+    settings = doc["settings"]
+    o = settings[adaptation.STRICT]
+    others = [(n, v) for n, v in settings.items() if n != adaptation.STRICT]
     lines += [f"HYBRID and STOC2 with robust evaluation on (`options.robust`: every candidate on K = {o['scenarios']} "
               f"scenarios of the perturbation family, {o['magnitude']} magnitudes, the same {o['scenarios']} for "
               "every candidate of a continuation step and redrawn per step, and once unperturbed; a candidate "
-              f"fails when it fails the unperturbed scene or more than {o['max_fail_share']:g} of its scenarios "
-              "fail, else f is the survivors' mean plus "
-              f"{o['fail_penalty']:g} × the failed share; STOC re-scores its incumbent on each step's scenarios), "
-              f"seed {doc['seed']}, the reproduction's budgets, beside the non-robust runs of the same method and "
-              f"seed. *Survival*: the final controller under the {doc['report_runs']} perturbed runs of the "
-              "robustness report (the same scenarios as *Robustness per kind*), all (small / large), then per "
-              "kind over both magnitudes. *Evaluations* count points, *simulations* every scenario run. "
-              "*Courses*: the path used online (`stepstone course`), every built-in course of its task that its "
-              "γ covers. Wall times: to the last path point, as the reproduction's, two runs at once on this "
-              "machine's two cores.", "",
+              "fails when it fails the unperturbed scene or more than a share of its scenarios fail — "
+              f"*{adaptation.STRICT}*: more than {o['max_fail_share']:g}"
+              + "".join(f"; *{n}*: more than {v['max_fail_share']:g}, one of {v['scenarios']}" for n, v in others)
+              + f" —, else f is the survivors' mean plus {o['fail_penalty']:g} × the failed share; STOC re-scores "
+              f"its incumbent on each step's scenarios), seed {doc['seed']}, the reproduction's budgets, beside the "
+              f"non-robust runs of the same method and seed. *Survival*: the final controller under the "
+              f"{doc['report_runs']} perturbed runs of the robustness report (the same scenarios as *Robustness "
+              "per kind*), all (small / large), then per kind over both magnitudes. *Evaluations* count points, "
+              "*simulations* every scenario run. *Courses*: the path used online (`stepstone course`), every "
+              "built-in course of its task that its γ covers. Wall times: to the last path point, as the "
+              "reproduction's, two runs at once on this machine's two cores.", "",
               f"Measured by `{doc['command']}`, {doc['wall_s'] / 60:.1f} minutes (runs and courses; runs stored "
               f"earlier kept), stored in `{where}`.", "",
               "| task | method | run | γ reached | stop | evaluations | simulations | wall min | survival | "
@@ -437,8 +440,9 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
     met, missed = [], []
     for e in doc["entries"].values():
         task = get_task(e["task"])
-        for label, run, courses in (("robust", e["robust"], e["robust_courses"]),
-                                    ("non-robust", e["baseline"], e["baseline_courses"])):
+        rows = [(f"robust, {n}", e["robust"][n]["run"], e["robust"][n]["courses"])
+                for n in settings if n in e["robust"]]
+        for label, run, courses in (*rows, ("non-robust", e["baseline"], e["baseline_courses"])):
             if run is None:
                 continue
             wall = run.get("wall_s")
@@ -446,12 +450,16 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
                          f"{run['stop_reason'] or '–'} | {run['evaluations']} | {run['simulations']} | "
                          f"{fmt(wall / 60 if wall else None)} | {_survival(run['robustness'])} | "
                          f"{_kinds(run['robustness'])} | {_courses_cell(courses)} |")
-        r = e["robust"]
-        share = (r.get("robustness") or {}).get("share")
-        reached = r["gamma_reached"] is not None and task.advance(r["gamma_reached"]) >= task.advance(
-            task.gamma_target) - 1e-9
-        (met if share is not None and share >= robust.GOAL and reached else missed).append(
-            f"{e['task']} {e['method']} ({_pct(share)} %, γ {fmt(r['gamma_reached'])} of {task.gamma_target:g})")
+        for n in settings:
+            if n not in e["robust"]:
+                continue
+            r = e["robust"][n]["run"]
+            share = (r.get("robustness") or {}).get("share")
+            reached = r["gamma_reached"] is not None and task.advance(r["gamma_reached"]) >= task.advance(
+                task.gamma_target) - 1e-9
+            (met if share is not None and share >= robust.GOAL and reached else missed).append(
+                f"{e['task']} {e['method']} {n} ({_pct(share)} %, γ {fmt(r['gamma_reached'])} "
+                f"of {task.gamma_target:g})")
     lines.append("")
     absent = [f"{t} {m}" for t in adaptation.TASKS for m in adaptation.METHODS if f"{t}/{m}" not in doc["entries"]]
     if absent:
@@ -465,7 +473,7 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
         verdict = "done" if v["done"] else f"not done: {v['reason']}"
         lines += [f"Course video: [{Path(v['video']).name}]({_link(root / v['video'], out) if out else v['video']}) "
                   f"({v['seconds']:.1f} s, {v['bytes'] / 1024:.0f} KB): `{name}` walked by the robust {v['task']} "
-                  f"{v['method']} path (`{v['path']}`), {verdict}.", ""]
+                  f"{v['method']} path ({v.get('setting', adaptation.STRICT)}, `{v['path']}`), {verdict}.", ""]
     return lines
 
 
