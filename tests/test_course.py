@@ -191,3 +191,14 @@ def test_the_stored_robust_stepup_path_walks_the_low_staircase():
     assert run.footfalls >= 40 and max(run.footfall_z) >= 0.99  # on top of the fourth step: 0.1 + ... + 0.4 m
     with pytest.raises(InvalidInput, match="beyond what the path reached"):
         continuation.walk_course(path, course.named("staircase"))
+
+
+def test_the_stored_tolerant_robust_ice_path_walks_the_ice_patches():
+    """The robust ICE HYBRID path of the tolerant setting (one failed scenario of 8 allowed; 0.08)
+    walks all four patches, 0.15 to 0.08, with dry floor between, where the strict STOC2 path and
+    every non-robust path slip on the 0.08 patch; its video is course-ice-patches.mp4."""
+    path = Path.from_json(json.loads((ROBUST_PATHS / "ice-hybrid-seed0-tolerant.json").read_text()))
+    assert path.meta["spec"]["options"]["robust"]["max_fail_share"] == 0.125
+    run = continuation.walk_course(path, course.named("ice-patches"))
+    assert run.done, run.reason
+    assert all(o["passed"] for o in run.obstacles) and run.footfalls == 44
