@@ -19,6 +19,7 @@ from stepstone_service.reproduce import robustness as robust
 from stepstone_service.reproduce.common import character_folder, fmt, ordered_methods, ordered_tasks
 from stepstone_service.reproduce.figures import figures, plotly_js
 from stepstone_service.reproduce.paper import TARGET_METHODS, landmarks, paper_result
+from stepstone_service.reproduce.run import default_budget
 from stepstone_service.reproduce.videos import current, load_manifest
 
 _WORDS = ("no", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten")
@@ -463,10 +464,15 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
     lines.append("")
     absent = [f"{t} {m}" for t in adaptation.TASKS for m in adaptation.METHODS if f"{t}/{m}" not in doc["entries"]]
     if absent:
-        k = int(o["scenarios"]) + 1
+        runs = [(e, r["run"]) for e in doc["entries"].values() for r in e["robust"].values() if r["run"].get("wall_s")]
+        costliest = max(runs, key=lambda er: er[1]["simulations"] or 0, default=None)
+        cost = "" if costliest is None else (
+            f" (the costliest stored, {costliest[0]['task']} {costliest[0]['method']}: {costliest[1]['simulations']} "
+            f"simulations, {costliest[1]['wall_s'] / 60:.0f} min)")
         lines += [f"Not run (no stored robust path): {', '.join(absent)}. A robust run simulates each candidate "
-                  f"K + 1 times; at STEPUP's and STEPOVER's budgets (8000 and 12000 evaluations) that is up to "
-                  f"{8000 * k} and {12000 * k} simulations, hours on this machine's two cores, not afforded yet.", ""]
+                  f"K + 1 = {int(o['scenarios']) + 1} times{cost}; the budgets of those not run: "
+                  + ", ".join(f"{t} {default_budget(t, adaptation.CHARACTER)}"
+                              for t in dict.fromkeys(a.split()[0] for a in absent)) + " evaluations.", ""]
     lines += [f"The goal (≥ {100 * robust.GOAL:.0f} % survival at the paper's γT, task done): met by "
               f"{'; '.join(met) if met else 'none'}; not met by {'; '.join(missed) if missed else 'none'}.", ""]
     for name, v in (doc.get("course_videos") or {}).items():
