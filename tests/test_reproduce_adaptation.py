@@ -83,11 +83,38 @@ def test_every_stored_robust_path_point_does_the_plain_task():
 
     files = sorted((REPRO / adaptation.FOLDER / "paths").glob("*.json"))
     assert len(files) >= 6
+    files += sorted((REPRO / "3d" / adaptation.FOLDER / "paths").glob("*.json"))
     failed = []
     for f in files:
-        path = SolutionPath.from_json(json.loads(f.read_text()))
-        task = get_task(path.task, "planar")
-        results = BatchedEvaluator(character="planar").evaluate(
+        doc = json.loads(f.read_text())
+        path = SolutionPath.from_json(doc)
+        task = get_task(path.task, doc["character"])
+        results = BatchedEvaluator(character=doc["character"]).evaluate(
             task, [Candidate(q.gamma, tuple(q.vector(task.parameter_names))) for q in path.points])
         failed += [(f.name, q.gamma, r.reason) for q, r in zip(path.points, results, strict=True) if r.failed]
     assert failed == []
+
+
+def test_a_3d_robust_run_is_measured_beside_the_3d_run_at_its_budget(tmp_path):
+    """`--robust-only --character 3d`: the robust run spends the budget of the stored non-robust
+    3D run it is compared with, lies in 3d/robust/paths/, and gets its own rows and goal line
+    (twice the non-robust survival) in the report."""
+    root = tmp_path / "reproduction"
+    shutil.copytree(REPRO / "3d" / "paths", root / "3d" / "paths", ignore=shutil.ignore_patterns("step*", "push*"))
+    base = json.loads((REPRO / "3d" / "paths" / "hill-stoc2-seed0.json").read_text())
+    spec = adaptation.spec_for("HILL", "STOC2", character="3d", root=root)
+    assert spec.character == "3d" and spec.budget == base["budget"]  # not the 3D default of the run table
+    assert adaptation.spec_for("HILL", "STOC2", character="3d").budget == 600  # no stored run: the default
+    f = adaptation.path_file(root, "HILL", "STOC2", robust=True, character="3d")
+    assert f == root / "3d" / "robust" / "paths" / "hill-stoc2-seed0.json"
+    doc = dict(base, spec=spec.model_dump(mode="json"))
+    f.parent.mkdir(parents=True)
+    f.write_text(json.dumps(doc))
+    out = adaptation.measure(root, run_missing=False, videos=False, command="test")
+    assert list(out["entries"]) == ["3d/HILL/STOC2"] and out["characters"] == ["3d"]
+    e = out["entries"]["3d/HILL/STOC2"]
+    assert e["character"] == "3d" and e["baseline"]["evaluations"] == base["evaluations"]
+    assert "beyond what the path reached" in e["robust"]["strict"]["courses"]["changing-slope"]["why"]
+    text = "\n".join(report.adaptation_section(out, root=root, out=tmp_path / "REPRODUCTION.md"))
+    assert "| HILL (3d) | STOC2 | robust, strict |" in text and "| HILL (3d) | STOC2 | non-robust |" in text
+    assert "The goal for the 3D character" in text and "not met by HILL (3d) STOC2 strict" in text

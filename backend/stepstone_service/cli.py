@@ -112,7 +112,7 @@ def cmd_reproduce(args) -> int:
         if unknown:
             raise UsageError(f"--robust-setting {unknown[0]!r}: the settings are {', '.join(adaptation.SETTINGS)}")
         doc = adaptation.measure(root, tasks=[t for t in adaptation.TASKS if t in tasks], methods=robust_methods,
-                                 settings=settings, jobs=args.jobs, command=command,
+                                 settings=settings, character=args.character, jobs=args.jobs, command=command,
                                  log=(lambda _: None) if args.quiet else (lambda line: print(line, file=sys.stderr)))
         report.report(common.load_summaries(root), root=root, out=Path(args.report))
         _emit({"report": args.report, "robust": str(adaptation.file_path(root)), "wall_s": doc["wall_s"]},
@@ -212,9 +212,10 @@ def add_commands(sub) -> None:
                    help="measure every stored path's final controller and its interpolated controllers under the "
                         "perturbation family (<out-dir>/robustness.json), then rebuild the report; runs nothing")
     p.add_argument("--robust-only", action="store_true",
-                   help="issue #14's robust adaptation: HYBRID and STOC2 with robust evaluation on every planar task "
-                        "(runs not stored in <out-dir>/robust/paths yet; long), the courses of every robust and "
-                        "non-robust path (<out-dir>/robust.json), then the report")
+                   help="issue #14's robust adaptation: HYBRID and STOC2 with robust evaluation on every task of "
+                        "--character (runs not stored in <out-dir>/robust/paths, or <out-dir>/3d/robust/paths, yet; "
+                        "long), the courses of every robust and non-robust path (<out-dir>/robust.json), then the "
+                        "report")
     p.add_argument("--robust-setting", action="append", metavar="NAME",
                    help="with --robust-only: the robust evaluation to run, strict (no scenario of 8 may fail) or "
                         "tolerant (one may, at a penalty); repeatable (default: strict). Every stored run of either "

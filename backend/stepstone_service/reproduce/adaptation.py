@@ -1,18 +1,19 @@
 """The reproduction's robust adaptation step (`stepstone reproduce --robust-only`): issue #14's
 goal, measured.
 
-1. **Robust runs**: HYBRID and STOC2 on every planar task, seed 0, at the reproduction's
-   budgets, with robust evaluation on and the final controller's 40-run robustness report (the
-   same scenarios as robustness.json's, seed 0), in one or both `SETTINGS`: every candidate on
-   K = 8 scenarios of the perturbation family, both magnitudes, a candidate failing when any of
-   its 8 fails (`strict`) or when more than one does (`tolerant`: one failure of 8 allowed, at a
-   penalty of 0.125 on f). Each path goes to `<out-dir>/robust/paths/` (a tolerant one's name
-   ends in `-tolerant`); a path already there whose spec is this one is kept (a run is minutes
-   to an hour).
-2. **Courses**: every robust path and its non-robust counterpart (`<out-dir>/paths/`, the
-   same task, method and seed) walks every built-in course of its task that it covers
-   (`continuation.walk_course`).
-3. `<out-dir>/robust.json`: per task and method, the robust runs (per setting) and the non-robust
+1. **Robust runs**: HYBRID and STOC2 on every task, seed 0, for the planar character (and, with
+   `--character 3d`, the 3D one), each at the budget of the non-robust run it is compared with
+   (the reproduction's), with robust evaluation on and the final controller's 40-run robustness
+   report (the same scenarios as robustness.json's, seed 0), in one or both `SETTINGS`: every
+   candidate on K = 8 scenarios of the perturbation family, both magnitudes, a candidate failing
+   when any of its 8 fails (`strict`) or when more than one does (`tolerant`: one failure of 8
+   allowed, at a penalty of 0.125 on f). Each path goes to `<out-dir>/robust/paths/` (the 3D
+   character's to `<out-dir>/3d/robust/paths/`; a tolerant one's name ends in `-tolerant`); a
+   path already there whose spec is this one is kept (a run is minutes to an hour).
+2. **Courses**: every robust path and its non-robust counterpart (`<out-dir>/paths/`, or
+   `<out-dir>/3d/paths/`; the same task, method and seed) walks every built-in course of its
+   task that it covers (`continuation.walk_course`).
+3. `<out-dir>/robust.json`: per character, task and method, the robust runs (per setting) and the non-robust
    run side by side — γ reached, evaluations, simulations, wall time, stop reason, survival per
    kind and magnitude — and the courses. The report's "Robust adaptation" section reads it.
 """
@@ -30,16 +31,18 @@ from stepstone import continuation, course
 from stepstone.methods.path import Path as SolutionPath
 from stepstone.runspec import RunSpec
 from stepstone_service.reproduce import robustness
+from stepstone_service.reproduce.common import character_folder
 from stepstone_service.reproduce.run import default_budget
 
-SCHEMA = "stepstone.reproduction-robust/2"
+SCHEMA = "stepstone.reproduction-robust/3"
 FILE = "robust.json"
 FOLDER = "robust"
 METHODS = ("HYBRID", "STOC2")
 TASKS = ("STEPUP", "STEPOVER", "PUSH", "HILL", "ICE")
 RUN_ORDER = ("ICE", "HILL", "PUSH", "STEPUP", "STEPOVER")  # the quickest first: partial results early
 METHOD_ORDER = ("STOC2", "HYBRID")  # STOC2's runs take a fraction of HYBRID's
-CHARACTER = "planar"
+CHARACTER = "planar"  # the character every robust run is for unless asked otherwise
+CHARACTERS = ("planar", "3d")
 SEED = 0
 SETTINGS = {  # the robust evaluations compared, by name; the first is the one every task runs
     "strict": {"scenarios": 8, "magnitude": "mixed", "max_fail_share": 0.0, "fail_penalty": 1.0},
@@ -58,14 +61,32 @@ def load(root: Path) -> dict | None:
     return json.loads(f.read_text()) if f.exists() else None
 
 
-def spec_for(task: str, method: str, *, seed: int = SEED, setting: str = STRICT) -> RunSpec:
-    return RunSpec.build(task=task, method=method, character=CHARACTER, budget=default_budget(task, CHARACTER),
-                         seed=seed, options={"robust": dict(SETTINGS[setting]),
-                                             "robustness_report_runs": REPORT_RUNS}).check()
+def key(task: str, method: str, character: str = CHARACTER) -> str:
+    """An entry's name in robust.json: TASK/METHOD for the planar character, 3d/TASK/METHOD for another."""
+    return f"{task}/{method}" if character == CHARACTER else f"{character}/{task}/{method}"
 
 
-def path_file(root: Path, task: str, method: str, *, robust: bool, seed: int = SEED, setting: str = STRICT) -> Path:
-    folder = root / FOLDER / "paths" if robust else root / "paths"
+def budget_for(root: Path | None, task: str, method: str, character: str = CHARACTER) -> int:
+    """The budget of the stored non-robust run a robust run is compared with (so both spend the
+    same), else the reproduction's default for the task and character."""
+    base = path_file(root, task, method, robust=False, character=character) if root is not None else None
+    if base is not None and base.exists():
+        return int(json.loads(base.read_text())["budget"])
+    return default_budget(task, character)
+
+
+def spec_for(task: str, method: str, *, seed: int = SEED, setting: str = STRICT, character: str = CHARACTER,
+             root: Path | None = None) -> RunSpec:
+    """The robust run's spec; its budget is `budget_for(root, ...)` (the default without a root)."""
+    return RunSpec.build(task=task, method=method, character=character,
+                         budget=budget_for(root, task, method, character), seed=seed,
+                         options={"robust": dict(SETTINGS[setting]), "robustness_report_runs": REPORT_RUNS}).check()
+
+
+def path_file(root: Path, task: str, method: str, *, robust: bool, seed: int = SEED, setting: str = STRICT,
+              character: str = CHARACTER) -> Path:
+    folder = character_folder(root, character)
+    folder = folder / FOLDER / "paths" if robust else folder / "paths"
     suffix = "" if not robust or setting == STRICT else f"-{setting}"
     return folder / f"{task.lower()}-{method.lower()}-seed{seed}{suffix}.json"
 
@@ -78,11 +99,13 @@ def current(f: Path, spec: RunSpec) -> bool:
     return doc.get("spec") == spec.model_dump(mode="json") and doc.get("final") is not None
 
 
-def run_one(task: str, method: str, out: str, setting: str = STRICT) -> dict:
-    """One robust run to its end, its path document written to `out` (as `stepstone continue`)."""
+def run_one(task: str, method: str, out: str, setting: str = STRICT, character: str = CHARACTER,
+            root: str | None = None) -> dict:
+    """One robust run to its end, its path document written to `out` (as `stepstone continue`);
+    `root`: the reproduction folder whose non-robust run sets the budget."""
     from stepstone.evaluation import BatchedEvaluator
 
-    spec = spec_for(task, method, setting=setting)
+    spec = spec_for(task, method, setting=setting, character=character, root=None if root is None else Path(root))
     evaluator = BatchedEvaluator(character=spec.character)
     t0 = time.perf_counter()
     path = spec.method_for(evaluator).run()
@@ -90,28 +113,29 @@ def run_one(task: str, method: str, out: str, setting: str = STRICT) -> dict:
     final = continuation.final_report(path, spec, evaluator) if path.points else None
     doc = continuation.path_document(path, spec, final=final)
     Path(out).write_text(json.dumps(doc, indent=1) + "\n")
-    return {"task": task, "method": method, "setting": setting, "wall_s": wall, "gamma_reached": doc["gamma_reached"]}
+    return {"task": task, "method": method, "setting": setting, "character": character, "wall_s": wall,
+            "gamma_reached": doc["gamma_reached"]}
 
 
 def run_all(root: Path, *, tasks: Sequence[str] = TASKS, methods: Sequence[str] = METHODS,
-            settings: Sequence[str] = (STRICT,), jobs: int = 2,
+            settings: Sequence[str] = (STRICT,), character: str = CHARACTER, jobs: int = 2,
             log: Callable[[str], None] = lambda _: None) -> list[Path]:
-    """Every robust run not stored yet, `jobs` at once (each in its own process, one core)."""
+    """Every robust run of `character` not stored yet, `jobs` at once (each in its own process, one core)."""
     todo, files = [], []
     for task in sorted(tasks, key=lambda t: RUN_ORDER.index(t) if t in RUN_ORDER else len(RUN_ORDER)):
         for method in sorted(methods, key=lambda m: METHOD_ORDER.index(m) if m in METHOD_ORDER else len(METHOD_ORDER)):
             for setting in settings:
-                f = path_file(root, task, method, robust=True, setting=setting)
+                f = path_file(root, task, method, robust=True, setting=setting, character=character)
                 files.append(f)
-                if current(f, spec_for(task, method, setting=setting)):
+                if current(f, spec_for(task, method, setting=setting, character=character, root=root)):
                     log(f"{f.name}: stored, kept")
                 else:
                     todo.append((task, method, setting, f))
     if todo:
-        (root / FOLDER / "paths").mkdir(parents=True, exist_ok=True)
+        todo[0][3].parent.mkdir(parents=True, exist_ok=True)
         ctx = multiprocessing.get_context("spawn")
         with concurrent.futures.ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=ctx) as pool:
-            futures = {pool.submit(run_one, t, m, str(f), st): f for t, m, st, f in todo}
+            futures = {pool.submit(run_one, t, m, str(f), st, character, str(root)): f for t, m, st, f in todo}
             for fut in concurrent.futures.as_completed(futures):
                 r = fut.result()
                 log(f"{futures[fut].name}: γ {r['gamma_reached']:g} in {r['wall_s'] / 60:.1f} min")
@@ -128,15 +152,17 @@ def _run_summary(doc: dict) -> dict:
 
 
 def walk_courses(doc: dict) -> dict:
-    """Every built-in course of the path's task: walked, or why not (the path does not cover it)."""
+    """Every built-in course of the path's task, for its character: walked, or why not (the path
+    does not cover it)."""
     path = SolutionPath.from_json(doc)
+    character = doc.get("character") or CHARACTER
     out = {}
     for name, c_doc in course.COURSES.items():
         if c_doc["task"] != path.task:
             continue
-        c = course.named(name, CHARACTER)
+        c = course.named(name, character)
         try:
-            r = continuation.walk_course(path, c, character=CHARACTER)
+            r = continuation.walk_course(path, c, character=character)
         except course.InvalidInput as err:
             out[name] = {"walked": False, "why": str(err)}
             continue
@@ -147,77 +173,92 @@ def walk_courses(doc: dict) -> dict:
 
 
 def render_courses(root: Path, entries: dict, *, log: Callable[[str], None] = lambda _: None) -> dict:
-    """A video of each course that a robust path walked to its end (the first such path, in the
-    entries' order; else the one that got farthest), in `<root>/videos/course-<name>.mp4`."""
+    """A video of each course, per character, that a robust path walked to its end (the first such
+    path, in the entries' order; else the one that got farthest), in
+    `<root>/videos/course-<name>.mp4` (`course-<name>-<character>.mp4` for a character not planar;
+    keyed `<character>/<name>` then)."""
     from stepstone import render
 
     render.check_available()
     best: dict[str, tuple] = {}
     for e in entries.values():
+        character = e.get("character", CHARACTER)
         for setting, r in e["robust"].items():
             for name, c in (r.get("courses") or {}).items():
                 if not c.get("walked"):
                     continue
+                k = name if character == CHARACTER else f"{character}/{name}"
                 score = (c["done"], c["passed"], c["footfalls"])
-                if name not in best or score > best[name][0]:
-                    best[name] = (score, e, setting, r["path"])
+                if k not in best or score > best[k][0]:
+                    best[k] = (score, name, e, setting, r["path"])
     out = {}
-    for name, (_, e, setting, rel) in best.items():
+    for k, (_, name, e, setting, rel) in best.items():
         path = SolutionPath.from_json(json.loads((root / rel).read_text()))
-        walk = continuation.walk_course(path, course.named(name, CHARACTER), character=CHARACTER, record=True)
-        video = root / "videos" / f"course-{name}.mp4"
+        character = e.get("character", CHARACTER)
+        walk = continuation.walk_course(path, course.named(name, character), character=character, record=True)
+        video = root / "videos" / (f"course-{name}.mp4" if character == CHARACTER else f"course-{name}-{character}.mp4")
         video.parent.mkdir(parents=True, exist_ok=True)
         info = render.render_course(walk, video)
-        out[name] = {"video": str(video.relative_to(root)), "task": e["task"], "method": e["method"],
-                     "setting": setting, "path": rel, "done": walk.done, "reason": walk.reason,
-                     "seconds": info.seconds, "bytes": info.bytes}
+        out[k] = {"video": str(video.relative_to(root)), "task": e["task"], "method": e["method"],
+                  "character": character, "setting": setting, "path": rel, "done": walk.done, "reason": walk.reason,
+                  "seconds": info.seconds, "bytes": info.bytes}
         log(f"{video.name}: {e['method']} {setting} {'done' if walk.done else walk.reason} ({info.seconds:.1f} s)")
     return out
 
 
 def measure(root: Path, *, tasks: Sequence[str] = TASKS, methods: Sequence[str] = METHODS,
-            settings: Sequence[str] = (STRICT,), jobs: int = 2, command: str = "stepstone reproduce --robust-only",
-            run_missing: bool = True, videos: bool = True, log: Callable[[str], None] = lambda _: None) -> dict:
-    """Run what is missing of `tasks` × `methods` × `settings` (unless not `run_missing`), then
-    measure every stored run of every task, method and setting (a run stored earlier stays in
-    robust.json whatever this call ran): walk the courses, render each course's best robust walk
-    (`videos`), and write robust.json."""
+            settings: Sequence[str] = (STRICT,), character: str = CHARACTER, jobs: int = 2,
+            command: str = "stepstone reproduce --robust-only", run_missing: bool = True, videos: bool = True,
+            log: Callable[[str], None] = lambda _: None) -> dict:
+    """Run what is missing of `tasks` × `methods` × `settings` for `character` (unless not
+    `run_missing`), then measure every stored run of every character, task, method and setting (a
+    run stored earlier stays in robust.json whatever this call ran): walk the courses, render each
+    course's best robust walk (`videos`), and write robust.json."""
     t0 = time.perf_counter()
     if run_missing:
-        run_all(root, tasks=tasks, methods=methods, settings=settings, jobs=jobs, log=log)
+        run_all(root, tasks=tasks, methods=methods, settings=settings, character=character, jobs=jobs, log=log)
     baseline_robustness = (robustness.load(root) or {}).get("entries", {})
     entries = {}
-    for task in TASKS:
-        for method in METHODS:
-            runs = {}
-            for setting in SETTINGS:
-                f = path_file(root, task, method, robust=True, setting=setting)
-                if current(f, spec_for(task, method, setting=setting)):
-                    doc = json.loads(f.read_text())
-                    runs[setting] = {"run": _run_summary(doc), "courses": walk_courses(doc),
-                                     "path": str(f.relative_to(root))}
-            if not runs:
-                continue
-            entry = {"task": task, "method": method, "seed": SEED, "robust": runs,
-                     "baseline": None, "baseline_courses": None}
-            base = path_file(root, task, method, robust=False)
-            if base.exists():
-                bdoc = json.loads(base.read_text())
-                b = _run_summary(bdoc)
-                stored = baseline_robustness.get(robustness.key(CHARACTER, base.name))
-                b["robustness"] = (stored or {}).get("robustness") if stored and robustness.current(stored, root) \
-                    else None
-                entry["baseline"], entry["baseline_courses"] = b, walk_courses(bdoc)
-            entries[f"{task}/{method}"] = entry
-            for setting, r in runs.items():
-                log(f"{task} {method} {setting}: robust γ {r['run']['gamma_reached']:g}, "
-                    f"{_pct(r['run']['robustness'])} survived")
+    for char in CHARACTERS:
+        for task in TASKS:
+            for method in METHODS:
+                entry = _entry(root, char, task, method, baseline_robustness)
+                if entry is None:
+                    continue
+                entries[key(task, method, char)] = entry
+                for setting, r in entry["robust"].items():
+                    log(f"{char} {task} {method} {setting}: robust γ {r['run']['gamma_reached']:g}, "
+                        f"{_pct(r['run']['robustness'])} survived")
     course_videos = render_courses(root, entries, log=log) if videos else {}
     doc = {"schema": SCHEMA, "command": command, "settings": SETTINGS, "report_runs": REPORT_RUNS, "seed": SEED,
-           "character": CHARACTER, "wall_s": time.perf_counter() - t0, "versions": continuation.versions(),
+           "characters": [c for c in CHARACTERS if any(e["character"] == c for e in entries.values())],
+           "wall_s": time.perf_counter() - t0, "versions": continuation.versions(),
            "entries": entries, "course_videos": course_videos}
     file_path(root).write_text(json.dumps(doc, indent=1, ensure_ascii=False) + "\n")
     return doc
+
+
+def _entry(root: Path, character: str, task: str, method: str, baseline_robustness: dict) -> dict | None:
+    """One task and method of a character: its stored robust runs (per setting) beside the
+    non-robust run; None without a stored robust run."""
+    runs = {}
+    for setting in SETTINGS:
+        f = path_file(root, task, method, robust=True, setting=setting, character=character)
+        if current(f, spec_for(task, method, setting=setting, character=character, root=root)):
+            doc = json.loads(f.read_text())
+            runs[setting] = {"run": _run_summary(doc), "courses": walk_courses(doc), "path": str(f.relative_to(root))}
+    if not runs:
+        return None
+    entry = {"task": task, "method": method, "character": character, "seed": SEED, "robust": runs,
+             "baseline": None, "baseline_courses": None}
+    base = path_file(root, task, method, robust=False, character=character)
+    if base.exists():
+        bdoc = json.loads(base.read_text())
+        b = _run_summary(bdoc)
+        stored = baseline_robustness.get(robustness.key(character, base.name))
+        b["robustness"] = (stored or {}).get("robustness") if stored and robustness.current(stored, root) else None
+        entry["baseline"], entry["baseline_courses"] = b, walk_courses(bdoc)
+    return entry
 
 
 def _pct(report: dict | None) -> str:

@@ -438,31 +438,40 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
               "| task | method | run | γ reached | stop | evaluations | simulations | wall min | survival | "
               + " | ".join(perturb.KINDS) + " | courses |",
               "|---|---|---|---|---|---|---|---|---|" + "---|" * len(perturb.KINDS) + "---|"]
-    met, missed = [], []
+    met, missed, met3, missed3 = [], [], [], []
     for e in doc["entries"].values():
-        task = get_task(e["task"])
+        character = e.get("character", adaptation.CHARACTER)
+        task = get_task(e["task"], character)
+        name = e["task"] if character == adaptation.CHARACTER else f"{e['task']} ({character})"
         rows = [(f"robust, {n}", e["robust"][n]["run"], e["robust"][n]["courses"])
                 for n in settings if n in e["robust"]]
         for label, run, courses in (*rows, ("non-robust", e["baseline"], e["baseline_courses"])):
             if run is None:
                 continue
             wall = run.get("wall_s")
-            lines.append(f"| {e['task']} | {e['method']} | {label} | {fmt(run['gamma_reached'])} {task.gamma_unit} | "
+            lines.append(f"| {name} | {e['method']} | {label} | {fmt(run['gamma_reached'])} {task.gamma_unit} | "
                          f"{run['stop_reason'] or '–'} | {run['evaluations']} | {run['simulations']} | "
                          f"{fmt(wall / 60 if wall else None)} | {_survival(run['robustness'])} | "
                          f"{_kinds(run['robustness'])} | {_courses_cell(courses)} |")
+        base_share = ((e["baseline"] or {}).get("robustness") or {}).get("share")
         for n in settings:
             if n not in e["robust"]:
                 continue
             r = e["robust"][n]["run"]
             share = (r.get("robustness") or {}).get("share")
-            reached = r["gamma_reached"] is not None and task.advance(r["gamma_reached"]) >= task.advance(
-                task.gamma_target) - 1e-9
-            (met if share is not None and share >= robust.GOAL and reached else missed).append(
-                f"{e['task']} {e['method']} {n} ({_pct(share)} %, γ {fmt(r['gamma_reached'])} "
-                f"of {task.gamma_target:g})")
+            if character == adaptation.CHARACTER:  # the planar goal: the share, at the paper's target
+                ok = share is not None and share >= robust.GOAL and r["gamma_reached"] is not None and \
+                    task.advance(r["gamma_reached"]) >= task.advance(task.gamma_target) - 1e-9
+                (met if ok else missed).append(f"{e['task']} {e['method']} {n} ({_pct(share)} %, γ "
+                                               f"{fmt(r['gamma_reached'])} of {task.gamma_target:g})")
+            else:  # another character's: twice the non-robust run's share (or every run)
+                ok = share is not None and base_share is not None and share >= min(1.0, 2 * base_share) - 1e-9
+                (met3 if ok else missed3).append(f"{name} {e['method']} {n} ({_pct(share)} % against "
+                                                 f"{_pct(base_share)} %, γ {fmt(r['gamma_reached'])} "
+                                                 f"against {fmt((e['baseline'] or {}).get('gamma_reached'))})")
     lines.append("")
-    absent = [f"{t} {m}" for t in adaptation.TASKS for m in adaptation.METHODS if f"{t}/{m}" not in doc["entries"]]
+    absent = [f"{t} {m}" for t in adaptation.TASKS for m in adaptation.METHODS
+              if adaptation.key(t, m) not in doc["entries"]]
     if absent:
         runs = [(e, r["run"]) for e in doc["entries"].values() for r in e["robust"].values() if r["run"].get("wall_s")]
         costliest = max(runs, key=lambda er: er[1]["simulations"] or 0, default=None)
@@ -475,12 +484,21 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
                               for t in dict.fromkeys(a.split()[0] for a in absent)) + " evaluations.", ""]
     lines += [f"The goal (≥ {100 * robust.GOAL:.0f} % survival at the paper's γT, task done): met by "
               f"{'; '.join(met) if met else 'none'}; not met by {'; '.join(missed) if missed else 'none'}.", ""]
+    if met3 or missed3:
+        lines += ["The goal for the 3D character (twice the non-robust run's survival, or every run, at the same "
+                  f"budget): met by {'; '.join(met3) if met3 else 'none'}; not met by "
+                  f"{'; '.join(missed3) if missed3 else 'none'}.", ""]
     for name, v in (doc.get("course_videos") or {}).items():
         verdict = "done" if v["done"] else f"not done: {v['reason']}"
         lines += [f"Course video: [{Path(v['video']).name}]({_link(root / v['video'], out) if out else v['video']}) "
                   f"({v['seconds']:.1f} s, {v['bytes'] / 1024:.0f} KB): `{name}` walked by the robust {v['task']} "
-                  f"{v['method']} path ({v.get('setting', adaptation.STRICT)}, `{v['path']}`), {verdict}.", ""]
+                  f"{v['method']} path{_character_note(v.get('character'))} "
+                  f"({v.get('setting', adaptation.STRICT)}, `{v['path']}`), {verdict}.", ""]
     return lines
+
+
+def _character_note(character: str | None) -> str:
+    return "" if character in (None, adaptation.CHARACTER) else f" of the {character} character"
 
 
 def _region_cell(share: float, done: int, n: int, reached: int | None = None) -> str:
