@@ -118,3 +118,27 @@ def test_a_3d_robust_run_is_measured_beside_the_3d_run_at_its_budget(tmp_path):
     text = "\n".join(report.adaptation_section(out, root=root, out=tmp_path / "REPRODUCTION.md"))
     assert "| HILL (3d) | STOC2 | robust, strict |" in text and "| HILL (3d) | STOC2 | non-robust |" in text
     assert "The goal for the 3D character" in text and "not met by HILL (3d) STOC2 strict" in text
+
+
+def test_the_stored_3d_robust_hill_controller_survives_twice_as_often():
+    """#14's 3D goal, re-simulated: the robust 3D HILL STOC2 run's final controller against the
+    non-robust 3D run's, each under the report's 40 perturbed runs (every kind, both magnitudes,
+    seed 0), at the same budget (300 evaluations)."""
+    from stepstone import continuation
+    from stepstone.evaluation import BatchedEvaluator
+    from stepstone.methods.path import Path as SolutionPath
+    from stepstone.tasks import get_task
+
+    task = get_task("HILL", "3d")
+    ev = BatchedEvaluator(character="3d")
+    survived = {}
+    for label, f in (("robust", REPRO / "3d" / "robust" / "paths" / "hill-stoc2-seed0.json"),
+                     ("plain", REPRO / "3d" / "paths" / "hill-stoc2-seed0.json")):
+        doc = json.loads(f.read_text())
+        assert doc["budget"] == 300
+        path = SolutionPath.from_json(doc)
+        theta = path.points[-1].vector(task.parameter_names)
+        r = continuation.robustness_report(task, ev, path.gamma_reached, theta, runs=40, seed=0)
+        survived[label] = (r["survived"], path.gamma_reached)
+    assert survived["robust"][0] >= 2 * survived["plain"][0] and survived["robust"][0] >= 32, survived
+    assert survived["robust"][1] >= 15  # degrees: it still climbs most of the non-robust run's 18
