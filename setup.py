@@ -5,7 +5,7 @@ service reads at run time that live elsewhere in the repository ship as package 
 of `stepstone_service`, each folder mapped in as a data-only package:
 
   frontend/                        -> stepstone_service/frontend/      (the dashboard)
-  docs/reproduction/**/paths/      -> stepstone_service/reproduction/  (the example experiments)
+  docs/reproduction/**/paths/      -> stepstone_service/reproduction/  (the example experiments, robust paths)
   backend/.../migrations/          -> stepstone_service/migrations/    (Alembic's env and revisions)
 
 So a wheel (`pip install .`, the Docker image) carries copies, and a source tree or
@@ -23,7 +23,8 @@ CODE = {"stepstone": "workers", "stepstone_service": "backend"}
 DATA = {
     "stepstone_service.frontend": ("frontend", ["index.html", "css/*.css", "js/*.js", "js/*/*.js",
                                                 "vendor/three/*.js", "vendor/three/LICENSE"]),
-    "stepstone_service.reproduction": ("docs/reproduction", ["paths/*.json", "*/paths/*.json"]),
+    "stepstone_service.reproduction": ("docs/reproduction", ["paths/*.json", "*/paths/*.json",
+                                                          "*/*/paths/*.json"]),
 }
 
 
