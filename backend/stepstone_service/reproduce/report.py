@@ -473,7 +473,8 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
     absent = [f"{t} {m}" for t in adaptation.TASKS for m in adaptation.METHODS
               if adaptation.key(t, m) not in doc["entries"]]
     if absent:
-        runs = [(e, r["run"]) for e in doc["entries"].values() for r in e["robust"].values() if r["run"].get("wall_s")]
+        runs = [(e, r["run"]) for e in doc["entries"].values() for r in e["robust"].values()
+                if r["run"].get("wall_s") and e.get("character", adaptation.CHARACTER) == adaptation.CHARACTER]
         costliest = max(runs, key=lambda er: er[1]["simulations"] or 0, default=None)
         cost = "" if costliest is None else (
             f" (the costliest stored, {costliest[0]['task']} {costliest[0]['method']}: {costliest[1]['simulations']} "
@@ -482,12 +483,11 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
                   f"K + 1 = {int(o['scenarios']) + 1} times{cost}; the budgets of those not run: "
                   + ", ".join(f"{t} {default_budget(t, adaptation.CHARACTER)}"
                               for t in dict.fromkeys(a.split()[0] for a in absent)) + " evaluations.", ""]
-    lines += [f"The goal (≥ {100 * robust.GOAL:.0f} % survival at the paper's γT, task done): met by "
-              f"{'; '.join(met) if met else 'none'}; not met by {'; '.join(missed) if missed else 'none'}.", ""]
+    lines += [_goal_line(f"The goal (≥ {100 * robust.GOAL:.0f} % survival at the paper's γT, task done)", met, missed),
+              ""]
     if met3 or missed3:
-        lines += ["The goal for the 3D character (twice the non-robust run's survival, or every run, at the same "
-                  f"budget): met by {'; '.join(met3) if met3 else 'none'}; not met by "
-                  f"{'; '.join(missed3) if missed3 else 'none'}.", ""]
+        lines += [_goal_line("The goal for the 3D character (twice the non-robust run's survival, or every run, at "
+                             "the same budget)", met3, missed3), ""]
     for name, v in (doc.get("course_videos") or {}).items():
         verdict = "done" if v["done"] else f"not done: {v['reason']}"
         lines += [f"Course video: [{Path(v['video']).name}]({_link(root / v['video'], out) if out else v['video']}) "
@@ -495,6 +495,11 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
                   f"{v['method']} path{_character_note(v.get('character'))} "
                   f"({v.get('setting', adaptation.STRICT)}, `{v['path']}`), {verdict}.", ""]
     return lines
+
+
+def _goal_line(goal: str, met: list[str], missed: list[str]) -> str:
+    return f"{goal}: met by {'; '.join(met) if met else 'none'}" + (
+        f"; not met by {'; '.join(missed)}." if missed else "; every run meets it.")
 
 
 def _character_note(character: str | None) -> str:
