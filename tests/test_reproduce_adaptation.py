@@ -142,3 +142,30 @@ def test_the_stored_3d_robust_hill_controller_survives_twice_as_often():
         survived[label] = (r["survived"], path.gamma_reached)
     assert survived["robust"][0] >= 2 * survived["plain"][0] and survived["robust"][0] >= 32, survived
     assert survived["robust"][1] >= 15  # degrees: it still climbs most of the non-robust run's 18
+
+
+def test_a_robust_run_of_another_seed_is_its_own_entry_beside_that_seeds_run(tmp_path):
+    """`--robust-only --seed 1`: the run is stored as ...-seed1.json, measured as the entry
+    STEPUP/STOC2/seed1 beside the non-robust seed-1 run (not seed 0's), and the report's rows say
+    the seed."""
+    root = tmp_path / "reproduction"
+    (root / "paths").mkdir(parents=True)
+    for seed in (0, 1):
+        shutil.copy(REPRO / "paths" / f"stepup-stoc2-seed{seed}.json", root / "paths")
+    base = json.loads((REPRO / "paths" / "stepup-stoc2-seed1.json").read_text())
+    spec = adaptation.spec_for("STEPUP", "STOC2", seed=1, root=root)
+    assert spec.seed == 1 and spec.budget == base["budget"]
+    f = adaptation.path_file(root, "STEPUP", "STOC2", robust=True, seed=1)
+    assert f.name == "stepup-stoc2-seed1.json"
+    f.parent.mkdir(parents=True)
+    f.write_text(json.dumps(dict(base, spec=spec.model_dump(mode="json"))))
+    (f.parent / "stepup-stoc2-seed1-tolerant.json").write_text("{}")  # another setting of the same seed
+    assert adaptation.stored_seeds(root, "STEPUP", "STOC2") == [1]
+    out = adaptation.measure(root, run_missing=False, videos=False, command="test")
+    assert list(out["entries"]) == ["STEPUP/STOC2/seed1"]
+    e = out["entries"]["STEPUP/STOC2/seed1"]
+    assert e["seed"] == 1 and list(e["robust"]) == ["strict"]  # the tolerant file is not this spec's run
+    assert e["baseline"]["gamma_reached"] == base["gamma_reached"]
+    text = "\n".join(report.adaptation_section(out, root=root, out=tmp_path / "REPRODUCTION.md"))
+    assert "| STEPUP, seed 1 | STOC2 | robust, strict |" in text and "| STEPUP, seed 1 | STOC2 | non-robust |" in text
+    assert "STEPUP STOC2" in text.split("Not run (no stored robust path): ")[1].split(".")[0]  # seed 0's is not run

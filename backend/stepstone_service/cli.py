@@ -112,7 +112,8 @@ def cmd_reproduce(args) -> int:
         if unknown:
             raise UsageError(f"--robust-setting {unknown[0]!r}: the settings are {', '.join(adaptation.SETTINGS)}")
         doc = adaptation.measure(root, tasks=[t for t in adaptation.TASKS if t in tasks], methods=robust_methods,
-                                 settings=settings, character=args.character, jobs=args.jobs, command=command,
+                                 settings=settings, character=args.character, seeds=(args.seed,), jobs=args.jobs,
+                                 command=command,
                                  log=(lambda _: None) if args.quiet else (lambda line: print(line, file=sys.stderr)))
         report.report(common.load_summaries(root), root=root, out=Path(args.report))
         _emit({"report": args.report, "robust": str(adaptation.file_path(root)), "wall_s": doc["wall_s"]},
@@ -190,7 +191,7 @@ def add_commands(sub) -> None:
     p.add_argument("--methods", nargs="+", help="the methods to run (default: the paper's five)")
     p.add_argument("--with-cma", action="store_true", help="add CMA, beyond the paper")
     p.add_argument("--budget", type=_positive_int, help="evaluations per run (default: per task)")
-    p.add_argument("--seed", type=int, default=0, help="the first seed")
+    p.add_argument("--seed", type=int, default=0, help="the first seed (with --robust-only: the robust runs' seed)")
     p.add_argument("--seeds", type=_positive_int, default=3, help="seeds on STEPUP")
     p.add_argument("--jobs", type=_positive_int, default=2, help="runs at once")
     p.add_argument("--evaluator", choices=("ray", "local"), default="ray",

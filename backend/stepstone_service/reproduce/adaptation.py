@@ -1,8 +1,8 @@
 """The reproduction's robust adaptation step (`stepstone reproduce --robust-only`): issue #14's
 goal, measured.
 
-1. **Robust runs**: HYBRID and STOC2 on every task, seed 0, for the planar character (and, with
-   `--character 3d`, the 3D one), each at the budget of the non-robust run it is compared with
+1. **Robust runs**: HYBRID and STOC2 on every task, seed 0 (another with `--seed`), for the planar
+   character (and, with `--character 3d`, the 3D one), each at the budget of the non-robust run it is compared with
    (the reproduction's), with robust evaluation on and the final controller's 40-run robustness
    report (the same scenarios as robustness.json's, seed 0), in one or both `SETTINGS`: every
    candidate on K = 8 scenarios of the perturbation family, both magnitudes, a candidate failing
@@ -10,10 +10,11 @@ goal, measured.
    allowed, at a penalty of 0.125 on f). Each path goes to `<out-dir>/robust/paths/` (the 3D
    character's to `<out-dir>/3d/robust/paths/`; a tolerant one's name ends in `-tolerant`); a
    path already there whose spec is this one is kept (a run is minutes to an hour).
+   Every stored run is measured, whatever its seed.
 2. **Courses**: every robust path and its non-robust counterpart (`<out-dir>/paths/`, or
    `<out-dir>/3d/paths/`; the same task, method and seed) walks every built-in course of its
    task that it covers (`continuation.walk_course`).
-3. `<out-dir>/robust.json`: per character, task and method, the robust runs (per setting) and the non-robust
+3. `<out-dir>/robust.json`: per character, task, method and seed, the robust runs (per setting) and the non-robust
    run side by side — γ reached, evaluations, simulations, wall time, stop reason, survival per
    kind and magnitude — and the courses. The report's "Robust adaptation" section reads it.
 """
@@ -23,6 +24,7 @@ from __future__ import annotations
 import concurrent.futures
 import json
 import multiprocessing
+import re
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -61,9 +63,11 @@ def load(root: Path) -> dict | None:
     return json.loads(f.read_text()) if f.exists() else None
 
 
-def key(task: str, method: str, character: str = CHARACTER) -> str:
-    """An entry's name in robust.json: TASK/METHOD for the planar character, 3d/TASK/METHOD for another."""
-    return f"{task}/{method}" if character == CHARACTER else f"{character}/{task}/{method}"
+def key(task: str, method: str, character: str = CHARACTER, seed: int = SEED) -> str:
+    """An entry's name in robust.json: TASK/METHOD for the planar character, 3d/TASK/METHOD for
+    another; /seedN after it for a seed other than `SEED`."""
+    name = f"{task}/{method}" if character == CHARACTER else f"{character}/{task}/{method}"
+    return name if seed == SEED else f"{name}/seed{seed}"
 
 
 def budget_for(root: Path | None, task: str, method: str, character: str = CHARACTER) -> int:
@@ -91,6 +95,14 @@ def path_file(root: Path, task: str, method: str, *, robust: bool, seed: int = S
     return folder / f"{task.lower()}-{method.lower()}-seed{seed}{suffix}.json"
 
 
+def stored_seeds(root: Path, task: str, method: str, character: str = CHARACTER) -> list[int]:
+    """The seeds of the robust runs stored for a task and method (any setting), in order."""
+    folder = path_file(root, task, method, robust=True, character=character).parent
+    pattern = re.compile(rf"{task.lower()}-{method.lower()}-seed(\d+)(-[a-z]+)?\.json")
+    found = (pattern.fullmatch(f.name) for f in folder.glob("*.json")) if folder.is_dir() else ()
+    return sorted({int(m.group(1)) for m in found if m})
+
+
 def current(f: Path, spec: RunSpec) -> bool:
     """A stored robust path made by this spec (a finished run with its final report)."""
     if not f.exists():
@@ -100,12 +112,13 @@ def current(f: Path, spec: RunSpec) -> bool:
 
 
 def run_one(task: str, method: str, out: str, setting: str = STRICT, character: str = CHARACTER,
-            root: str | None = None) -> dict:
+            root: str | None = None, seed: int = SEED) -> dict:
     """One robust run to its end, its path document written to `out` (as `stepstone continue`);
     `root`: the reproduction folder whose non-robust run sets the budget."""
     from stepstone.evaluation import BatchedEvaluator
 
-    spec = spec_for(task, method, setting=setting, character=character, root=None if root is None else Path(root))
+    spec = spec_for(task, method, seed=seed, setting=setting, character=character,
+                    root=None if root is None else Path(root))
     evaluator = BatchedEvaluator(character=spec.character)
     t0 = time.perf_counter()
     path = spec.method_for(evaluator).run()
@@ -113,29 +126,31 @@ def run_one(task: str, method: str, out: str, setting: str = STRICT, character: 
     final = continuation.final_report(path, spec, evaluator) if path.points else None
     doc = continuation.path_document(path, spec, final=final)
     Path(out).write_text(json.dumps(doc, indent=1) + "\n")
-    return {"task": task, "method": method, "setting": setting, "character": character, "wall_s": wall,
-            "gamma_reached": doc["gamma_reached"]}
+    return {"task": task, "method": method, "setting": setting, "character": character, "seed": seed,
+            "wall_s": wall, "gamma_reached": doc["gamma_reached"]}
 
 
 def run_all(root: Path, *, tasks: Sequence[str] = TASKS, methods: Sequence[str] = METHODS,
-            settings: Sequence[str] = (STRICT,), character: str = CHARACTER, jobs: int = 2,
-            log: Callable[[str], None] = lambda _: None) -> list[Path]:
+            settings: Sequence[str] = (STRICT,), character: str = CHARACTER, seeds: Sequence[int] = (SEED,),
+            jobs: int = 2, log: Callable[[str], None] = lambda _: None) -> list[Path]:
     """Every robust run of `character` not stored yet, `jobs` at once (each in its own process, one core)."""
     todo, files = [], []
     for task in sorted(tasks, key=lambda t: RUN_ORDER.index(t) if t in RUN_ORDER else len(RUN_ORDER)):
         for method in sorted(methods, key=lambda m: METHOD_ORDER.index(m) if m in METHOD_ORDER else len(METHOD_ORDER)):
             for setting in settings:
-                f = path_file(root, task, method, robust=True, setting=setting, character=character)
-                files.append(f)
-                if current(f, spec_for(task, method, setting=setting, character=character, root=root)):
-                    log(f"{f.name}: stored, kept")
-                else:
-                    todo.append((task, method, setting, f))
+                for seed in seeds:
+                    f = path_file(root, task, method, robust=True, seed=seed, setting=setting, character=character)
+                    files.append(f)
+                    if current(f, spec_for(task, method, seed=seed, setting=setting, character=character, root=root)):
+                        log(f"{f.name}: stored, kept")
+                    else:
+                        todo.append((task, method, setting, seed, f))
     if todo:
-        todo[0][3].parent.mkdir(parents=True, exist_ok=True)
+        todo[0][-1].parent.mkdir(parents=True, exist_ok=True)
         ctx = multiprocessing.get_context("spawn")
         with concurrent.futures.ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=ctx) as pool:
-            futures = {pool.submit(run_one, t, m, str(f), st, character, str(root)): f for t, m, st, f in todo}
+            futures = {pool.submit(run_one, t, m, str(f), st, character, str(root), sd): f
+                       for t, m, st, sd, f in todo}
             for fut in concurrent.futures.as_completed(futures):
                 r = fut.result()
                 log(f"{futures[fut].name}: γ {r['gamma_reached']:g} in {r['wall_s'] / 60:.1f} min")
@@ -200,35 +215,39 @@ def render_courses(root: Path, entries: dict, *, log: Callable[[str], None] = la
         video.parent.mkdir(parents=True, exist_ok=True)
         info = render.render_course(walk, video)
         out[k] = {"video": str(video.relative_to(root)), "task": e["task"], "method": e["method"],
-                  "character": character, "setting": setting, "path": rel, "done": walk.done, "reason": walk.reason,
+                  "character": character, "seed": e.get("seed", SEED), "setting": setting, "path": rel,
+                  "done": walk.done, "reason": walk.reason,
                   "seconds": info.seconds, "bytes": info.bytes}
         log(f"{video.name}: {e['method']} {setting} {'done' if walk.done else walk.reason} ({info.seconds:.1f} s)")
     return out
 
 
 def measure(root: Path, *, tasks: Sequence[str] = TASKS, methods: Sequence[str] = METHODS,
-            settings: Sequence[str] = (STRICT,), character: str = CHARACTER, jobs: int = 2,
-            command: str = "stepstone reproduce --robust-only", run_missing: bool = True, videos: bool = True,
+            settings: Sequence[str] = (STRICT,), character: str = CHARACTER, seeds: Sequence[int] = (SEED,),
+            jobs: int = 2, command: str = "stepstone reproduce --robust-only", run_missing: bool = True,
+            videos: bool = True,
             log: Callable[[str], None] = lambda _: None) -> dict:
-    """Run what is missing of `tasks` × `methods` × `settings` for `character` (unless not
-    `run_missing`), then measure every stored run of every character, task, method and setting (a
+    """Run what is missing of `tasks` × `methods` × `settings` × `seeds` for `character` (unless not
+    `run_missing`), then measure every stored run of every character, task, method, seed and setting (a
     run stored earlier stays in robust.json whatever this call ran): walk the courses, render each
     course's best robust walk (`videos`), and write robust.json."""
     t0 = time.perf_counter()
     if run_missing:
-        run_all(root, tasks=tasks, methods=methods, settings=settings, character=character, jobs=jobs, log=log)
+        run_all(root, tasks=tasks, methods=methods, settings=settings, character=character, seeds=seeds, jobs=jobs,
+                log=log)
     baseline_robustness = (robustness.load(root) or {}).get("entries", {})
     entries = {}
     for char in CHARACTERS:
         for task in TASKS:
             for method in METHODS:
-                entry = _entry(root, char, task, method, baseline_robustness)
-                if entry is None:
-                    continue
-                entries[key(task, method, char)] = entry
-                for setting, r in entry["robust"].items():
-                    log(f"{char} {task} {method} {setting}: robust γ {r['run']['gamma_reached']:g}, "
-                        f"{_pct(r['run']['robustness'])} survived")
+                for seed in stored_seeds(root, task, method, char):
+                    entry = _entry(root, char, task, method, seed, baseline_robustness)
+                    if entry is None:
+                        continue
+                    entries[key(task, method, char, seed)] = entry
+                    for setting, r in entry["robust"].items():
+                        log(f"{char} {task} {method} seed {seed} {setting}: robust γ {r['run']['gamma_reached']:g}, "
+                            f"{_pct(r['run']['robustness'])} survived")
     course_videos = render_courses(root, entries, log=log) if videos else {}
     doc = {"schema": SCHEMA, "command": command, "settings": SETTINGS, "report_runs": REPORT_RUNS, "seed": SEED,
            "characters": [c for c in CHARACTERS if any(e["character"] == c for e in entries.values())],
@@ -238,20 +257,20 @@ def measure(root: Path, *, tasks: Sequence[str] = TASKS, methods: Sequence[str] 
     return doc
 
 
-def _entry(root: Path, character: str, task: str, method: str, baseline_robustness: dict) -> dict | None:
-    """One task and method of a character: its stored robust runs (per setting) beside the
-    non-robust run; None without a stored robust run."""
+def _entry(root: Path, character: str, task: str, method: str, seed: int, baseline_robustness: dict) -> dict | None:
+    """One task, method and seed of a character: its stored robust runs (per setting) beside the
+    non-robust run of that seed; None without a stored robust run."""
     runs = {}
     for setting in SETTINGS:
-        f = path_file(root, task, method, robust=True, setting=setting, character=character)
-        if current(f, spec_for(task, method, setting=setting, character=character, root=root)):
+        f = path_file(root, task, method, robust=True, seed=seed, setting=setting, character=character)
+        if current(f, spec_for(task, method, seed=seed, setting=setting, character=character, root=root)):
             doc = json.loads(f.read_text())
             runs[setting] = {"run": _run_summary(doc), "courses": walk_courses(doc), "path": str(f.relative_to(root))}
     if not runs:
         return None
-    entry = {"task": task, "method": method, "character": character, "seed": SEED, "robust": runs,
+    entry = {"task": task, "method": method, "character": character, "seed": seed, "robust": runs,
              "baseline": None, "baseline_courses": None}
-    base = path_file(root, task, method, robust=False, character=character)
+    base = path_file(root, task, method, robust=False, seed=seed, character=character)
     if base.exists():
         bdoc = json.loads(base.read_text())
         b = _run_summary(bdoc)

@@ -426,8 +426,9 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
               f"*{adaptation.STRICT}*: more than {o['max_fail_share']:g}"
               + "".join(f"; *{n}*: more than {v['max_fail_share']:g}, one of {v['scenarios']}" for n, v in others)
               + f" —, else f is the survivors' mean plus {o['fail_penalty']:g} × the failed share; STOC re-scores "
-              f"its incumbent on each step's scenarios), seed {doc['seed']}, the reproduction's budgets, beside the "
-              f"non-robust runs of the same method and seed. *Survival*: the final controller under the "
+              f"its incumbent on each step's scenarios), seed {doc['seed']} (another where the task says so), the "
+              "reproduction's budgets, beside the non-robust runs of the same method and seed. *Survival*: the final "
+              "controller under the "
               f"{doc['report_runs']} perturbed runs of the robustness report (the same scenarios as *Robustness "
               "per kind*), all (small / large), then per kind over both magnitudes. *Evaluations* count points, "
               "*simulations* every scenario run. *Courses*: the path used online (`stepstone course`), every "
@@ -442,7 +443,9 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
     for e in doc["entries"].values():
         character = e.get("character", adaptation.CHARACTER)
         task = get_task(e["task"], character)
+        seed = e.get("seed", doc["seed"])
         name = e["task"] if character == adaptation.CHARACTER else f"{e['task']} ({character})"
+        name += "" if seed == doc["seed"] else f", seed {seed}"
         rows = [(f"robust, {n}", e["robust"][n]["run"], e["robust"][n]["courses"])
                 for n in settings if n in e["robust"]]
         for label, run, courses in (*rows, ("non-robust", e["baseline"], e["baseline_courses"])):
@@ -462,7 +465,7 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
             if character == adaptation.CHARACTER:  # the planar goal: the share, at the paper's target
                 ok = share is not None and share >= robust.GOAL and r["gamma_reached"] is not None and \
                     task.advance(r["gamma_reached"]) >= task.advance(task.gamma_target) - 1e-9
-                (met if ok else missed).append(f"{e['task']} {e['method']} {n} ({_pct(share)} %, γ "
+                (met if ok else missed).append(f"{name} {e['method']} {n} ({_pct(share)} %, γ "
                                                f"{fmt(r['gamma_reached'])} of {task.gamma_target:g})")
             else:  # another character's: twice the non-robust run's share (or every run)
                 ok = share is not None and base_share is not None and share >= min(1.0, 2 * base_share) - 1e-9
@@ -492,7 +495,7 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
         verdict = "done" if v["done"] else f"not done: {v['reason']}"
         lines += [f"Course video: [{Path(v['video']).name}]({_link(root / v['video'], out) if out else v['video']}) "
                   f"({v['seconds']:.1f} s, {v['bytes'] / 1024:.0f} KB): `{name}` walked by the robust {v['task']} "
-                  f"{v['method']} path{_character_note(v.get('character'))} "
+                  f"{v['method']} path{_character_note(v.get('character'))}{_seed_note(v.get('seed'), doc['seed'])} "
                   f"({v.get('setting', adaptation.STRICT)}, `{v['path']}`), {verdict}.", ""]
     return lines
 
@@ -500,6 +503,10 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
 def _goal_line(goal: str, met: list[str], missed: list[str]) -> str:
     return f"{goal}: met by {'; '.join(met) if met else 'none'}" + (
         f"; not met by {'; '.join(missed)}." if missed else "; every run meets it.")
+
+
+def _seed_note(seed: int | None, default: int) -> str:
+    return "" if seed in (None, default) else f" of seed {seed}"
 
 
 def _character_note(character: str | None) -> str:
