@@ -13,9 +13,21 @@ def test_model_options_bench_says_what_each_change_costs_and_breaks(capsys):
     rows = {v["variant"]: v for v in result["variants"]}
     assert rows["base"]["tasks"]["ICE"]["speedup"] == 1.0
     assert rows["base"]["tasks"]["ICE"]["verdicts_changed"] == 0
-    assert rows["base"]["walk"]["status"] == "done" and rows["base"]["walk"]["footfalls"] == 30
-    # a 2 ms step is cheaper per simulated second, and the nominal walk no longer holds under it
-    two_ms = rows["time step 2 ms, implicitfast"]
+    assert rows["base"]["walk"]["status"] == "done" and rows["base"]["walk"]["footfalls"] == 60
+    # a 2 ms step is cheaper per simulated second, and it is the same controller in simulated time
+    # (the kernel's clocks follow the model's time step): the nominal walk still walks, its steps
+    # within a tenth of the base's
+    two_ms = rows["time step 2 ms"]
     assert two_ms["tasks"]["ICE"]["speedup"] > 1.3
-    assert two_ms["walk"]["status"] != "done"
-    assert two_ms["options"] == {"timestep": 0.002, "integrator": "mjINT_IMPLICITFAST"}
+    assert two_ms["options"] == {"timestep": 0.002}
+    assert two_ms["walk"]["status"] == "done" and two_ms["walk"]["footfalls"] == 60
+    assert abs(two_ms["walk"]["step_m"] / rows["base"]["walk"]["step_m"] - 1) < 0.1
+    assert two_ms["walk"]["heading_error_rad"] < 0.05
+    # ... but ICE is no longer a continuation problem under it: θ0 slips at γ0 (µ 0.3), as it does not at 1 ms
+    assert rows["base"]["tasks"]["ICE"]["theta0_at_gamma0"] == "done"
+    assert rows["base"]["tasks"]["ICE"]["theta0_at_target"] != "done"
+    assert two_ms["tasks"]["ICE"]["theta0_at_gamma0"].startswith("slipped")
+    # 3 ms is past what the gait survives
+    assert rows["time step 3 ms, implicitfast"]["walk"]["status"] != "done"
+    # the feet's contact dimensionality is a variant too
+    assert rows["feet without torsional friction"]["options"] == {"foot_condim": 3}

@@ -112,9 +112,12 @@ def table(result: dict) -> str:
 
 # --- the model's own cost: what each change to its options does (issue #15, item 2)
 
-# Each variant is a change to the compiled model's `opt` (mjOption), applied to copies of the
-# models a batch runs; the base is the model as the characters build it (Newton, 100 iterations,
-# pyramidal cones, Euler, 1 ms).
+# Each variant is a change to the compiled model's `opt` (mjOption) or to the feet's contact
+# dimensionality, applied to copies of the models a batch runs; the base is the model as the
+# characters and tasks build it (Newton, 100 iterations, Euler, 1 ms, feet with condim 4; pyramidal cones,
+# but for ICE's elliptic ones with impratio 10, so the "elliptic cones" variant changes nothing there).
+# The controller's clocks follow the model's timestep (kernel.U_DT), so a time-step variant is
+# the same controller in simulated time.
 _S, _I, _C = mujoco.mjtSolver, mujoco.mjtIntegrator, mujoco.mjtCone
 MODEL_OPTIONS: dict[str, dict] = {
     "base": {},
@@ -127,8 +130,14 @@ MODEL_OPTIONS: dict[str, dict] = {
     "no warm start": {"disableflags": mujoco.mjtDisableBit.mjDSBL_WARMSTART.value},
     "implicitfast integrator": {"integrator": _I.mjINT_IMPLICITFAST},
     "time step 1.5 ms": {"timestep": 0.0015},
+    "time step 2 ms": {"timestep": 0.002},
     "time step 2 ms, implicitfast": {"timestep": 0.002, "integrator": _I.mjINT_IMPLICITFAST},
+    "time step 3 ms, implicitfast": {"timestep": 0.003, "integrator": _I.mjINT_IMPLICITFAST},
+    "feet without torsional friction": {"foot_condim": 3},
+    "feet without torsional friction, time step 2 ms": {"foot_condim": 3, "timestep": 0.002},
 }
+# Not an mjOption field: the contact dimensionality of the feet (4: torsional friction; 3: none).
+_FOOT_CONDIM = "foot_condim"
 
 
 def _with_options(models, options: dict) -> list:
@@ -138,13 +147,21 @@ def _with_options(models, options: dict) -> list:
     for m in models:
         m = copy.deepcopy(m)
         for key, value in options.items():
-            setattr(m.opt, key, value)
+            if key == _FOOT_CONDIM:
+                for side in ("r", "l"):
+                    foot = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{side}_foot")
+                    if foot < 0:
+                        raise ValueError(f"the model has no geom {side}_foot for {_FOOT_CONDIM}")
+                    m.geom_condim[foot] = value
+            else:
+                setattr(m.opt, key, value)
         out.append(m)
     return out
 
 
-def _flat_walk(character_name: str, options: dict, steps: int = 30) -> dict:
-    """The nominal controller on flat ground under the options: does it still walk, and how."""
+def _flat_walk(character_name: str, options: dict, steps: int = 60) -> dict:
+    """The nominal controller on flat ground under the options: does it still walk, and how
+    (for the 3D character also how far its heading and the pelvis stray sideways)."""
     from stepstone import gait
     from stepstone.characters import get_character
     from stepstone.characters import kernel as kn
@@ -156,13 +173,20 @@ def _flat_walk(character_name: str, options: dict, steps: int = 30) -> dict:
     inputs = simulation.EpisodeInputs(character=character, models=_with_options([gait.flat_model(character)], options),
                                       nominal=nominal, modified=nominal[None].copy(), params=params,
                                       speed_scale=np.ones(1))
-    ep = simulation.run_episodes(inputs, nthread=1)
+    ep = simulation.run_episodes(inputs, nthread=1, record=True)
     n, rec = int(ep.steps[0]), ep.records[0]
     lengths = rec[2:n, kn.R_LEN]
     t = float(ep.end_time_s[0])
-    return {"status": kn.Status(int(ep.status[0])).name.lower(), "footfalls": n,
-            "step_m": float(np.mean(lengths)) if lengths.size else None,
-            "speed_m_s": float(ep.distance_m[0] / t) if t > 0 else None}
+    out = {"status": kn.Status(int(ep.status[0])).name.lower(), "footfalls": n,
+           "step_m": float(np.mean(lengths)) if lengths.size else None,
+           "speed_m_s": float(ep.distance_m[0] / t) if t > 0 else None}
+    frames = ep.frames[0]
+    if character.kind == kn.BIPED3D:
+        w, x, y, z = frames[:, 3:7].T  # the free root's quaternion
+        yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        out["heading_error_rad"] = float(np.abs(yaw - yaw[0]).max())
+        out["lateral_drift_m"] = float(np.abs(frames[:, 1] - frames[0, 1]).max())
+    return out
 
 
 def model_options(*, character: str = "3d", tasks: list[str] | None = None, batch: int = 16,
@@ -181,12 +205,19 @@ def model_options(*, character: str = "3d", tasks: list[str] | None = None, batc
         task = get_task(task_name, character)
         cands = _candidates(task, batch, seed=1)
         base_inputs = evaluation.episode_inputs(task, cands)
-        runs = {}
+        # still a continuation problem under the variant: θ0 does the task at γ0, fails it at γT
+        ends = [evaluation.Candidate(float(g), tuple(task.theta0())) for g in (task.gamma0, task.gamma_target)]
+        ends_inputs = evaluation.episode_inputs(task, ends)
+        runs, problem = {}, {}
         for name in names:
             inputs = dataclasses.replace(base_inputs, models=_with_options(base_inputs.models, MODEL_OPTIONS[name]))
             episodes = simulation.run_episodes(inputs, nthread=1)  # warm, and the verdicts
             verdicts = [(r.failed, (r.reason or "").split(" (")[0]) for r in evaluation.score(task, cands, episodes)]
             runs[name] = (inputs, episodes.sim_steps, verdicts)
+            at = evaluation.score(task, ends, simulation.run_episodes(dataclasses.replace(
+                ends_inputs, models=_with_options(ends_inputs.models, MODEL_OPTIONS[name]))))
+            problem[name] = {"theta0_at_gamma0": "done" if not at[0].failed else at[0].reason,
+                             "theta0_at_target": "done" if not at[1].failed else at[1].reason}
         best = {name: float("inf") for name in names}
         for _ in range(repeats):
             for name in names:
@@ -203,12 +234,22 @@ def model_options(*, character: str = "3d", tasks: list[str] | None = None, batc
                 "us_per_sim_ms": us_per_ms, "speedup": base_us / us_per_ms,
                 "failed": sum(f for f, _ in verdicts),
                 "verdicts_changed": sum(a != b for a, b in zip(verdicts, runs["base"][2], strict=True)),
-                "batch": batch}
+                "batch": batch, **problem[name]}
     for name in names:
         rows[name]["walk"] = _flat_walk(character, MODEL_OPTIONS[name])
     return {"machine": {"platform": platform.platform(), "python": platform.python_version(),
                         "mujoco": mujoco.__version__, "cpus": __import__("os").cpu_count()},
             "character": character, "batch": batch, "repeats": repeats, "variants": list(rows.values())}
+
+
+def _problem_note(cell: dict) -> str:
+    """What a variant breaks of the task as a continuation problem (θ0 done at γ0, failed at γT)."""
+    notes = []
+    if cell.get("theta0_at_gamma0", "done") != "done":
+        notes.append(f"**θ0 fails at γ0**: {cell['theta0_at_gamma0']}")
+    if cell.get("theta0_at_target") == "done":
+        notes.append("**θ0 already does γT**")
+    return "".join(f"; {n}" for n in notes)
 
 
 def options_table(result: dict) -> str:
@@ -221,6 +262,9 @@ def options_table(result: dict) -> str:
         walk = f"{w['status']}, {w['footfalls']} footfalls"
         if w["step_m"] is not None:
             walk += f", {w['step_m']:.2f} m steps at {w['speed_m_s']:.2f} m/s"
-        cells = [f"{c['speedup']:.2f}× ({c['verdicts_changed']} of {c['batch']})" for c in v["tasks"].values()]
+            if w.get("heading_error_rad") is not None:
+                walk += f", heading within {w['heading_error_rad']:.3f} rad, {w['lateral_drift_m']:.2f} m sideways"
+        cells = [f"{c['speedup']:.2f}× ({c['verdicts_changed']} of {c['batch']})" + _problem_note(c)
+                 for c in v["tasks"].values()]
         lines.append(f"| {v['variant']} | " + " | ".join(cells) + f" | {walk} |")
     return head + "\n".join(lines) + "\n"

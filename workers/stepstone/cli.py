@@ -648,8 +648,11 @@ def cmd_bench(args) -> int:
                 f"{result['batch']} typical candidates (θ within STOC's window of θ0, γ within half a step of γ0), "
                 "one thread, best of "
                 f"{result['repeats']}, the variants interleaved. Verdicts changed: candidates whose verdict (done, or "
-                "failed and why) differs from the base's. Nominal walk: the nominal controller on flat ground, 30 "
-                f"footfalls.\nMachine: {result['machine']}\n")
+                "failed and why) differs from the base's; a variant under which the task is no longer a continuation "
+                "problem (θ0 fails at γ0, or already does γT) says so. Nominal walk: the nominal controller on flat "
+                "ground, 60 footfalls (the 3D character's heading: its largest yaw from the start; sideways: the "
+                "pelvis's largest lateral offset). The controller's clocks follow the model's time step, so a "
+                f"time-step variant is the same controller in simulated time.\nMachine: {result['machine']}\n")
         _emit(result, args.json, bench.options_table(result))
         return 0
     result = bench.run(tasks=tasks, batch=args.batch, repeats=args.repeats, characters=args.character)

@@ -69,7 +69,7 @@ def start_state(character_name: str = "planar") -> StartState:
         mujoco.mj_step1(model, data)
         character.control_step(ids, data.qpos[None], data.qvel[None], data.sensordata[None],
                                data.ctrl[None], np.array([data.time]), adr, nominal,
-                               nominal[None], params, ist, xs, rec, summ)
+                               nominal[None], params, ist, xs, rec, summ, model.opt.timestep)
         if ist[0, kn.I_STATUS] != kn.RUNNING:
             raise RuntimeError("the nominal gait fell while warming up")
         fsm = ist[0, kn.I_FSM]

@@ -10,7 +10,7 @@ the layouts that index the models and the torques of both characters are
 defined here once, and the character modules (`planar_simbicon`, `simbicon3d`)
 only describe their character (its table, its start pose, its record).
 
-One millisecond of one simulation (`_step_one`):
+One time step of one simulation (`_step_one`, 1 ms in the characters' models):
 1. failure checks on the state as it is (fell, stalled, left the course,
    diverged; for the 3D character also a heading error and walking off sideways);
 2. the character's SIMBICON torques (`_torques_planar`, `_torques_3d`);
@@ -147,6 +147,10 @@ _STALL_STATE_S = 2.0
 _BACKWARD_STEP_M = -0.1
 _LIFTOFF_GRACE_S = 0.08
 _TOUCH_N = 1.0
+# The characters' time step (their models' opt.timestep). The kernel itself advances its clocks
+# by the stepped model's own timestep (`U_DT`), so a model stepped at another one stays the same
+# controller in simulated time (the time-step rows of `stepstone bench --model-options`; both
+# characters stay at 1 ms, see docs/measurements.md#time-step).
 _DT_S = 0.001
 _MAX_QVEL = 200.0
 # A joint's torque (motor + stop) is low-pass filtered with this time constant before it is
@@ -172,7 +176,7 @@ CONTROLLER_CONSTANTS = {
     "kp_stance_roll": _KP_STANCE_ROLL, "kd_stance_roll": _KD_STANCE_ROLL,  # the 3D stance ankle's roll
     "blend_3d_s": BLEND_3D_S,  # 3D: states 1 and 3 blend the swing leg's targets in over this time
     "touch_n": _TOUCH_N,  # a touch sensor reading above this is contact
-    "fsm_dt_s": _DT_S,  # the state machine's clock advances by this per step
+    "fsm_dt_s": _DT_S,  # the state machine's clock advances by this per step (the model's time step)
     # stop rules: fell, left the course, stalled, stepped backwards, diverged
     "fell_pelvis_above_foot_m": _FELL_PELVIS_ABOVE_FOOT_M, "fell_tilt_rad": _FELL_TILT_RAD,
     "fell_tilt_cos": _FELL_TILT_COS,
@@ -395,8 +399,8 @@ def _fell(kind, qpos, sens, adr):
 
 
 @numba.njit(cache=True, nogil=True)
-def _watch(sens, ctrl, adr, w0, par, summ, rec, k):
-    """The honest-body measures of one millisecond; returns OVERLOADED or BRACED
+def _watch(sens, ctrl, adr, w0, par, summ, rec, k, dt):
+    """The honest-body measures of one step of `dt` seconds; returns OVERLOADED or BRACED
     (with I_FAIL_WHAT's value) or RUNNING."""
     pen = adr[w0 + W_PEN]
     if pen >= 0 and sens[pen + PEN_FOUND] > 0.0:
@@ -408,12 +412,12 @@ def _watch(sens, ctrl, adr, w0, par, summ, rec, k):
     ob = adr[w0 + W_OBSTACLE]
     if ob >= 0:
         fx, fy, fz = sens[ob], sens[ob + 1], sens[ob + 2]
-        summ[S_OBSTACLE] += np.sqrt(fx * fx + fy * fy + fz * fz) * _DT_S
-        summ[S_OBSTACLE_X] += abs(fx) * _DT_S
+        summ[S_OBSTACLE] += np.sqrt(fx * fx + fy * fy + fz * fz) * dt
+        summ[S_OBSTACLE_X] += abs(fx) * dt
     for h in range(2):
         a = adr[w0 + W_PROP_HAND + h]
         if a >= 0:
-            summ[S_PROP_HANDS_X] += abs(sens[a]) * _DT_S
+            summ[S_PROP_HANDS_X] += abs(sens[a]) * dt
     hands_free = par[P_HANDS_FREE] > 0.0
     braced = 0.0
     worst = -1
@@ -423,7 +427,7 @@ def _watch(sens, ctrl, adr, w0, par, summ, rec, k):
         if a < 0:
             continue
         fx, fy, fz = sens[a], sens[a + 1], sens[a + 2]
-        imp = np.sqrt(fx * fx + fy * fy + fz * fz) * _DT_S
+        imp = np.sqrt(fx * fx + fy * fy + fz * fz) * dt
         summ[S_BODY + b] += imp
         if adr[w0 + W_HAND + b] == 1 and hands_free:
             continue
@@ -435,7 +439,7 @@ def _watch(sens, ctrl, adr, w0, par, summ, rec, k):
             worst = b
     if braced > par[P_MAX_BODY_IMPULSE]:
         return BRACED, worst
-    alpha = _DT_S / LOAD_FILTER_S
+    alpha = dt / LOAD_FILTER_S
     for j in range(adr[w0 + W_N_LOADS]):
         r = w0 + W_LOAD + N_LOAD_ROW * j
         stop = abs(sens[adr[r + W_LOAD_STOP]])
@@ -464,8 +468,8 @@ def _stop(ist, xs, ctrl, status, time):
 
 
 @numba.njit(cache=True, nogil=True)
-def _step_one(kind, qpos, qvel, sens, ctrl, time, adr, nominal, modified, par, ist, xs, rec, summ):
-    """One simulation's millisecond for a character of `kind`.
+def _step_one(kind, qpos, qvel, sens, ctrl, time, adr, nominal, modified, par, ist, xs, rec, summ, dt):
+    """One simulation's step of `dt` seconds (its model's timestep) for a character of `kind`.
 
     Returns 1 if the simulation stopped this step, else 0.
     """
@@ -493,7 +497,7 @@ def _step_one(kind, qpos, qvel, sens, ctrl, time, adr, nominal, modified, par, i
             status = LEFT_COURSE  # lost the prop it was pushing
     if status != RUNNING:
         return _stop(ist, xs, ctrl, status, time)
-    xs[X_TIME] = time + _DT_S
+    xs[X_TIME] = time + dt
 
     # --- sensors
     touch_sw = sens[adr[A_FOOT_TOUCH + swing]]
@@ -530,7 +534,7 @@ def _step_one(kind, qpos, qvel, sens, ctrl, time, adr, nominal, modified, par, i
         _torques_3d(qpos, qvel, sens, ctrl, adr, row, prev, w, stance)
 
     # --- honest bodies
-    status, what = _watch(sens, ctrl, adr, w0, par, summ, rec, k)
+    status, what = _watch(sens, ctrl, adr, w0, par, summ, rec, k, dt)
     if status != RUNNING:
         ist[I_FAIL_WHAT] = what
         return _stop(ist, xs, ctrl, status, time)
@@ -545,7 +549,7 @@ def _step_one(kind, qpos, qvel, sens, ctrl, time, adr, nominal, modified, par, i
         if (s == 0 or s == 2) and xs[X_TSTATE] > _LIFTOFF_GRACE_S and touch_sw > _TOUCH_N:
             unwanted = True
         if unwanted:
-            rec[k, R_CONTACT] += _DT_S
+            rec[k, R_CONTACT] += dt
     xs[X_PREV_SWING_X] = foot_x_sw
 
     # --- invocation of the modifiable controller
@@ -556,7 +560,7 @@ def _step_one(kind, qpos, qvel, sens, ctrl, time, adr, nominal, modified, par, i
         ist[I_ACTIVE] = 1
 
     # --- state machine
-    xs[X_TSTATE] += _DT_S
+    xs[X_TSTATE] += dt
     if s == 0 or s == 2:
         if xs[X_TSTATE] >= row[_DWELL]:
             ist[I_FSM] = s + 1
@@ -631,7 +635,7 @@ def _push_force(par, ist, rec, time):
 
 @numba.njit(cache=True, nogil=True)
 def control_step(kind, ids, qpos, qvel, sens, ctrl, time, adr, nominal, modified,
-                 params, istate, xstate, records, summary):
+                 params, istate, xstate, records, summary, dt):
     """Advance controller and bookkeeping by one step for simulations `ids`, from Python
     between mj_step1 and mj_step2 (the warm-up walk of `gait.start_state`).
 
@@ -641,7 +645,7 @@ def control_step(kind, ids, qpos, qvel, sens, ctrl, time, adr, nominal, modified
     stopped = 0
     for i in ids:
         stopped += _step_one(kind, qpos[i], qvel[i], sens[i], ctrl[i], time[i], adr, nominal, modified[i],
-                             params[i], istate[i], xstate[i], records[i], summary[i])
+                             params[i], istate[i], xstate[i], records[i], summary[i], dt)
     return stopped
 
 
@@ -662,7 +666,7 @@ _WARN_BADQPOS, _WARN_BADQVEL, _WARN_BADQACC = 3, 4, 5  # mjtWarning
 _WARN_LASTINFO, _WARN_NUMBER = 0, 1  # the two int fields of an mjWarningStat
 _N_WARN_FIELDS = 2
 (U_MAGIC, U_ISTATE, U_XSTATE, U_RECORDS, U_PARAMS, U_MODIFIED, U_NOMINAL, U_ADR, U_QLAST,
- U_NQ, U_NV, U_NU, U_NSENS, U_SUMMARY, U_NFIELDS) = range(15)
+ U_NQ, U_NV, U_NU, U_NSENS, U_SUMMARY, U_NFIELDS, U_DT) = range(16)
 N_USERDATA = 16  # the models' nuserdata (each character's make_spec sets it)
 
 
@@ -701,7 +705,8 @@ def mjcb_control(m, d):
     rec = numba.carray(f64_ptr(np.int64(ud[U_RECORDS])), (MAX_STEPS, N_RECORD))
     summ = numba.carray(f64_ptr(np.int64(ud[U_SUMMARY])), N_SUMMARY)
     qlast = numba.carray(f64_ptr(np.int64(ud[U_QLAST])), nq)
-    stopped = _step_one(kind, qpos, qvel, sens, ctrl, time, adr, nominal, modified, par, ist, xs, rec, summ)
+    stopped = _step_one(kind, qpos, qvel, sens, ctrl, time, adr, nominal, modified, par, ist, xs, rec, summ,
+                        ud[U_DT])
     if par[P_PUSH_FORCE] != 0.0:
         # the push, applied in this step (mjcb_control runs before MuJoCo sums the applied forces),
         # zeroed when it ends or the run stops; the root's x is the same qpos and dof address for
@@ -819,6 +824,7 @@ def userdata_rows(kind: int, model, istate, xstate, records, params, modified, n
     rows[:, U_NSENS] = model.nsensordata
     rows[:, U_SUMMARY] = each(summary)
     rows[:, U_NFIELDS] = n_fields
+    rows[:, U_DT] = model.opt.timestep
     assert rows.max() < 2.0**53  # addresses are exact as float64
     return rows
 
