@@ -10,11 +10,6 @@ from stepstone.characters import kernel as kn
 from stepstone.characters import simbicon3d as s3
 
 
-def _yaw(quat: np.ndarray) -> np.ndarray:
-    w, x, y, z = quat.T
-    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-
-
 @pytest.fixture(scope="module")
 def walk60():
     return simulation.walk_flat(character_name="3d", steps=60, record=True)
@@ -25,7 +20,7 @@ def test_3d_walks_60_steps_straight_on_flat_ground(walk60):
     assert ep.status[0] == kn.DONE and ep.steps[0] >= 60
     frames = ep.frames[0]
     assert frames.shape[0] > 30 * 15
-    heading = _yaw(frames[:, 3:7])
+    heading = gait.heading_rad(frames[:, 3:7])
     assert np.abs(heading - heading[0]).max() < 0.1
     assert np.abs(frames[:, 1] - frames[0, 1]).max() < 0.5  # lateral drift of the pelvis
     speed = ep.distance_m[0] / ep.end_time_s[0]

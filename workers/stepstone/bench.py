@@ -182,8 +182,7 @@ def _flat_walk(character_name: str, options: dict, steps: int = 60) -> dict:
            "speed_m_s": float(ep.distance_m[0] / t) if t > 0 else None}
     frames = ep.frames[0]
     if character.kind == kn.BIPED3D:
-        w, x, y, z = frames[:, 3:7].T  # the free root's quaternion
-        yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        yaw = gait.heading_rad(frames[:, 3:7])  # the free root's quaternion
         out["heading_error_rad"] = float(np.abs(yaw - yaw[0]).max())
         out["lateral_drift_m"] = float(np.abs(frames[:, 1] - frames[0, 1]).max())
     return out
@@ -245,9 +244,9 @@ def model_options(*, character: str = "3d", tasks: list[str] | None = None, batc
 def _problem_note(cell: dict) -> str:
     """What a variant breaks of the task as a continuation problem (θ0 done at γ0, failed at γT)."""
     notes = []
-    if cell.get("theta0_at_gamma0", "done") != "done":
+    if cell["theta0_at_gamma0"] != "done":
         notes.append(f"**θ0 fails at γ0**: {cell['theta0_at_gamma0']}")
-    if cell.get("theta0_at_target") == "done":
+    if cell["theta0_at_target"] == "done":
         notes.append("**θ0 already does γT**")
     return "".join(f"; {n}" for n in notes)
 

@@ -45,6 +45,12 @@ def add_floor(spec: mujoco.MjSpec, *, friction: float = FLOOR_FRICTION, name: st
     )
 
 
+def heading_rad(quat: np.ndarray) -> np.ndarray:
+    """The heading (rotation about z) of orientations given as (..., 4) quaternions w, x, y, z."""
+    w, x, y, z = np.moveaxis(np.asarray(quat), -1, 0)
+    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
 def flat_model(character: Character) -> mujoco.MjModel:
     spec = character.make_spec()
     add_floor(spec)

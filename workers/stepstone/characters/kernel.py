@@ -667,7 +667,7 @@ _WARN_LASTINFO, _WARN_NUMBER = 0, 1  # the two int fields of an mjWarningStat
 _N_WARN_FIELDS = 2
 (U_MAGIC, U_ISTATE, U_XSTATE, U_RECORDS, U_PARAMS, U_MODIFIED, U_NOMINAL, U_ADR, U_QLAST,
  U_NQ, U_NV, U_NU, U_NSENS, U_SUMMARY, U_NFIELDS, U_DT) = range(16)
-N_USERDATA = 16  # the models' nuserdata (each character's make_spec sets it)
+N_USERDATA = U_DT + 1  # the models' nuserdata (each character's make_spec sets it)
 
 
 @numba.cfunc(types.void(types.voidptr, types.voidptr), cache=True, nogil=True, error_model="numpy")
