@@ -23,7 +23,7 @@ def test_model_options_bench_says_what_each_change_costs_and_breaks(capsys):
     assert two_ms["walk"]["status"] == "done" and two_ms["walk"]["footfalls"] == 60
     assert abs(two_ms["walk"]["step_m"] / rows["base"]["walk"]["step_m"] - 1) < 0.1
     assert two_ms["walk"]["heading_error_rad"] < 0.05
-    # ... but ICE is no longer a continuation problem under it: θ0 slips at γ0 (µ 0.3), as it does not at 1 ms
+    # ... but ICE is no longer a continuation problem under it: θ0 slips at γ0, as it does not at 1 ms
     assert rows["base"]["tasks"]["ICE"]["theta0_at_gamma0"] == "done"
     assert rows["base"]["tasks"]["ICE"]["theta0_at_target"] != "done"
     assert two_ms["tasks"]["ICE"]["theta0_at_gamma0"].startswith("slipped")

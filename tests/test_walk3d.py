@@ -16,18 +16,20 @@ def walk60():
 
 
 def test_3d_walks_60_steps_straight_on_flat_ground(walk60):
+    """Issue #15's walking bar: steps of at least 0.35 m at 0.7 m/s or more, the heading held
+    within 0.05 rad over 60 steps."""
     ep = walk60
     assert ep.status[0] == kn.DONE and ep.steps[0] >= 60
     frames = ep.frames[0]
     assert frames.shape[0] > 30 * 15
     heading = gait.heading_rad(frames[:, 3:7])
-    assert np.abs(heading - heading[0]).max() < 0.1
-    assert np.abs(frames[:, 1] - frames[0, 1]).max() < 0.5  # lateral drift of the pelvis
+    assert np.abs(heading - heading[0]).max() < 0.05
+    assert np.abs(frames[:, 1] - frames[0, 1]).max() < 0.3  # lateral drift of the pelvis
     speed = ep.distance_m[0] / ep.end_time_s[0]
-    assert 0.5 < speed < 0.9
+    assert 0.7 <= speed < 1.1
     lengths = ep.records[0, 1:60, kn.R_LEN]
-    assert 0.2 < lengths.mean() < 0.35
-    assert np.all((lengths > 0.15) & (lengths < 0.45))
+    assert 0.35 <= lengths.mean() < 0.5
+    assert np.all((lengths > 0.3) & (lengths < 0.5))
     # the pelvis stays upright and at walking height
     assert frames[:, 2].min() > 0.85
 

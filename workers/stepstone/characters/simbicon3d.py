@@ -47,11 +47,11 @@ N_STATES = kernel.N_STATES
 def nominal_table(*, shoulder: float = 0.0, elbow: float = -0.2) -> np.ndarray:
     """The 3D Table-1 walk (SPEC §1b) with a forward torso lean, both stances alike
     (state 1's swing ankle lowered to land the foot flat, see _S1_SWING_ANKLE_RAD)."""
-    common = dict(torso=_TORSO_LEAN_RAD, waist=0.0, cd=0.5, cv=0.2, shoulder=shoulder, elbow=elbow,
+    common = dict(torso=_TORSO_LEAN_RAD, waist=0.0, cd=0.546, cv=0.183, shoulder=shoulder, elbow=elbow,
                   swing_hip_lat=0.0, cd_lat=0.5, cv_lat=0.3, torso_lat=0.0, stance_ankle_lat=0.0)
-    s0 = dict(common, swing_hip=0.5, swing_knee=-1.1, swing_ankle=0.6, stance_knee=-0.05,
-              stance_ankle=0.0, dwell=0.3)
-    s1 = dict(common, swing_hip=-0.1, swing_knee=-0.05, swing_ankle=_S1_SWING_ANKLE_RAD, stance_knee=-0.1,
+    s0 = dict(common, swing_hip=0.54, swing_knee=-1.143, swing_ankle=0.6, stance_knee=-0.05,
+              stance_ankle=0.0, dwell=0.281)
+    s1 = dict(common, swing_hip=-0.037, swing_knee=-0.05, swing_ankle=_S1_SWING_ANKLE_RAD, stance_knee=-0.1,
               stance_ankle=0.0, dwell=0.01)
     table = np.zeros((N_STATES, N_FIELDS))
     for state, row in enumerate((s0, s1, s0, s1)):
@@ -60,9 +60,10 @@ def nominal_table(*, shoulder: float = 0.0, elbow: float = -0.2) -> np.ndarray:
     return table
 
 
-# Forward torso lean: it sets the speed (upright, it walks in place); a larger lean walks too
-# fast to push a box or keep its footing on ice (see docs/measurements.md#torso-lean).
-_TORSO_LEAN_RAD = -0.08
+# Forward torso lean: it sets the speed (upright, it walks in place). With the longer swing
+# (hip, knee, dwell and balance gains above) it walks 0.37 m steps at 0.82 m/s; a larger lean
+# walks too fast to keep its footing on ice (docs/measurements.md#a-longer-stride-gait).
+_TORSO_LEAN_RAD = -0.166
 # The swing ankle as the foot comes down (state 1): lowered so that the foot lands nearly flat;
 # landing heel first, it rolls onto the sole, which the slip record counts
 # (see docs/measurements.md#landing-ankle).

@@ -67,10 +67,16 @@ def _style(records: np.ndarray, k0: int, gamma: float) -> dict[str, float]:
     return {"step_length": float(np.sum((_L_HAT_M - lengths) ** 2))}
 
 
+# The arms held forward to push (shoulder, elbow). The 3D walker's longer stride brings its
+# swing foot against the box's foot if its hands meet the box late: it reaches further
+# (docs/measurements.md#a-longer-stride-gait).
+_ARM_POSE = {"planar": (0.9, -0.3), "3d": (1.2, -0.2)}
+
+
 def make(character: str = "planar") -> Task:
     from stepstone.characters import get_character
 
-    arm_pose = (0.9, -0.3)
+    arm_pose = _ARM_POSE.get(character, _ARM_POSE["planar"])
     nominal = get_character(character).nominal_table(shoulder=arm_pose[0], elbow=arm_pose[1])
     return Task(
         name="PUSH", character=character, title="pushing a heavy box", gamma_unit="kg/m^3", gamma0=0.0,
