@@ -56,7 +56,7 @@ def _build(spec: mujoco.MjSpec, gamma: float, layout: Layout) -> None:
 # gamma0: the lowest friction the nominal gait supports. The paper's 0.18 is its own gait's;
 # the 3D gait's (simbicon3d's nominal table) is 0.34 (see docs/measurements.md#a-longer-stride-gait).
 _GAMMA0 = {"planar": 0.18, "3d": 0.34}
-_GAMMA0_NEW = 0.3  # a character not measured yet starts where the surer one does
+_GAMMA0_NEW = max(_GAMMA0.values())  # a character not measured yet starts where the surer one does
 
 
 def _row(gamma: float, layout: Layout) -> dict:
