@@ -147,7 +147,7 @@ def test_controller_json_holds_the_controller_from_the_kernel_and_the_task(expor
     assert np.array_equal(doc["tables"]["nominal"], nominal)
     assert np.array_equal(doc["tables"]["modified"], task.table(nominal, np.asarray(theta)))
     assert doc["switching"] == {"n_warm": task.n_warm, "n_active": task.n_active, "invoke_on_hand": True}
-    assert doc["constants"] == kn.CONTROLLER_CONSTANTS
+    assert doc["constants"] == {**kn.CONTROLLER_CONSTANTS, "fsm_dt_s": doc["timestep"]}
     assert doc["constants"]["kp"] == kn._KP and doc["constants"]["blend_3d_s"] == kn.BLEND_3D_S
     start = gait.start_state("planar")
     assert doc["start"]["qpos"][:character.n_char_qpos] == start.qpos.tolist()

@@ -120,30 +120,29 @@ def test_a_3d_robust_run_is_measured_beside_the_3d_run_at_its_budget(tmp_path):
     assert "The goal for the 3D character" in text and "not met by HILL (3d) STOC2 strict" in text
 
 
-def test_the_stored_3d_robust_stepover_controller_survives_every_perturbed_run():
-    """#14's 3D goal, re-simulated: the robust 3D STEPOVER STOC2 run's final controller against
-    the non-robust 3D run's, each under the report's 40 perturbed runs (every kind, both
-    magnitudes, seed 0), at the same budget (300 evaluations). With the longer-stride 3D gait the
-    non-robust controllers already survive most runs (STEPOVER 34 of 40), so the goal's "twice"
-    is out of reach there; the robust one survives every run, over a lower sill."""
+def test_the_stored_3d_robust_hill_controller_survives_at_least_twice_as_often():
+    """#14's 3D goal, re-simulated: the robust 3D HILL STOC2 run's final controller against the
+    non-robust 3D run's, each under the report's 40 perturbed runs (every kind, both magnitudes,
+    seed 0), at the same budget (300 evaluations), on the 3D HILL's 2 ms model (#15 item 2). The
+    non-robust one survives 3 of 40, the robust one 32, on a slope it still climbs (15.5 deg)."""
     from stepstone import continuation
     from stepstone.evaluation import BatchedEvaluator
     from stepstone.methods.path import Path as SolutionPath
     from stepstone.tasks import get_task
 
-    task = get_task("STEPOVER", "3d")
+    task = get_task("HILL", "3d")
     ev = BatchedEvaluator(character="3d")
     survived = {}
-    for label, f in (("robust", REPRO / "3d" / "robust" / "paths" / "stepover-stoc2-seed0.json"),
-                     ("plain", REPRO / "3d" / "paths" / "stepover-stoc2-seed0.json")):
+    for label, f in (("robust", REPRO / "3d" / "robust" / "paths" / "hill-stoc2-seed0.json"),
+                     ("plain", REPRO / "3d" / "paths" / "hill-stoc2-seed0.json")):
         doc = json.loads(f.read_text())
         assert doc["budget"] == 300
         path = SolutionPath.from_json(doc)
         theta = path.points[-1].vector(task.parameter_names)
         r = continuation.robustness_report(task, ev, path.gamma_reached, theta, runs=40, seed=0)
         survived[label] = (r["survived"], path.gamma_reached)
-    assert survived["robust"][0] == 40 > survived["plain"][0], survived
-    assert survived["robust"][1] >= 0.06  # metres: a sill it steps over, not the start's flat ground
+    assert survived["robust"][0] >= max(2 * survived["plain"][0], 32), survived
+    assert survived["robust"][1] >= 12.0  # degrees: a slope it climbs, not the start's flat ground
 
 
 def test_a_robust_run_of_another_seed_is_its_own_entry_beside_that_seeds_run(tmp_path):

@@ -55,6 +55,31 @@ def test_3d_tasks_are_continuation_problems(name):
     assert at_target.failed
 
 
+@pytest.mark.parametrize("name", ["STEPUP", "STEPOVER", "HILL"])
+def test_the_lighter_3d_tasks_run_one_model_wherever_they_run(name):
+    """The 3D STEPUP, STEPOVER and HILL step 2 ms with feet of condim 3 (issue #15's cheaper model):
+    the evaluator's scene, a course of the task and an exported controller all run that model, and
+    the exported controller's clock ticks at the scene's step."""
+    from stepstone import course, evaluation, export
+    from stepstone.tasks import get_task
+
+    task = get_task(name, "3d")
+    course_name = {"STEPUP": "low-staircase", "STEPOVER": None, "HILL": "changing-slope"}[name]
+    models = [evaluation.scene_model(name, "3d", task.gamma0 + task.delta_gamma)]
+    if course_name:
+        models.append(course.scene_spec(course.named(course_name, "3d"), "3d").compile())
+    for model in models:
+        assert model.opt.timestep == 0.002
+        for side in ("r", "l"):
+            assert model.geom_condim[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{side}_foot")] == 3
+    doc = export.controller_document(task, task.gamma0, task.theta0())
+    assert doc["timestep"] == doc["constants"]["fsm_dt_s"] == 0.002
+    assert doc["evaluator"]["task_done"], doc["evaluator"]["reason"]
+    # the other tasks, and the planar character, keep their character's 1 ms model
+    assert evaluation.scene_model("ICE", "3d", 0.3).opt.timestep == 0.001
+    assert evaluation.scene_model(name, "planar", 0.0).opt.timestep == 0.001
+
+
 def test_3d_walk_is_bit_identical_run_to_run(walk60):
     again = simulation.walk_flat(character_name="3d", steps=60, record=True)
     assert np.array_equal(again.frames, walk60.frames)

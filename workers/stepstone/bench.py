@@ -19,6 +19,7 @@ import numpy as np
 from stepstone import evaluation, simulation
 from stepstone.characters import character_names
 from stepstone.tasks import TASK_NAMES, Task, get_task
+from stepstone.tasks.base import Physics
 
 _CTRL = mujoco.mjtState.mjSTATE_CTRL.value
 
@@ -56,6 +57,15 @@ def bench_task(task: Task, *, batch: int = 32, repeats: int = 3, serial_n: int =
         out[f"evals_per_s_{nthread}t"] = batch / wall
         out[f"evals_per_s_per_core_{nthread}t"] = batch / wall / nthread
         out[f"us_per_sim_step_{nthread}t"] = wall / sim_steps * 1e6
+    # a task with a lighter model than its character's (`Task.physics`): the same candidates on
+    # the character's own model too, in the same run
+    out["physics"] = task.physics.public()
+    if task.physics != Physics():
+        own = dataclasses.replace(inputs, models=_with_options(inputs.models, character_model_options(task.character)))
+        simulation.run_episodes(own, nthread=1)
+        wall = _best_of(repeats, lambda: simulation.run_episodes(own, nthread=1))
+        out["character_model_evals_per_s_per_core_1t"] = batch / wall
+        out["speedup_over_character_model_1t"] = out["evals_per_s_per_core_1t"] / (batch / wall)
 
     # the floor: the same simulations, open loop, recorded controls, one thread
     controls = episodes.controls
@@ -96,15 +106,28 @@ def run(*, tasks: list[str] | None = None, batch: int = 32, repeats: int = 3,
     }
 
 
+def _model_cell(r: dict) -> str:
+    """The task's model, and its speed-up over the character's own where it is lighter."""
+    phys = r.get("physics") or {}
+    parts = [f"{phys['timestep_s'] * 1e3:g} ms" if phys.get("timestep_s") else None,
+             f"feet condim {phys['foot_condim']}" if phys.get("foot_condim") else None]
+    name = ", ".join(p for p in parts if p) or "the character's"
+    if "speedup_over_character_model_1t" not in r:
+        return f"{name} | —"
+    return f"{name} | {r['speedup_over_character_model_1t']:.2f}× ({r['character_model_evals_per_s_per_core_1t']:.1f})"
+
+
 def table(result: dict) -> str:
     head = ("| character | task | sim s/eval | evals/s/core 1t | evals/s/core 2t | µs/step 1t | floor µs/step "
-            "| ratio to floor | speed-up over serial |\n|---|---|---|---|---|---|---|---|---|\n")
+            "| ratio to floor | speed-up over serial | model "
+            "| speed-up over the character's model (its evals/s/core 1t) |"
+            "\n|---|---|---|---|---|---|---|---|---|---|---|\n")
     lines = [
         f"| {r.get('character', 'planar')} | {r['task']} | {r['sim_s_per_evaluation']:.2f} | "
         f"{r['evals_per_s_per_core_1t']:.1f} | "
         f"{r['evals_per_s_per_core_2t']:.1f} | {r['us_per_sim_step_1t']:.2f} | "
         f"{r['floor_us_per_sim_step']:.2f} | {r['ratio_to_floor_1t']:.2f} | "
-        f"{r['speedup_over_serial_1t']:.2f}× |"
+        f"{r['speedup_over_serial_1t']:.2f}× | {_model_cell(r)} |"
         for r in result["tasks"]
     ]
     return head + "\n".join(lines) + "\n"
@@ -113,11 +136,12 @@ def table(result: dict) -> str:
 # --- the model's own cost: what each change to its options does (issue #15, item 2)
 
 # Each variant is a change to the compiled model's `opt` (mjOption) or to the feet's contact
-# dimensionality, applied to copies of the models a batch runs; the base is the model as the
-# characters and tasks build it (Newton, 100 iterations, Euler, 1 ms, feet with condim 4; pyramidal cones,
-# but for ICE's elliptic ones with impratio 10, so the "elliptic cones" variant changes nothing there).
-# The controller's clocks follow the model's timestep (kernel.U_DT), so a time-step variant is
-# the same controller in simulated time.
+# dimensionality, applied to copies of the models a batch runs. The base is the model as the
+# character builds it, also where a task runs a lighter one (`Task.physics`): Newton, 100
+# iterations, Euler, 1 ms, feet with condim 4; pyramidal cones, but for ICE's elliptic ones with
+# impratio 10, so the "elliptic cones" variant changes nothing there. The controller's clocks
+# follow the model's timestep (kernel.U_DT), so a time-step variant is the same controller in
+# simulated time.
 _S, _I, _C = mujoco.mjtSolver, mujoco.mjtIntegrator, mujoco.mjtCone
 MODEL_OPTIONS: dict[str, dict] = {
     "base": {},
@@ -138,6 +162,20 @@ MODEL_OPTIONS: dict[str, dict] = {
 }
 # Not an mjOption field: the contact dimensionality of the feet (4: torsional friction; 3: none).
 _FOOT_CONDIM = "foot_condim"
+
+
+def character_model_options(character_name: str) -> dict:
+    """The character's own model's time step and foot contact dimensionality, as `_with_options`
+    options: what undoes a task's lighter `Task.physics`."""
+    from stepstone import gait
+    from stepstone.characters import get_character
+
+    model = gait.flat_model(get_character(character_name))
+    out: dict = {"timestep": float(model.opt.timestep)}
+    foot = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "r_foot")
+    if foot >= 0:
+        out[_FOOT_CONDIM] = int(model.geom_condim[foot])
+    return out
 
 
 def _with_options(models, options: dict) -> list:
@@ -195,6 +233,7 @@ def model_options(*, character: str = "3d", tasks: list[str] | None = None, batc
     machine slows them alike), how many of the batch's verdicts (done or failed, and why) change,
     and the nominal walk on flat ground."""
     names = variants or list(MODEL_OPTIONS)
+    own = character_model_options(character)
     if "base" not in names:
         names = ["base", *names]
     rows = {name: {"variant": name, "options": {k: (v.name if hasattr(v, "name") else v)
@@ -203,10 +242,13 @@ def model_options(*, character: str = "3d", tasks: list[str] | None = None, batc
     for task_name in tasks or TASK_NAMES:
         task = get_task(task_name, character)
         cands = _candidates(task, batch, seed=1)
+        # every variant starts from the character's own model, also where the task runs a lighter one
         base_inputs = evaluation.episode_inputs(task, cands)
+        base_inputs = dataclasses.replace(base_inputs, models=_with_options(base_inputs.models, own))
         # still a continuation problem under the variant: θ0 does the task at γ0, fails it at γT
         ends = [evaluation.Candidate(float(g), tuple(task.theta0())) for g in (task.gamma0, task.gamma_target)]
         ends_inputs = evaluation.episode_inputs(task, ends)
+        ends_inputs = dataclasses.replace(ends_inputs, models=_with_options(ends_inputs.models, own))
         runs, problem = {}, {}
         for name in names:
             inputs = dataclasses.replace(base_inputs, models=_with_options(base_inputs.models, MODEL_OPTIONS[name]))

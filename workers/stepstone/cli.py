@@ -644,7 +644,10 @@ def cmd_bench(args) -> int:
             out.with_suffix(".md").write_text(
                 f"# The {character} model's options\n\nMade by `" + " ".join(["stepstone", *sys.argv[1:]]) + "`.\n\n"
                 + bench.options_table(result) +
-                "\nSpeed-up: µs per simulated millisecond of the base over the variant's, a batch of "
+                "\nBase: the character's own model (its time step and feet), also for a task that runs a lighter "
+                "one (`Task.physics`: the 3D STEPUP, STEPOVER and HILL run the \"feet without torsional friction, "
+                "time step 2 ms\" row). Speed-up: µs per simulated millisecond of the base over the variant's, "
+                "a batch of "
                 f"{result['batch']} typical candidates (θ within STOC's window of θ0, γ within half a step of γ0), "
                 "one thread, best of "
                 f"{result['repeats']}, the variants interleaved. Verdicts changed: candidates whose verdict (done, or "
@@ -662,7 +665,9 @@ def cmd_bench(args) -> int:
             "# Evaluator benchmark\n\nMade by `" + " ".join(["stepstone", *sys.argv[1:]]) +
             "` (`make bench`).\n\n" + bench.table(result) +
             f"\nBatch of {result['batch']} candidates; µs per simulated step per simulation; "
-            "the floor replays the same simulations open loop with their recorded controls.\n"
+            "the floor replays the same simulations open loop with their recorded controls. Model: the task's "
+            "where it is lighter than its character's (`Task.physics`), and the same candidates' evaluations per "
+            "second per core on the character's own model, in the same run.\n"
             f"Machine: {result['machine']}\n")
     _emit(result, args.json, bench.table(result))
     return 0

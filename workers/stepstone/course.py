@@ -325,6 +325,7 @@ def _build(course: Course, task, character: str) -> tuple[mujoco.MjSpec, list[_S
             mu = gait.FLOOR_FRICTION if s.gamma is None else s.gamma
             ice.add_ground(spec, f"ground{i}", s.x0, s.x1, mu, ice.FLOOR_RGBA if s.gamma is None else ice.ICE_RGBA)
         ice.add_ground(spec, "beyond", stretches[-1].x1, stretches[-1].x1 + 40.0, gait.FLOOR_FRICTION, ice.FLOOR_RGBA)
+    task.physics.apply(spec)
     return spec, stretches
 
 

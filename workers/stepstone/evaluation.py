@@ -110,6 +110,7 @@ def scene_spec(task_name: str, character_name: str, gamma: float, shift_m: float
     task = get_task(task_name, character_name)
     spec = get_character(character_name).make_spec()
     task.build_scene(spec, gamma, layout(character_name, shift_m))
+    task.physics.apply(spec)
     if friction_scale != 1.0 or mass_scales:
         perturb.apply_to_spec(spec, character_name, friction_scale, mass_scales)
     if backpack_kg > 0:

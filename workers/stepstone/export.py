@@ -112,7 +112,8 @@ def controller_document(task: Task, gamma: float, theta: Sequence[float], *, sou
         "tables": {"nominal": inputs.nominal.tolist(), "modified": inputs.modified[0].tolist()},
         "switching": {"n_warm": int(task.n_warm), "n_active": int(task.n_active),
                       "invoke_on_hand": bool(task.invoke_on_hand)},
-        "constants": dict(kn.CONTROLLER_CONSTANTS),
+        # the state machine's clock advances by the model's time step (the kernel's U_DT)
+        "constants": {**kn.CONTROLLER_CONSTANTS, "fsm_dt_s": float(model.opt.timestep)},
         "stop": {"t_max_s": float(params[kn.P_T_MAX]), "lose_contact_s": float(params[kn.P_LOSE_CONTACT_S])},
         "timestep": float(model.opt.timestep),
         "start": {"fsm_state": 0, "qpos": qpos.tolist(), "qvel": qvel.tolist(),

@@ -147,11 +147,10 @@ _STALL_STATE_S = 2.0
 _BACKWARD_STEP_M = -0.1
 _LIFTOFF_GRACE_S = 0.08
 _TOUCH_N = 1.0
-# The characters' time step (their models' opt.timestep). The kernel itself advances its clocks
-# by the stepped model's own timestep (`U_DT`), so a model stepped at another one stays the same
-# controller in simulated time (the time-step rows of `stepstone bench --model-options`; both
-# characters stay at 1 ms, see docs/measurements.md#time-step).
-_DT_S = 0.001
+# The kernel advances its clocks by the stepped model's own timestep (`U_DT`), so a model stepped
+# at another one stays the same controller in simulated time (the characters' models step 1 ms;
+# the 3D STEPUP, STEPOVER and HILL scenes 2 ms, `tasks.base.LIGHT`; see
+# docs/measurements.md#time-step). An exported controller carries its scene's as `fsm_dt_s`.
 _MAX_QVEL = 200.0
 # A joint's torque (motor + stop) is low-pass filtered with this time constant before it is
 # compared with the joint's limit: the grace for an impact, the stop taking a landing's
@@ -176,7 +175,6 @@ CONTROLLER_CONSTANTS = {
     "kp_stance_roll": _KP_STANCE_ROLL, "kd_stance_roll": _KD_STANCE_ROLL,  # the 3D stance ankle's roll
     "blend_3d_s": BLEND_3D_S,  # 3D: states 1 and 3 blend the swing leg's targets in over this time
     "touch_n": _TOUCH_N,  # a touch sensor reading above this is contact
-    "fsm_dt_s": _DT_S,  # the state machine's clock advances by this per step (the model's time step)
     # stop rules: fell, left the course, stalled, stepped backwards, diverged
     "fell_pelvis_above_foot_m": _FELL_PELVIS_ABOVE_FOOT_M, "fell_tilt_rad": _FELL_TILT_RAD,
     "fell_tilt_cos": _FELL_TILT_COS,

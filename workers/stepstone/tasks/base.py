@@ -101,6 +101,40 @@ class Layout:
 
 
 @dataclasses.dataclass(frozen=True)
+class Physics:
+    """A task's simulation settings where they differ from its character's model (`None`: the
+    character's own): the physics time step and the feet's contact dimensionality (4: sliding
+    plus torsional friction, 3: sliding only). Applied to every scene of the task
+    (`evaluation.scene_spec`, the courses), so an evaluation, a replay, a video and an exported
+    controller all run the same model; the controller's clocks follow the model's time step."""
+
+    timestep_s: float | None = None
+    foot_condim: int | None = None
+
+    def apply(self, spec: mujoco.MjSpec) -> None:
+        if self.timestep_s is not None:
+            spec.option.timestep = self.timestep_s
+        if self.foot_condim is not None:
+            for side in ("r", "l"):
+                spec.geom(f"{side}_foot").condim = self.foot_condim
+
+    def public(self) -> dict:
+        return {"timestep_s": self.timestep_s, "foot_condim": self.foot_condim}
+
+
+# Each character's lighter model, for the tasks where it changes nothing they test (issue #15, item 2;
+# measured in docs/bench/model-options-3d.md and docs/measurements.md#time-step): 2 ms steps
+# (the contacts' solref time constant, 5 ms, stays above two steps) and feet without torsional
+# friction (a box sole's four corner contacts resist its spin by sliding friction alone). About
+# 2.0x fewer microseconds per simulated second on STEPUP, STEPOVER and HILL with theta0 still doing
+# gamma0 and failing the target. PUSH (the 1 kg box at gamma0 then overloads a hip) and ICE (a stance
+# foot creeps past the slip bound at any friction) keep the 1 ms model.
+# A task that uses it: `physics=LIGHT.get(character, Physics())`.
+# The planar character has none yet (it is twice as cheap already).
+LIGHT = {"3d": Physics(timestep_s=0.002, foot_condim=3)}
+
+
+@dataclasses.dataclass(frozen=True)
 class Task:
     name: str
     character: str  # the character whose controller the parameters belong to
@@ -133,6 +167,8 @@ class Task:
     gamma_name: str = "gamma"
     # further continuation parameters (stepstone.region): gamma is always the first axis
     axes: tuple[Axis, ...] = ()
+    # the simulation settings where they differ from the character's model
+    physics: Physics = Physics()
 
     # --- gamma
     @property
@@ -218,6 +254,7 @@ class Task:
             "max_body_impulse_ns": self.max_body_impulse_ns,
             "parameters": [p.public() for p in self.parameters],
             "gamma_name": self.gamma_name, "axes": [a.public() for a in self.axes],
+            "physics": self.physics.public(),
         }
 
     def axis(self, name: str) -> Axis:

@@ -8,7 +8,7 @@ import numpy as np
 from stepstone import gait
 from stepstone.characters import kernel as kn
 from stepstone.completion import Goal
-from stepstone.tasks.base import Axis, Layout, Task, add_obstacle_sensors, state_parameters
+from stepstone.tasks.base import LIGHT, Axis, Layout, Physics, Task, add_obstacle_sensors, state_parameters
 
 EDGE_AHEAD_M = 0.2  # the obstacle's near edge, ahead of the footfall that invokes
 _SILL_WIDTH_M = 0.04
@@ -96,6 +96,7 @@ def _make(name: str, title: str, target: float, build, character: str, *, c0: fl
         n_warm=_N_WARM, n_task=_N_ON, n_active=2, invoke_on_hand=False, horizon_s=10.0,
         build_scene=build, scene_row=_row, style=_style, goal=goal, region_x=_region_x,
         gamma_name="height", axes=(_edge_axis(round(c0 * target / 0.1, 3)),),
+        physics=LIGHT.get(character, Physics()),
     )
 
 
