@@ -142,7 +142,7 @@ def test_the_stored_3d_robust_hill_controller_survives_at_least_twice_as_often()
         r = continuation.robustness_report(task, ev, path.gamma_reached, theta, runs=40, seed=0)
         survived[label] = (r["survived"], path.gamma_reached)
     assert survived["robust"][0] >= max(2 * survived["plain"][0], 32), survived
-    assert survived["robust"][1] >= 12.0  # degrees: a slope it climbs, not the start's flat ground
+    assert survived["robust"][1] >= 15  # degrees: it still climbs most of the non-robust run's 18.8
 
 
 def test_a_robust_run_of_another_seed_is_its_own_entry_beside_that_seeds_run(tmp_path):

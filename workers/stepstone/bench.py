@@ -108,10 +108,7 @@ def run(*, tasks: list[str] | None = None, batch: int = 32, repeats: int = 3,
 
 def _model_cell(r: dict) -> str:
     """The task's model, and its speed-up over the character's own where it is lighter."""
-    phys = r.get("physics") or {}
-    parts = [f"{phys['timestep_s'] * 1e3:g} ms" if phys.get("timestep_s") else None,
-             f"feet condim {phys['foot_condim']}" if phys.get("foot_condim") else None]
-    name = ", ".join(p for p in parts if p) or "the character's"
+    name = str(Physics(**(r.get("physics") or {})))
     if "speedup_over_character_model_1t" not in r:
         return f"{name} | —"
     return f"{name} | {r['speedup_over_character_model_1t']:.2f}× ({r['character_model_evals_per_s_per_core_1t']:.1f})"
@@ -176,6 +173,16 @@ def character_model_options(character_name: str) -> dict:
     if foot >= 0:
         out[_FOOT_CONDIM] = int(model.geom_condim[foot])
     return out
+
+
+def lighter_tasks_text(character_name: str) -> str:
+    """Which of the character's tasks run a lighter model than its own, and what it is, in words."""
+    by_model: dict[str, list[str]] = {}
+    for name in TASK_NAMES:
+        physics = get_task(name, character_name).physics
+        if physics != Physics():
+            by_model.setdefault(str(physics), []).append(name)
+    return "; ".join(f"{', '.join(names)} run {model}" for model, names in by_model.items()) or "none does"
 
 
 def _with_options(models, options: dict) -> list:

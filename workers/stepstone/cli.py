@@ -645,8 +645,8 @@ def cmd_bench(args) -> int:
                 f"# The {character} model's options\n\nMade by `" + " ".join(["stepstone", *sys.argv[1:]]) + "`.\n\n"
                 + bench.options_table(result) +
                 "\nBase: the character's own model (its time step and feet), also for a task that runs a lighter "
-                "one (`Task.physics`: the 3D STEPUP, STEPOVER and HILL run the \"feet without torsional friction, "
-                "time step 2 ms\" row). Speed-up: µs per simulated millisecond of the base over the variant's, "
+                f"one (`Task.physics`: {bench.lighter_tasks_text(character)}). Speed-up: µs per simulated "
+                "millisecond of the base over the variant's, "
                 "a batch of "
                 f"{result['batch']} typical candidates (θ within STOC's window of θ0, γ within half a step of γ0), "
                 "one thread, best of "

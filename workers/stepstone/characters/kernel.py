@@ -148,9 +148,9 @@ _BACKWARD_STEP_M = -0.1
 _LIFTOFF_GRACE_S = 0.08
 _TOUCH_N = 1.0
 # The kernel advances its clocks by the stepped model's own timestep (`U_DT`), so a model stepped
-# at another one stays the same controller in simulated time (the characters' models step 1 ms;
-# the 3D STEPUP, STEPOVER and HILL scenes 2 ms, `tasks.base.LIGHT`; see
-# docs/measurements.md#time-step). An exported controller carries its scene's as `fsm_dt_s`.
+# at another one stays the same controller in simulated time (the characters' models step 1 ms,
+# a task may run a lighter model, `Task.physics`; see docs/measurements.md#time-step).
+# An exported controller carries its scene's as `fsm_dt_s`.
 _MAX_QVEL = 200.0
 # A joint's torque (motor + stop) is low-pass filtered with this time constant before it is
 # compared with the joint's limit: the grace for an impact, the stop taking a landing's

@@ -121,6 +121,11 @@ class Physics:
     def public(self) -> dict:
         return {"timestep_s": self.timestep_s, "foot_condim": self.foot_condim}
 
+    def __str__(self) -> str:
+        parts = [f"{self.timestep_s * 1e3:g} ms steps" if self.timestep_s is not None else None,
+                 f"feet condim {self.foot_condim}" if self.foot_condim is not None else None]
+        return ", ".join(p for p in parts if p) or "the character's model"
+
 
 # Each character's lighter model, for the tasks where it changes nothing they test (issue #15, item 2;
 # measured in docs/bench/model-options-3d.md and docs/measurements.md#time-step): 2 ms steps
@@ -130,7 +135,7 @@ class Physics:
 # gamma0 and failing the target. PUSH (the 1 kg box at gamma0 then overloads a hip) and ICE (a stance
 # foot creeps past the slip bound at any friction) keep the 1 ms model.
 # A task that uses it: `physics=LIGHT.get(character, Physics())`.
-# The planar character has none yet (it is twice as cheap already).
+# The planar character has none: no lighter planar model was measured.
 LIGHT = {"3d": Physics(timestep_s=0.002, foot_condim=3)}
 
 
