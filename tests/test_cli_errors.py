@@ -174,3 +174,19 @@ def test_a_character_that_disagrees_with_the_path_file_is_an_error(run_cli, path
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
     assert "a path of the 3d character, not planar" in out.stderr
+
+
+def test_a_path_names_its_model_and_is_refused_on_another(run_cli, path_3d, tmp_path):
+    """A path's controllers were tuned on its task's model: the document says which (the 3D HILL's
+    2 ms, condim-3 one), and a document from another model is refused with the reason, not replayed."""
+    import json
+
+    doc = json.loads(path_3d.read_text())
+    assert doc["physics"] == {"timestep_s": 0.002, "foot_condim": 3}
+    older = tmp_path / "hill3d-1ms.json"
+    older.write_text(json.dumps({**doc, "physics": {"timestep_s": None, "foot_condim": None}}))
+    out = run_cli("evaluate", "--task", "HILL", "--gamma", "1", "--params", str(older))
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+    assert "adapted on the character's own model" in out.stderr and "2 ms steps" in out.stderr
+    assert "run the job again" in out.stderr

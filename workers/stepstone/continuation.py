@@ -30,11 +30,13 @@ def versions() -> dict:
 
 def path_document(path: Path, spec: RunSpec, *, final: dict | None = None, job: dict | None = None) -> dict:
     """The one path document (schema stepstone.path/2), from the CLI and the service alike:
-    the path, its spec, every parameter with its unit, the resolved gammas, the final report
-    and the software versions."""
+    the path, its spec, every parameter with its unit, the resolved gammas, the model it ran on
+    (`Task.physics`; `Path.from_json` refuses it for a task that now runs another), the final
+    report and the software versions."""
     task = spec.task_for()
     path.meta.update({
         "parameters": [p.public() for p in task.parameters], "character": spec.character,
+        "physics": task.physics.public(),
         "gamma_unit": task.gamma_unit, "gamma0": task.gamma0, "delta_gamma": spec.delta_gamma,
         "gamma_target": spec.gamma_target, "options": spec.options.model_dump(),
         "spec": spec.model_dump(mode="json"), "final": final, "versions": versions(),

@@ -324,6 +324,15 @@ class FinalReport(BaseModel):
     interpolation: Interpolation
 
 
+class PathPhysics(BaseModel):
+    """`Task.physics`: the model settings the path's task ran, where they differ from its
+    character's (null: the character's own)."""
+
+    model_config = _DOC
+    timestep_s: float | None
+    foot_condim: int | None
+
+
 class PathJob(BaseModel):
     model_config = _DOC
     id: int
@@ -347,6 +356,8 @@ class PathDocument(BaseModel):
     task: str
     method: str
     character: str
+    physics: PathPhysics | None = Field(None, description="the model it ran on; absent in documents written "
+                                                          "before it was added")
     parameters: list[PathParameter]
     theta0: dict[str, float]
     points: list[PathDocumentPoint]
