@@ -58,6 +58,23 @@ def test_reproduce_writes_a_report_that_matches_its_paths(run_cli, tmp_path):
         assert float(cells[2]) == float(f"{planar_doc['gamma_reached']:.3g}")  # the planar result beside
         assert float(cells[3]) == float(f"{doc['gamma_reached']:.3g}") and int(cells[5]) == doc["evaluations"]
 
+    # a reproduction is brought up task by task: another 3D task keeps the stored HILL runs
+    hill3d = {f.name: f.read_bytes() for f in (out / "3d" / "paths").glob("*.json")}
+    res = run_cli("reproduce", "--character", "3d", "--task", "ice", "--methods", "hybrid", "stoc2",
+                  "--budget", "12", "--evaluator", "local", "--jobs", "1", "--out-dir", str(out),
+                  "--report", str(report), "--quiet", timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    now = {f.name: f.read_bytes() for f in (out / "3d" / "paths").glob("*.json")}
+    assert {n: now[n] for n in hill3d} == hill3d and {n for n in now if n.startswith("ice-")} == {
+        "ice-hybrid-seed0.json", "ice-stoc2-seed0.json"}
+    summary = json.loads((out / "3d" / "summary.json").read_text())
+    assert set(summary["tasks"]) == {"HILL", "ICE"}
+    assert "--task hill" in summary["runs"]["HILL"]["command"] and "--task ice" in summary["runs"]["ICE"]["command"]
+    header = report.read_text().split("## The targets")[0]
+    assert re.search(r"\* HILL: `stepstone reproduce --character 3d --task hill .*`, \d+\.\d minutes", header)
+    assert re.search(r"\* ICE: `stepstone reproduce --character 3d --task ice .*`, \d+\.\d minutes", header)
+    assert "### HILL" in report.read_text() and "### ICE" in report.read_text()
+
 
 def test_stored_paths_load_as_example_experiments(tmp_path, database_url):
     folder = tmp_path / "paths"

@@ -24,6 +24,17 @@ def write_summary(root: Path, character: str, doc: dict) -> Path:
     return f
 
 
+def task_runs(summary: dict) -> dict[str, dict]:
+    """Which command made each task of a character's summary and how long it ran ({"command",
+    "wall_s"}, the wall time of the whole command); a summary written before it said so was made
+    by its one command."""
+    runs = dict(summary.get("runs") or {})
+    for task in summary.get("tasks", {}):
+        runs.setdefault(task, {"command": summary.get("command", "stepstone reproduce"),
+                               "wall_s": summary.get("wall_s", 0.0)})
+    return runs
+
+
 def load_summaries(root: Path) -> dict[str, dict]:
     """Every character's stored summary under the reproduction folder, by character."""
     out = {}

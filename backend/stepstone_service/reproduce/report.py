@@ -16,7 +16,7 @@ from stepstone.methods import PAPER_METHODS
 from stepstone.tasks import TASK_NAMES, get_task
 from stepstone_service.reproduce import adaptation, regions
 from stepstone_service.reproduce import robustness as robust
-from stepstone_service.reproduce.common import character_folder, fmt, ordered_methods, ordered_tasks
+from stepstone_service.reproduce.common import character_folder, fmt, ordered_methods, ordered_tasks, task_runs
 from stepstone_service.reproduce.figures import figures, plotly_js
 from stepstone_service.reproduce.paper import TARGET_METHODS, landmarks, paper_result
 from stepstone_service.reproduce.run import default_budget
@@ -633,8 +633,18 @@ def report(summaries: dict[str, dict], *, root: Path, out: Path) -> str:
              "read from the path files beside each summary."]
     for character, doc in summaries.items():
         folder = character_folder(root, character)
-        lines += ["", f"* {character}: `{doc.get('command', 'stepstone reproduce')}`, "
-                  f"{doc['wall_s'] / 60:.1f} minutes on this machine, paths in `{_rel(folder, out)}/paths/`."]
+        made_by: dict[tuple, list[str]] = {}
+        for task in ordered_tasks(doc["tasks"]):
+            r = task_runs(doc)[task]
+            made_by.setdefault((r["command"], r["wall_s"]), []).append(task)
+        if len(made_by) <= 1:
+            (command, wall), = made_by or {(doc.get("command", "stepstone reproduce"), doc["wall_s"]): []}
+            lines += ["", f"* {character}: `{command}`, {wall / 60:.1f} minutes on this machine, paths in "
+                      f"`{_rel(folder, out)}/paths/`."]
+        else:
+            lines += ["", f"* {character}, paths in `{_rel(folder, out)}/paths/`, by task:"]
+            lines += [f"  * {', '.join(names)}: `{command}`, {wall / 60:.1f} minutes on this machine."
+                      for (command, wall), names in made_by.items()]
     lines.append("")
     manifest = load_manifest(root)
     clips = (manifest or {}).get("clips", {})

@@ -5,32 +5,32 @@ JSON and summarise them into the character's summary.json, which the report read
 from __future__ import annotations
 
 import json
-import shutil
 import time
 from pathlib import Path
 
 from stepstone.runspec import ExperimentSpec
 from stepstone.tasks import get_task
 from stepstone_service import paths as path_docs
-from stepstone_service.reproduce.common import character_folder, write_summary
+from stepstone_service.reproduce.common import character_folder, load_summaries, task_runs, write_summary
 from stepstone_service.reproduce.paper import landmarks
 from stepstone_service.runner import Runner, make_evaluator
 from stepstone_service.settings import Settings
 from stepstone_service.storage import Storage
 
-# Evaluations per run, per character and task; a task not listed gets its character's fallback.
+# Evaluations per run, per task (every character); a task not listed gets the fallback.
 # STEPOVER "about twice as slow" as STEPUP (the paper): 1.5 times the budget.
-# The 3D character's evaluations cost ~3x the planar's (longer steps of a bigger model).
+# The 3D character runs the same budgets (issue #15 item 3: the paper's results on its kind of
+# character need the paper's effort, not a tenth of it).
 DEFAULT_BUDGET = {"STEPUP": 8000, "STEPOVER": 12000, "PUSH": 2500, "HILL": 2500, "ICE": 2000}
-DEFAULT_BUDGET_3D = {"STEPUP": 1000, "STEPOVER": 1000, "PUSH": 600, "HILL": 600, "ICE": 600}
-FALLBACK_BUDGET = {"planar": 2500, "3d": 600}
+FALLBACK_BUDGET = 2500
 SEEDED_TASKS = ("STEPUP",)  # the tasks run with several seeds (--seeds)
 STEPUP_SEEDS = 3
 
 
 def default_budget(task: str, character: str = "planar") -> int:
-    table = DEFAULT_BUDGET if character == "planar" else DEFAULT_BUDGET_3D
-    return table.get(task, FALLBACK_BUDGET.get(character, FALLBACK_BUDGET["3d"]))
+    """The reproduction's budget for `task`; the same for every character (`character` is kept so
+    callers need not know that)."""
+    return DEFAULT_BUDGET.get(task, FALLBACK_BUDGET)
 
 
 def plan(tasks, methods, budget, seed, seeds_stepup, character: str = "planar") -> list[dict]:
@@ -117,28 +117,35 @@ def summarise(files: list[Path]) -> dict:
 
 def run(root: Path, runs: list[dict], *, character: str = "planar", jobs: int = 2, evaluator: str = "ray",
         command: str = "stepstone reproduce", progress=None) -> tuple[list[Path], float]:
-    """Run the planned experiments (`plan`) for one character into its folder under `root`
-    (its database and paths from an earlier run removed first), export their paths and write
-    its summary.json. Returns the path files and the wall time (s); `progress(jobs)` is called
-    about every second."""
+    """Run the planned experiments (`plan`) for one character into its folder under `root`, export
+    their paths and write its summary.json. The tasks run replace their stored paths (and the
+    database is made anew); the character's other tasks keep theirs, so a reproduction can be
+    brought up task by task, and the summary says which command made each task (`runs`).
+    Returns the path files written and the wall time (s); `progress(jobs)` is called about every
+    second."""
     out_dir = character_folder(root, character)
-    db = out_dir / "runs.db"
+    db, paths = out_dir / "runs.db", out_dir / "paths"
     out_dir.mkdir(parents=True, exist_ok=True)
-    for stale in (db, out_dir / "paths"):
-        if stale.is_dir():
-            shutil.rmtree(stale)
-        elif stale.exists():
-            stale.unlink()
+    tasks = {r["task"] for r in runs}
+    if db.exists():
+        db.unlink()
+    for f in paths.glob("*.json") if paths.is_dir() else ():
+        if f.name.split("-", 1)[0] in {t.lower() for t in tasks}:
+            f.unlink()
+    before = load_summaries(root).get(character) or {}
     evaluator_ = make_evaluator(Settings(evaluator=evaluator))
     storage = Storage(f"sqlite:///{db.resolve()}")
     try:
         t0 = time.perf_counter()
         ids = run_experiments(storage, runs, evaluator_, jobs=jobs, progress=progress)
-        files = export(storage, ids, out_dir / "paths")
-        summary = summarise(files)
+        files = export(storage, ids, paths)
         wall = time.perf_counter() - t0
+        made_by = {task: r for task, r in task_runs(before).items()
+                   if task not in tasks and task in before.get("tasks", {})}
+        made_by.update({task: {"command": command, "wall_s": wall} for task in tasks})
         write_summary(root, character, {"character": character, "command": command, "wall_s": wall,
-                                        "tasks": summary})
+                                        "runs": made_by, "tasks": summarise(sorted(paths.glob("*.json")))})
     finally:
         storage.close()
     return files, wall
+
