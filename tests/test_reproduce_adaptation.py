@@ -9,6 +9,7 @@ from pathlib import Path
 
 from stepstone.runspec import RunSpec
 from stepstone_service.reproduce import adaptation, report
+from stepstone_service.reproduce.run import DEFAULT_BUDGET
 
 ROOT = Path(__file__).resolve().parents[1]
 REPRO = ROOT / "docs" / "reproduction"
@@ -104,7 +105,7 @@ def test_a_3d_robust_run_is_measured_beside_the_3d_run_at_its_budget(tmp_path):
     base = json.loads((REPRO / "3d" / "paths" / "hill-stoc2-seed0.json").read_text())
     spec = adaptation.spec_for("HILL", "STOC2", character="3d", root=root)
     assert spec.character == "3d" and spec.budget == base["budget"]  # not the 3D default of the run table
-    assert adaptation.spec_for("HILL", "STOC2", character="3d").budget == 600  # no stored run: the default
+    assert adaptation.spec_for("HILL", "STOC2", character="3d").budget == DEFAULT_BUDGET["HILL"]  # no stored run
     f = adaptation.path_file(root, "HILL", "STOC2", robust=True, character="3d")
     assert f == root / "3d" / "robust" / "paths" / "hill-stoc2-seed0.json"
     doc = dict(base, spec=spec.model_dump(mode="json"))
