@@ -247,6 +247,7 @@ def targets_section(summaries: dict[str, dict]) -> list[str]:
              "| character | task | target | " + " | ".join(TARGET_METHODS) + " | target met | "
              "worst penetration of the final runs (mm) |",
              "|---|---|---|" + "---|" * len(TARGET_METHODS) + "---|---|"]
+    short = []
     for character, doc in summaries.items():
         for name in ordered_tasks(doc["tasks"]):
             runs = doc["tasks"][name]
@@ -265,8 +266,36 @@ def targets_section(summaries: dict[str, dict]) -> list[str]:
             pen = f"{1000 * max(pens):.1f}" if pens else "–"
             lines.append(f"| {character} | {name} | {task.gamma_target:g} {task.gamma_unit} | " + " | ".join(cells)
                          + f" | {'yes' if met else '**no**'} | {pen} |")
+            if not met:
+                short.append(_shortfall_line(character, task, runs))
+    if short:
+        lines += ["", "Where a target was not met, how far each run got and why it stopped (*stalled*: a step "
+                  "drew its whole allowance of candidates without an improvement; *budget spent*: the task's "
+                  "evaluation budget, in brackets, ran out; what else was tried is in `docs/measurements.md`):",
+                  "", *short]
     lines.append("")
     return lines
+
+
+def _shortfall_line(character: str, task, runs: dict) -> str:
+    """One task short of its target: the closest run with the task done (as a share of the way from
+    γ0), then each target method's γ and stop reason per seed."""
+    rows = [(s, m, runs[s][m]) for s in sorted(runs) for m in TARGET_METHODS if m in runs[s]]
+    done = [(s, m, r) for s, m, r in rows if r.get("walks_on") and r["walks_on"]["done"]]
+    way = task.advance(task.gamma_target)
+    if done:
+        s, m, r = max(done, key=lambda x: task.advance(x[2]["gamma_reached"]))
+        seed = f" seed {s}" if len(runs) > 1 else ""
+        best = (f"closest with the task done: {m}{seed} at {fmt(r['gamma_reached'])} {task.gamma_unit} "
+                f"({100 * task.advance(r['gamma_reached']) / way:.0f} % of the way from {task.gamma0:g})")
+    else:
+        best = "no final controller of these methods does the task"
+    def stop(r: dict) -> str:
+        return f"{r['stop_reason']}, {r['evaluations']}" if r["stop_reason"] == "budget spent" else r["stop_reason"]
+
+    per = "; ".join(f"{m}{f' seed {s}' if len(runs) > 1 else ''} {fmt(r['gamma_reached'])} ({stop(r)})"
+                    for s, m, r in rows)
+    return f"* {character} {task.name}: {best}. {per}."
 
 
 def _pct(share) -> str:
