@@ -20,7 +20,8 @@ from stepstone_service.storage import Storage
 # Evaluations per run, per task (every character); a task not listed gets the fallback.
 # STEPOVER "about twice as slow" as STEPUP (the paper): 1.5 times the budget.
 # The 3D character runs the same budgets (issue #15 item 3: the paper's results on its kind of
-# character need the paper's effort, not a tenth of it).
+# character need the paper's effort, not a tenth of it); measured: 29.3 min here for the whole 3D
+# reproduction (see docs/measurements.md#3d-budgets).
 DEFAULT_BUDGET = {"STEPUP": 8000, "STEPOVER": 12000, "PUSH": 2500, "HILL": 2500, "ICE": 2000}
 FALLBACK_BUDGET = 2500
 SEEDED_TASKS = ("STEPUP",)  # the tasks run with several seeds (--seeds)
