@@ -124,8 +124,9 @@ def test_a_3d_robust_run_is_measured_beside_the_3d_run_at_its_budget(tmp_path):
 def test_the_stored_3d_robust_hill_controller_survives_at_least_twice_as_often():
     """#14's 3D goal, re-simulated: the robust 3D HILL STOC2 run's final controller against the
     non-robust 3D run's, each under the report's 40 perturbed runs (every kind, both magnitudes,
-    seed 0), at the same budget (300 evaluations), on the 3D HILL's 2 ms model (#15 item 2). The
-    non-robust one survives 3 of 40, the robust one 32, on a slope it still climbs (15.5 deg)."""
+    seed 0), at the same budget (the planar 2500 evaluations, #15 item 3), on the 3D HILL's 2 ms
+    model (#15 item 2). The non-robust one survives 6 of 40 at 20.9 deg, the robust one 35 at
+    21.9 deg: robustness did not cost it the slope."""
     from stepstone import continuation
     from stepstone.evaluation import BatchedEvaluator
     from stepstone.methods.path import Path as SolutionPath
@@ -137,13 +138,13 @@ def test_the_stored_3d_robust_hill_controller_survives_at_least_twice_as_often()
     for label, f in (("robust", REPRO / "3d" / "robust" / "paths" / "hill-stoc2-seed0.json"),
                      ("plain", REPRO / "3d" / "paths" / "hill-stoc2-seed0.json")):
         doc = json.loads(f.read_text())
-        assert doc["budget"] == 300
+        assert doc["budget"] == 2500
         path = SolutionPath.from_json(doc)
         theta = path.points[-1].vector(task.parameter_names)
         r = continuation.robustness_report(task, ev, path.gamma_reached, theta, runs=40, seed=0)
         survived[label] = (r["survived"], path.gamma_reached)
     assert survived["robust"][0] >= max(2 * survived["plain"][0], 32), survived
-    assert survived["robust"][1] >= 15  # degrees: it still climbs most of the non-robust run's 18.8
+    assert survived["robust"][1] >= 20  # degrees: about the non-robust run's 20.9
 
 
 def test_a_robust_run_of_another_seed_is_its_own_entry_beside_that_seeds_run(tmp_path):
