@@ -169,9 +169,9 @@ def _controller(args, task, data, gamma_default):
     gamma = gamma_default
     if args.params:
         if _is_path(data):
-            from stepstone.methods.path import Path as SolutionPath
+            from stepstone import continuation
 
-            path = SolutionPath.from_json(data)
+            path = continuation.read_path(data)
             if path.task != task.name:
                 raise UsageError(f"{args.params} is a {path.task} path, not {task.name}")
             if not path.points:
@@ -286,7 +286,6 @@ def cmd_robustness(args) -> int:
 
     from stepstone import continuation
     from stepstone.evaluation import BatchedEvaluator
-    from stepstone.methods.path import Path as SolutionPath
 
     task, data = _task_and_params(args)
     if args.family:
@@ -295,7 +294,7 @@ def cmd_robustness(args) -> int:
         if args.at_gamma is not None:
             raise UsageError("--family checks the controllers between the path's points: leave out --at-gamma")
         _controller(args, task, data, None)  # the path's checks: its task, its points
-        path = SolutionPath.from_json(data)
+        path = continuation.read_path(data)
         runs = 10 if args.runs is None else args.runs
         total = runs * sum(a.gamma != b.gamma for a, b in zip(path.points, path.points[1:], strict=False))
     else:
@@ -543,7 +542,6 @@ def cmd_region_controller(args) -> int:
 
 def cmd_course(args) -> int:
     from stepstone import continuation, course
-    from stepstone.methods.path import Path as SolutionPath
 
     if args.list:
         rows = [course.named(n).public() for n in course.COURSES]
@@ -555,7 +553,7 @@ def cmd_course(args) -> int:
     data = _read_json(args.path)
     if not _is_path(data):
         raise UsageError(f"{args.path} is not a path file (no points)")
-    path = SolutionPath.from_json(data)
+    path = continuation.read_path(data)
     character = data.get("character") or (data.get("spec") or {}).get("character") or "planar"
     if args.course_file:
         chosen = course.parse(_read_json(args.course_file), character)

@@ -18,7 +18,7 @@ from stepstone.errors import InvalidInput
 from stepstone.evaluation import Candidate, Evaluator
 from stepstone.methods import Path
 from stepstone.runspec import REPORT_MIN_RUNS, RunSpec
-from stepstone.tasks import Task
+from stepstone.tasks import Task, check_path_model
 
 
 def versions() -> dict:
@@ -28,10 +28,18 @@ def versions() -> dict:
             "python": platform.python_version()}
 
 
+def read_path(doc: dict) -> Path:
+    """A path document read for use against its task: its schema and fields (`Path.from_json`)
+    and the model it was adapted on (`tasks.check_path_model`)."""
+    path = Path.from_json(doc)
+    check_path_model(doc)
+    return path
+
+
 def path_document(path: Path, spec: RunSpec, *, final: dict | None = None, job: dict | None = None) -> dict:
     """The one path document (schema stepstone.path/2), from the CLI and the service alike:
     the path, its spec, every parameter with its unit, the resolved gammas, the model it ran on
-    (`Task.physics`; `Path.from_json` refuses it for a task that now runs another), the final
+    (`Task.physics`; `read_path` refuses it for a task that now runs another), the final
     report and the software versions."""
     task = spec.task_for()
     path.meta.update({

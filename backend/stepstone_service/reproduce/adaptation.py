@@ -30,7 +30,6 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from stepstone import continuation, course
-from stepstone.methods.path import Path as SolutionPath
 from stepstone.runspec import RunSpec
 from stepstone_service.reproduce import robustness
 from stepstone_service.reproduce.common import character_folder
@@ -169,7 +168,7 @@ def _run_summary(doc: dict) -> dict:
 def walk_courses(doc: dict) -> dict:
     """Every built-in course of the path's task, for its character: walked, or why not (the path
     does not cover it)."""
-    path = SolutionPath.from_json(doc)
+    path = continuation.read_path(doc)
     character = doc.get("character") or CHARACTER
     out = {}
     for name, c_doc in course.COURSES.items():
@@ -208,7 +207,7 @@ def render_courses(root: Path, entries: dict, *, log: Callable[[str], None] = la
                     best[k] = (score, name, e, setting, r["path"])
     out = {}
     for k, (_, name, e, setting, rel) in best.items():
-        path = SolutionPath.from_json(json.loads((root / rel).read_text()))
+        path = continuation.read_path(json.loads((root / rel).read_text()))
         character = e.get("character", CHARACTER)
         walk = continuation.walk_course(path, course.named(name, character), character=character, record=True)
         video = root / "videos" / (f"course-{name}.mp4" if character == CHARACTER else f"course-{name}-{character}.mp4")

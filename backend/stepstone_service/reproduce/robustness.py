@@ -31,7 +31,6 @@ import numpy as np
 from stepstone import continuation, perturb
 from stepstone.characters import character_names
 from stepstone.evaluation import BatchedEvaluator
-from stepstone.methods.path import Path as SolutionPath
 from stepstone.tasks import TASK_NAMES, get_task
 from stepstone_service.reproduce.common import character_folder, ordered_tasks
 
@@ -78,7 +77,7 @@ def measure_path(f: Path, character: str, evaluator, *, runs: int = RUNS, runs_p
                  seed: int = SEED) -> dict:
     """One stored path's entry: its final controller's robustness report and its family robustness."""
     doc = json.loads(f.read_text())
-    path = SolutionPath.from_json(doc)
+    path = continuation.read_path(doc)
     task = get_task(doc["task"], character)
     t0 = time.perf_counter()
     entry = {"character": character, "task": task.name, "method": doc["method"], "seed": doc["seed"],

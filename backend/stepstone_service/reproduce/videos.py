@@ -30,9 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from stepstone import evaluation
+from stepstone import continuation, evaluation
 from stepstone.characters import character_names
-from stepstone.methods.path import Path as SolutionPath
 from stepstone.tasks import get_task
 from stepstone_service.reproduce.common import character_folder, ordered_tasks
 
@@ -126,7 +125,7 @@ def best_controller(root: Path, character: str, task_name: str, *, max_checks: i
     task = get_task(task_name, character)
     rejected = []
     for rel, doc, i in candidates(root, character, task_name)[:max_checks]:
-        path = SolutionPath.from_json(doc)
+        path = continuation.read_path(doc)
         point = path.points[i]
         theta = point.vector(task.parameter_names)  # the task's order, which the evaluator reads
         report = inspect(task, point.gamma, theta)

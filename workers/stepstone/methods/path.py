@@ -145,7 +145,6 @@ class Path:
                                f"{OLD_SCHEMAS[obj['schema']]}")
         if obj.get("schema") != SCHEMA:
             raise InvalidInput(f"not a Stepstone path (schema {obj.get('schema')!r}, expected {SCHEMA!r})")
-        _check_model(obj)
         try:
             names = tuple(p["name"] for p in obj["parameters"])
             meta = {k: v for k, v in obj.items() if k not in (
@@ -159,28 +158,3 @@ class Path:
                        meta=meta)
         except (KeyError, TypeError, ValueError) as err:
             raise InvalidInput(f"malformed path file: {err}") from None
-
-
-def _check_model(obj: dict) -> None:
-    """A path is only as good as the model it was adapted on: a document that names its model
-    (`physics`, written since the 3D tasks got their lighter one) is refused for a task that now
-    runs another, since its controllers were tuned there and need not do the task here. A
-    document without it was written before documents carried their model and is read as before."""
-    stored = obj.get("physics")
-    if stored is None:
-        return
-    from stepstone.tasks import get_task
-    from stepstone.tasks.base import Physics
-
-    character = obj.get("character") or (obj.get("spec") or {}).get("character") or "planar"
-    try:
-        then = Physics(**stored)
-    except TypeError:
-        raise InvalidInput(f"malformed path file: physics {stored!r} is not a model's settings") from None
-    now = get_task(str(obj.get("task")), character).physics
-    if then != now:
-        def named(p: Physics) -> str:
-            return "the character's own model" if p == Physics() else f"a model with {p}"
-        raise InvalidInput(f"this {obj['task']} path of the {character} character was adapted on {named(then)}, but "
-                           f"the task now runs {named(now)}: its controllers were tuned for the other model and need "
-                           "not do the task on this one; run the job again")
