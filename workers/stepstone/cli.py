@@ -15,7 +15,7 @@ from pathlib import Path
 
 from stepstone import __version__
 from stepstone.completion import WALK_ON_FOOTFALLS
-from stepstone.tasks import InvalidInput, get_task, tasks_for
+from stepstone.tasks import InvalidInput, document_character, get_task, tasks_for
 
 
 class UsageError(Exception):
@@ -150,7 +150,7 @@ def _task_and_params(args):
     data = _read_json(args.params) if args.params else None
     character = args.character
     if _is_path(data):
-        stored = data.get("character") or (data.get("spec") or {}).get("character")
+        stored = document_character(data)
         if stored is not None:
             try:
                 stored = _character(str(stored))
@@ -554,7 +554,7 @@ def cmd_course(args) -> int:
     if not _is_path(data):
         raise UsageError(f"{args.path} is not a path file (no points)")
     path = continuation.read_path(data)
-    character = data.get("character") or (data.get("spec") or {}).get("character") or "planar"
+    character = document_character(data) or "planar"
     if args.course_file:
         chosen = course.parse(_read_json(args.course_file), character)
     else:

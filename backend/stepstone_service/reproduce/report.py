@@ -230,10 +230,14 @@ def _terms_table(task: str, rows: dict, paths: Path) -> list[str]:
     return out
 
 
+def _task_done(row: dict) -> bool:
+    """The run's final controller, re-simulated, does the task."""
+    return bool(row.get("walks_on")) and row["walks_on"]["done"]
+
+
 def _reached(task, row: dict) -> bool:
     """The run reached the target and its final controller, re-simulated, does the task."""
-    return (task.advance(row["gamma_reached"]) >= task.advance(task.gamma_target) - 1e-9
-            and bool(row.get("walks_on")) and row["walks_on"]["done"])
+    return task.advance(row["gamma_reached"]) >= task.advance(task.gamma_target) - 1e-9 and _task_done(row)
 
 
 def targets_section(summaries: dict[str, dict]) -> list[str]:
@@ -281,7 +285,7 @@ def _shortfall_line(character: str, task, runs: dict) -> str:
     """One task short of its target: the closest run with the task done (as a share of the way from
     γ0), then each target method's γ and stop reason per seed."""
     rows = [(s, m, runs[s][m]) for s in sorted(runs) for m in TARGET_METHODS if m in runs[s]]
-    done = [(s, m, r) for s, m, r in rows if r.get("walks_on") and r["walks_on"]["done"]]
+    done = [(s, m, r) for s, m, r in rows if _task_done(r)]
     way = task.advance(task.gamma_target)
     if done:
         s, m, r = max(done, key=lambda x: task.advance(x[2]["gamma_reached"]))
@@ -290,12 +294,14 @@ def _shortfall_line(character: str, task, runs: dict) -> str:
                 f"({100 * task.advance(r['gamma_reached']) / way:.0f} % of the way from {task.gamma0:g})")
     else:
         best = "no final controller of these methods does the task"
-    def stop(r: dict) -> str:
-        return f"{r['stop_reason']}, {r['evaluations']}" if r["stop_reason"] == "budget spent" else r["stop_reason"]
-
-    per = "; ".join(f"{m}{f' seed {s}' if len(runs) > 1 else ''} {fmt(r['gamma_reached'])} ({stop(r)})"
+    per = "; ".join(f"{m}{f' seed {s}' if len(runs) > 1 else ''} {fmt(r['gamma_reached'])} ({_stop_text(r)})"
                     for s, m, r in rows)
     return f"* {character} {task.name}: {best}. {per}."
+
+
+def _stop_text(row: dict) -> str:
+    """Why a run stopped, with its evaluations where it spent its budget."""
+    return f"{row['stop_reason']}, {row['evaluations']}" if row["stop_reason"] == "budget spent" else row["stop_reason"]
 
 
 def _pct(share) -> str:
@@ -663,9 +669,9 @@ def report(summaries: dict[str, dict], *, root: Path, out: Path) -> str:
     for character, doc in summaries.items():
         folder = character_folder(root, character)
         made_by: dict[tuple, list[str]] = {}
+        runs = task_runs(doc)
         for task in ordered_tasks(doc["tasks"]):
-            r = task_runs(doc)[task]
-            made_by.setdefault((r["command"], r["wall_s"]), []).append(task)
+            made_by.setdefault((runs[task]["command"], runs[task]["wall_s"]), []).append(task)
         if len(made_by) <= 1:
             (command, wall), = made_by or {(doc.get("command", "stepstone reproduce"), doc["wall_s"]): []}
             lines += ["", f"* {character}: `{command}`, {wall / 60:.1f} minutes on this machine, paths in "

@@ -31,6 +31,11 @@ def tasks_for(character: str = "planar") -> dict[str, Task]:
     return {name: get_task(name, character) for name in TASK_NAMES}
 
 
+def document_character(doc: dict) -> str | None:
+    """The character a path document names (at its top, or in its spec); None if it names none."""
+    return doc.get("character") or (doc.get("spec") or {}).get("character")
+
+
 def check_path_model(doc: dict) -> None:
     """A path is only as good as the model it was adapted on: a path document that names its model
     (`physics`, written since the 3D tasks got their lighter one) is refused for a task that now
@@ -42,7 +47,7 @@ def check_path_model(doc: dict) -> None:
     stored = doc.get("physics")
     if stored is None:
         return
-    character = doc.get("character") or (doc.get("spec") or {}).get("character") or "planar"
+    character = document_character(doc) or "planar"
     try:
         then = Physics(**stored)
     except TypeError:
@@ -59,5 +64,5 @@ def check_path_model(doc: dict) -> None:
 TASKS: dict[str, Task] = tasks_for("planar")  # the planar character's, the default
 
 
-__all__ = ["TASKS", "TASK_NAMES", "check_path_model", "get_task", "tasks_for", "InvalidInput", "Layout", "Parameter",
-           "Task"]
+__all__ = ["TASKS", "TASK_NAMES", "check_path_model", "document_character", "get_task", "tasks_for", "InvalidInput",
+           "Layout", "Parameter", "Task"]
