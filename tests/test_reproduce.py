@@ -97,3 +97,32 @@ def test_stored_paths_load_as_example_experiments(tmp_path, database_url):
     assert [p.gamma for p in storage.points(jobs[0].id)] == [0.0, 0.5, 1.0]
     assert jobs[0].final == {"f_compare": None}  # NaN is not JSON: PostgreSQL refuses it
     storage.close()
+
+
+def test_a_task_short_of_its_target_says_how_far_and_why_each_run_stopped():
+    """The targets section, from the stored 3D summary: for each task whose target is not met, the
+    closest run whose final controller does the task, and every target method's γ and stop reason."""
+    from pathlib import Path
+
+    from stepstone.tasks import get_task
+    from stepstone_service.reproduce import report
+    from stepstone_service.reproduce.common import fmt
+    from stepstone_service.reproduce.paper import TARGET_METHODS
+
+    summary = json.loads((Path(__file__).resolve().parents[1] / "docs" / "reproduction" / "3d" / "summary.json")
+                         .read_text())
+    lines = report.targets_section({"3d": summary})
+    for name, runs in summary["tasks"].items():
+        task = get_task(name, "3d")
+        rows = [(seed, m, runs[seed][m]) for seed in sorted(runs) for m in TARGET_METHODS if m in runs[seed]]
+        met = all(report._reached(task, r) for _, _, r in rows)
+        line = [x for x in lines if x.startswith(f"* 3d {name}: ")]
+        assert len(line) == (0 if met else 1), (name, line)
+        if met:
+            continue
+        done = [(seed, m, r) for seed, m, r in rows if r["walks_on"].get("done")]
+        seed, m, best = max(done, key=lambda x: task.advance(x[2]["gamma_reached"]))
+        assert f"closest with the task done: {m}" in line[0] and fmt(best["gamma_reached"]) in line[0]
+        for seed, m, r in rows:  # every run, with its γ and why it stopped
+            who = f"{m} seed {seed}" if len(runs) > 1 else m
+            assert f"{who} {fmt(r['gamma_reached'])} ({r['stop_reason']}" in line[0], (who, line[0])
