@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import shutil
 from pathlib import Path
+from types import SimpleNamespace
 
 from stepstone.runspec import RunSpec
 from stepstone_service.reproduce import adaptation, report
@@ -172,3 +173,41 @@ def test_a_robust_run_of_another_seed_is_its_own_entry_beside_that_seeds_run(tmp
     text = "\n".join(report.adaptation_section(out, root=root, out=tmp_path / "REPRODUCTION.md"))
     assert "| STEPUP, seed 1 | STOC2 | robust, strict |" in text and "| STEPUP, seed 1 | STOC2 | non-robust |" in text
     assert "STEPUP STOC2" in text.split("Not run (no stored robust path): ")[1].split(".")[0]  # seed 0's is not run
+
+
+def test_a_course_video_is_rendered_again_only_when_its_path_changed(tmp_path, monkeypatch):
+    """Re-measuring the robust step keeps the video of a course whose path file is byte for byte
+    the one it was rendered from (robust.json's `path_sha256`), and renders the one whose path
+    changed."""
+    import hashlib
+
+    from stepstone import render
+
+    root = tmp_path / "reproduction"
+    rel = "robust/paths/hill-stoc2-seed0.json"
+    (root / "robust" / "paths").mkdir(parents=True)
+    doc = json.loads((REPRO / "paths" / "hill-stoc2-seed0.json").read_text())
+    (root / rel).write_text(json.dumps(doc))
+    (root / "videos").mkdir()
+    (root / "videos" / "course-changing-slope.mp4").write_bytes(b"an earlier render")
+    entries = {"HILL/STOC2": {"task": "HILL", "method": "STOC2", "character": "planar", "seed": 0, "robust": {
+        "strict": {"path": rel, "courses": {"changing-slope": {"walked": True, "done": True, "passed": 3,
+                                                               "footfalls": 44}}}}}}
+    stored = {"changing-slope": {"video": "videos/course-changing-slope.mp4", "path": rel, "done": True,
+                                 "path_sha256": hashlib.sha256((root / rel).read_bytes()).hexdigest(),
+                                 "seconds": 14.8, "bytes": 17}}
+    rendered = []
+
+    def fake_render(walk, video):  # records what would be rendered, renders nothing
+        rendered.append((video, walk.done))
+        return SimpleNamespace(seconds=1.0, bytes=1)
+
+    monkeypatch.setattr(render, "render_course", fake_render)
+    monkeypatch.setattr(render, "check_available", lambda: None)
+    assert adaptation.render_courses(root, entries, stored=stored) == stored
+    assert rendered == []
+    # the path file changed: the course is walked and its video rendered again
+    (root / rel).write_text(json.dumps({**doc, "evaluations": doc["evaluations"] + 1}))
+    again = adaptation.render_courses(root, entries, stored=stored)
+    assert rendered == [(root / "videos" / "course-changing-slope.mp4", True)]
+    assert again["changing-slope"]["path_sha256"] == hashlib.sha256((root / rel).read_bytes()).hexdigest()

@@ -22,6 +22,7 @@ goal, measured.
 from __future__ import annotations
 
 import concurrent.futures
+import hashlib
 import json
 import multiprocessing
 import re
@@ -186,14 +187,17 @@ def walk_courses(doc: dict) -> dict:
     return out
 
 
-def render_courses(root: Path, entries: dict, *, log: Callable[[str], None] = lambda _: None) -> dict:
+def render_courses(root: Path, entries: dict, *, stored: dict | None = None,
+                   log: Callable[[str], None] = lambda _: None) -> dict:
     """A video of each course, per character, that a robust path walked to its end (the first such
     path, in the entries' order; else the one that got farthest), in
     `<root>/videos/course-<name>.mp4` (`course-<name>-<character>.mp4` for a character not planar;
-    keyed `<character>/<name>` then)."""
+    keyed `<character>/<name>` then). A course whose `stored` entry (robust.json's
+    `course_videos`) names the same path file with the same bytes (`path_sha256`), and whose video
+    is there, keeps that video and entry: only what changed is rendered again."""
     from stepstone import render
 
-    render.check_available()
+    stored = stored or {}
     best: dict[str, tuple] = {}
     for e in entries.values():
         character = e.get("character", CHARACTER)
@@ -207,15 +211,23 @@ def render_courses(root: Path, entries: dict, *, log: Callable[[str], None] = la
                     best[k] = (score, name, e, setting, r["path"])
     out = {}
     for k, (_, name, e, setting, rel) in best.items():
-        path = continuation.read_path(json.loads((root / rel).read_text()))
+        text = (root / rel).read_bytes()
+        digest = hashlib.sha256(text).hexdigest()
         character = e.get("character", CHARACTER)
-        walk = continuation.walk_course(path, course.named(name, character), character=character, record=True)
         video = root / "videos" / (f"course-{name}.mp4" if character == CHARACTER else f"course-{name}-{character}.mp4")
+        before = stored.get(k) or {}
+        if before.get("path") == rel and before.get("path_sha256") == digest and (root / before["video"]).exists():
+            out[k] = before
+            log(f"{video.name}: its path is unchanged, kept")
+            continue
+        render.check_available()
+        path = continuation.read_path(json.loads(text))
+        walk = continuation.walk_course(path, course.named(name, character), character=character, record=True)
         video.parent.mkdir(parents=True, exist_ok=True)
         info = render.render_course(walk, video)
         out[k] = {"video": str(video.relative_to(root)), "task": e["task"], "method": e["method"],
                   "character": character, "seed": e.get("seed", SEED), "setting": setting, "path": rel,
-                  "done": walk.done, "reason": walk.reason,
+                  "path_sha256": digest, "done": walk.done, "reason": walk.reason,
                   "seconds": info.seconds, "bytes": info.bytes}
         log(f"{video.name}: {e['method']} {setting} {'done' if walk.done else walk.reason} ({info.seconds:.1f} s)")
     return out
@@ -247,7 +259,8 @@ def measure(root: Path, *, tasks: Sequence[str] = TASKS, methods: Sequence[str] 
                     for setting, r in entry["robust"].items():
                         log(f"{char} {task} {method} seed {seed} {setting}: robust γ {r['run']['gamma_reached']:g}, "
                             f"{_pct(r['run']['robustness'])} survived")
-    course_videos = render_courses(root, entries, log=log) if videos else {}
+    course_videos = render_courses(root, entries, stored=(load(root) or {}).get("course_videos"), log=log) \
+        if videos else {}
     doc = {"schema": SCHEMA, "command": command, "settings": SETTINGS, "report_runs": REPORT_RUNS, "seed": SEED,
            "characters": [c for c in CHARACTERS if any(e["character"] == c for e in entries.values())],
            "wall_s": time.perf_counter() - t0, "versions": continuation.versions(),
