@@ -3,6 +3,8 @@ against the base in one run — its speed, the verdicts it changes, the nominal 
 
 import json
 
+import pytest
+
 from stepstone.cli import main
 
 
@@ -17,9 +19,12 @@ def test_model_options_bench_says_what_each_change_costs_and_breaks(capsys):
     # a 2 ms step is the same controller in simulated time (the kernel's clocks follow the model's
     # time step): the nominal walk still walks, its steps within a tenth of the base's. How much
     # cheaper it is, is the benchmark's to say (docs/bench/model-options-3d.md), not a test's: a
-    # timing from a batch of 2 on a busy machine says nothing (it read 1.00x once under load)
+    # timing from a batch of 2 on a busy machine says nothing (it read 1.00x once under load); the
+    # test checks that the speed-up is the base's time over the variant's, as the table says
     two_ms = rows["time step 2 ms"]
-    assert two_ms["tasks"]["ICE"]["speedup"] > 0
+    base_us = rows["base"]["tasks"]["ICE"]["us_per_sim_ms"]
+    assert base_us > 0 and two_ms["tasks"]["ICE"]["us_per_sim_ms"] > 0
+    assert two_ms["tasks"]["ICE"]["speedup"] == pytest.approx(base_us / two_ms["tasks"]["ICE"]["us_per_sim_ms"])
     assert two_ms["options"] == {"timestep": 0.002}
     assert two_ms["walk"]["status"] == "done" and two_ms["walk"]["footfalls"] == 60
     assert abs(two_ms["walk"]["step_m"] / rows["base"]["walk"]["step_m"] - 1) < 0.1
