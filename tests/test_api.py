@@ -227,3 +227,54 @@ def test_a_3d_job_runs_through_the_api(client, runner):
     assert motion["view"] == "3d" and motion["character"] == "3d"
     assert all(len(pose) == 7 for pose in motion["frames"][0])  # x, y, z and a quaternion per geom
     assert motion["result"]["failed"] is False
+
+
+def test_a_job_records_its_model_and_is_not_replayed_or_resumed_under_another(client, runner, app_parts):
+    """A job's controllers were tuned on its task's model and this version's controller: the runner
+    records both, the path document names them, and a job recorded under another controller (a
+    runner of another version) is neither replayed (409) nor resumed (it fails, saying why),
+    while its download still says what it was adapted under."""
+    from sqlalchemy import update
+
+    from stepstone import tasks
+    from stepstone_service.models import Job
+
+    _, storage = app_parts
+    made = client.post("/api/jobs", json={"task": "HILL", "method": "STOC2", "budget": 24, "seed": 0,
+                                          "options": {"robustness_runs": 0}}).json()
+    job = _wait(client, made["id"])
+    assert job["state"] == "finished" and job["stop_reason"] == "budget spent"
+    now = tasks.model_stamp("HILL", "planar")
+    assert job["model"] == now and now["controller"]["constants"]["kp_torso"] > 0
+    doc = client.get(f"/api/jobs/{job['id']}/path").json()
+    assert (doc["physics"], doc["controller"]) == (now["physics"], now["controller"])
+    assert client.get(f"/api/jobs/{job['id']}/controller", params={"gamma": 0.5}).status_code == 200
+
+    other = {**now["controller"], "revision": now["controller"]["revision"] + 1,
+             "constants": {**now["controller"]["constants"], "kp_torso": 900.0}}
+    def store_model(model):  # as a runner of another version would have (with its event: the API caches on them)
+        with storage._writing() as s:
+            s.execute(update(Job).where(Job.id == job["id"]).values(model=model))
+            storage._event(s, s.get(Job, job["id"]), "state")
+
+    store_model({**now, "controller": other})
+    refused = client.get(f"/api/jobs/{job['id']}/controller", params={"gamma": 0.5})
+    assert refused.status_code == 409
+    msg = refused.json()["detail"][0]["msg"]
+    assert "another controller" in msg and "kp_torso 900.0 -> 1000.0" in msg and "run the job again" in msg
+    assert client.get(f"/api/jobs/{job['id']}/motion", params={"gamma": 0.5}).status_code == 409
+    assert client.get(f"/api/jobs/{job['id']}/path").json()["controller"] == other  # says what it was tuned under
+
+    resumed = client.post(f"/api/jobs/{job['id']}/resume", json={"budget": 48})
+    assert resumed.status_code == 409 and "does not resume here" in resumed.json()["detail"][0]["msg"]
+    with storage._writing() as s:  # queued again by another version's server: this runner does not resume it
+        s.execute(update(Job).where(Job.id == job["id"]).values(state="queued", budget=48))
+        storage._event(s, s.get(Job, job["id"]), "state")
+    failed = _wait(client, job["id"], states=("failed",), timeout=60)
+    assert "not resumed by a runner of another model" in failed["failure_reason"]
+    assert failed["evaluations"] == job["evaluations"] and failed["points_count"] == job["points_count"]
+
+    store_model(None)  # a job stored before jobs recorded their model
+    old = client.get(f"/api/jobs/{job['id']}/path").json()
+    assert "physics" not in old and "controller" not in old  # claims no model it cannot vouch for
+    assert client.get(f"/api/jobs/{job['id']}/controller", params={"gamma": 0.5}).status_code == 200

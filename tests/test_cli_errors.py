@@ -190,3 +190,28 @@ def test_a_path_names_its_model_and_is_refused_on_another(run_cli, path_3d, tmp_
     assert len(out.stderr.strip().splitlines()) == 1
     assert "adapted on the character's own model" in out.stderr and "2 ms steps" in out.stderr
     assert "run the job again" in out.stderr
+
+
+def test_a_path_names_its_controller_and_is_refused_under_another(run_cli, path_3d, tmp_path):
+    """A path's controllers were tuned under this version's control law: the document carries its
+    revision and constants, and a document stamped with another controller (a changed gain, a new
+    revision) is refused, naming what changed, instead of replayed as if it were this one's."""
+    import json
+
+    from stepstone.characters import kernel as kn
+
+    doc = json.loads(path_3d.read_text())
+    assert doc["controller"] == kn.controller_stamp()
+    other = {"revision": kn.CONTROLLER_REVISION + 1,
+             "constants": {**kn.CONTROLLER_CONSTANTS, "kp": kn.CONTROLLER_CONSTANTS["kp"] + 50}}
+    older = tmp_path / "hill3d-other-controller.json"
+    older.write_text(json.dumps({**doc, "controller": other}))
+    out = run_cli("evaluate", "--task", "HILL", "--gamma", "1", "--params", str(older))
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+    assert "adapted under another controller" in out.stderr and "run the job again" in out.stderr
+    assert f"revision {kn.CONTROLLER_REVISION + 1} -> {kn.CONTROLLER_REVISION}" in out.stderr
+    assert f"kp {other['constants']['kp']} -> {kn.CONTROLLER_CONSTANTS['kp']}" in out.stderr
+    unstamped = tmp_path / "hill3d-unstamped.json"  # written before documents carried it: read as before
+    unstamped.write_text(json.dumps({k: v for k, v in doc.items() if k != "controller"}))
+    assert run_cli("evaluate", "--task", "HILL", "--gamma", "1", "--params", str(unstamped)).returncode == 0

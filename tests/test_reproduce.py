@@ -84,7 +84,8 @@ def test_stored_paths_load_as_example_experiments(tmp_path, database_url):
            "stop_reason": "budget spent", "options": {"compare_gamma": 1.0}, "final": {"f_compare": float("nan")},
            "points": [{"gamma": g, "theta": {"a": g}, "f": 0.1, "terms": {}, "evaluations": i, "simulations": i,
                        "wall_s": 0.0, "kind": "advance"} for i, g in enumerate((0.0, 0.5, 1.0))]}
-    (folder / "hill-stoc2-seed0.json").write_text(json.dumps(doc))
+    physics = {"timestep_s": None, "foot_condim": None}  # the model it names: its job records it
+    (folder / "hill-stoc2-seed0.json").write_text(json.dumps({**doc, "physics": physics}))
     (folder / "hill-hybrid-seed0.json").write_text(json.dumps({**doc, "method": "HYBRID"}))
     # a path scored under the old success test is never shown as an example
     (folder / "hill-stoc3-seed0.json").write_text(json.dumps({**doc, "method": "STOC3", "schema": "stepstone.path/1"}))
@@ -96,6 +97,8 @@ def test_stored_paths_load_as_example_experiments(tmp_path, database_url):
     assert {j.method for j in jobs} == {"STOC2", "HYBRID"} and all(j.state == "finished" for j in jobs)
     assert [p.gamma for p in storage.points(jobs[0].id)] == [0.0, 0.5, 1.0]
     assert jobs[0].final == {"f_compare": None}  # NaN is not JSON: PostgreSQL refuses it
+    models = {j.method: j.model for j in jobs}  # a document naming no model gives a job claiming none
+    assert models == {"STOC2": {"physics": physics}, "HYBRID": None}
     storage.close()
 
 

@@ -35,6 +35,12 @@ def _no_nan(obj):
     return obj
 
 
+def _model(doc: dict) -> dict | None:
+    """The model a path document names (`tasks.model_stamp`'s halves it has), for its job to record."""
+    model = {k: doc[k] for k in ("physics", "controller") if doc.get(k) is not None}
+    return model or None
+
+
 def load_examples(storage: Storage, folder: Path | tuple[Path, ...] | None = None) -> int:
     """Import every (character, task, seed) group of path files as one finished experiment,
     once: only into a database that has no experiments yet. Returns how many were made."""
@@ -57,7 +63,7 @@ def load_examples(storage: Storage, folder: Path | tuple[Path, ...] | None = Non
             compare_gamma=(first.get("options") or {}).get("compare_gamma"),
             jobs=[{"method": d["method"], "points": [{**p, "theta": p["theta"]} for p in d["points"]],
                    "evaluations": d["evaluations"], "simulations": d["simulations"],
-                   "stop_reason": d["stop_reason"], "final": d.get("final")} for d in docs])
+                   "stop_reason": d["stop_reason"], "final": d.get("final"), "model": _model(d)} for d in docs])
         made += 1
     log.info("loaded %d example experiments from %s", made, ", ".join(str(f) for f in folders))
     return made

@@ -65,6 +65,9 @@ class Job(Base):
     checkpoint: Mapped[dict[str, Any] | None] = mapped_column(JSON)
     final: Mapped[dict[str, Any] | None] = mapped_column(JSON)
     region: Mapped[dict[str, Any] | None] = mapped_column(JSON)  # a region job's RegionSpec; NULL: a 1-D job
+    # what its controllers were tuned on besides θ (`tasks.model_stamp`), recorded by the runner that
+    # first ran it; NULL: not recorded (a job stored before 0004, or never run)
+    model: Mapped[dict[str, Any] | None] = mapped_column(JSON)
 
 
 def _column_type(tp):

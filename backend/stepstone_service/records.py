@@ -42,6 +42,7 @@ class JobRecord:
     lease_expires_at: dt.datetime | None
     final: dict[str, Any] | None
     region: dict[str, Any] | None = None  # a region job's RegionSpec fields; None for a 1-D job
+    model: dict[str, Any] | None = None  # `tasks.model_stamp` as its first runner had it; None: not recorded
 
     @property
     def kind(self) -> str:

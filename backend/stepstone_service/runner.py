@@ -19,7 +19,7 @@ import socket
 import threading
 import uuid
 
-from stepstone import continuation
+from stepstone import continuation, tasks
 from stepstone.evaluation import Evaluator
 from stepstone.methods import Method, StopReason
 from stepstone.region import Region, dense_check
@@ -154,8 +154,17 @@ class Runner:
         return self._stopping.is_set() or self._is_lost(job_id) or self.storage.is_cancel_requested(job_id)
 
     def _execute(self, job: JobRecord, checkpoint: dict | None) -> None:
+        # what this runner simulates besides θ; a job begun on another model or controller (a runner
+        # of another version) is not resumed here: its points would mix two controllers
+        model = tasks.model_stamp(job.task, job.character)
+        changed = tasks.model_mismatch(job.model, job.task, job.character) if job.model is not None else None
+        if changed is not None:
+            log.warning("job %s: not resumed, %s", job.id, changed)
+            self.storage.finish_job(job.id, self.owner, state="failed",
+                                    failure_reason=f"not resumed by a runner of another model: {changed}")
+            return
         if job.region is not None:
-            self._execute_region(job, checkpoint)
+            self._execute_region(job, checkpoint, model)
             return
         spec = job.spec
         method = spec.method_for(self.evaluator, checkpoint=checkpoint)  # a resumed job's new budget applies
@@ -165,7 +174,7 @@ class Runner:
             nonlocal stored
             rows = point_rows(m, stored)
             ok = self.storage.record_step(job.id, self.owner, points=rows, checkpoint=m.checkpoint(),
-                                          lease_s=self.lease_s, progress={
+                                          lease_s=self.lease_s, model=model, progress={
                                               "gamma_reached": m.state.gamma, "evaluations": m.evaluations,
                                               "simulations": m.state.simulations, "best_f": m.state.f,
                                               "wall_s": m.wall_s()})
@@ -192,7 +201,7 @@ class Runner:
         self.storage.finish_job(job.id, self.owner, state="finished", stop_reason=str(method.stop_reason),
                                 final=final)
 
-    def _execute_region(self, job: JobRecord, checkpoint: dict | None) -> None:
+    def _execute_region(self, job: JobRecord, checkpoint: dict | None, model: dict) -> None:
         """A region job: one continuation step of its running sub-run per store, as a 1-D job's steps
         are; each step's new or changed controllers on the map go out as one `region` event; at the
         end the dense check of theta(gamma, value) at the box's cell centres is its final report."""
@@ -204,7 +213,7 @@ class Runner:
             fresh = [p for p in now if shown.get((p["sub"], p["i"])) != p]
             shown.update(((p["sub"], p["i"]), p) for p in fresh)
             ok = self.storage.record_step(job.id, self.owner, points=[], checkpoint=region.checkpoint(),
-                                          lease_s=self.lease_s, region_points=fresh, progress={
+                                          lease_s=self.lease_s, region_points=fresh, model=model, progress={
                                               "gamma_reached": region.gamma_reached(),
                                               "evaluations": region.evaluations(),
                                               "simulations": region.simulations(), "budget": region.budget(),

@@ -28,6 +28,7 @@ from typing import Any
 from sqlalchemy import and_, func, or_, select, text, update
 from sqlalchemy.orm import Session, sessionmaker
 
+from stepstone import tasks
 from stepstone.methods.path import PathPoint, point_fields
 from stepstone.region import RegionSpec
 from stepstone.runspec import ExperimentSpec, RunOptions, RunSpec
@@ -69,7 +70,8 @@ def _job_record(j: Job) -> JobRecord:
         stop_reason=j.stop_reason, failure_reason=j.failure_reason, wall_s=j.wall_s,
         points_count=j.points_count, attempts=j.attempts, cancel_requested=j.cancel_requested,
         lease_owner=j.lease_owner, lease_expires_at=_aware(j.lease_expires_at),
-        final=dict(j.final) if j.final else None, region=dict(j.region) if j.region else None)
+        final=dict(j.final) if j.final else None, region=dict(j.region) if j.region else None,
+        model=dict(j.model) if j.model else None)
 
 
 _POINT_FIELDS = tuple(point_fields())
@@ -88,9 +90,14 @@ def _event_record(e: Event) -> EventRecord:
 def resume_refusal(job: Job | JobRecord, budget: int | None) -> Conflict | None:
     """Why resuming this job (with this new budget) is refused, or None: only a job that is not
     queued or running resumes; a finished one only if it spent its budget, and with a larger one;
-    a new budget must be larger than the evaluations already spent."""
+    a new budget must be larger than the evaluations already spent; a job adapted on another model
+    or controller than this version's (`tasks.model_mismatch`) does not resume: its path would
+    mix two controllers."""
     if job.state in ACTIVE_STATES:
         return Conflict(f"job {job.id} is {job.state}; only finished, failed or cancelled jobs resume")
+    changed = tasks.model_mismatch(job.model, job.task, job.character) if job.model is not None else None
+    if changed is not None:
+        return Conflict(f"job {job.id} does not resume here: {changed}")
     if job.region is not None and (budget is not None or job.state == "finished"):
         return Conflict(f"job {job.id} is a region: its budgets are its spec's, and a finished region is done; "
                         "only a cancelled or failed one resumes", ("body", "budget") if budget is not None else ())
@@ -237,7 +244,8 @@ class Storage:
     def import_experiment(self, *, task: str, seed: int, budget: int, character: str, options: dict,
                           compare_gamma: float | None, jobs: Sequence[dict]) -> ExperimentRecord:
         """Store a finished experiment from path documents (the reproduction's examples).
-        Each job dict has method, points (as stored), evaluations, simulations, stop_reason, final."""
+        Each job dict has method, points (as stored), evaluations, simulations, stop_reason, final, and
+        model (the document's `physics` and `controller`; None where it names neither)."""
         with self._writing() as s:
             now = utcnow()
             exp = Experiment(task=task, methods=[j["method"] for j in jobs], budget=budget, seed=seed,
@@ -253,7 +261,7 @@ class Storage:
                           evaluations=j["evaluations"], simulations=j["simulations"],
                           best_f=pts[-1]["f"] if pts else None, stop_reason=j["stop_reason"],
                           wall_s=pts[-1]["wall_s"] if pts else 0.0, points_count=len(pts), attempts=0,
-                          cancel_requested=False, final=j.get("final"))
+                          cancel_requested=False, final=j.get("final"), model=j.get("model"))
                 s.add(job)
                 s.flush()
                 for seq, p in enumerate(pts):
@@ -456,15 +464,18 @@ class Storage:
         return s.execute(q).scalar()
 
     def record_step(self, job_id: int, owner: str, *, points: Sequence[dict], progress: dict[str, Any],
-                    checkpoint: dict, lease_s: float, region_points: Sequence[dict] = ()) -> bool:
+                    checkpoint: dict, lease_s: float, region_points: Sequence[dict] = (),
+                    model: dict | None = None) -> bool:
         """Append new path points (each with its seq), update progress and the checkpoint,
-        all at once. A region job stores no path points: its step's new controllers on the map
-        (`Region.map_points`) go out as one `region` event instead. False if this owner no
-        longer holds the job."""
+        all at once; `model` (`tasks.model_stamp`) is recorded if the job has none yet. A region
+        job stores no path points: its step's new controllers on the map (`Region.map_points`) go
+        out as one `region` event instead. False if this owner no longer holds the job."""
         with self._writing() as s:
             job = self._owned(s, job_id, owner)
             if job is None:
                 return False
+            if model is not None and job.model is None:
+                job.model = model
             for p in points:
                 if p["seq"] < job.points_count:
                     continue  # already stored (a retried write)

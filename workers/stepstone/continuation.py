@@ -18,7 +18,7 @@ from stepstone.errors import InvalidInput
 from stepstone.evaluation import Candidate, Evaluator
 from stepstone.methods import Path
 from stepstone.runspec import REPORT_MIN_RUNS, RunSpec
-from stepstone.tasks import Task, check_path_model
+from stepstone.tasks import Task, check_path_model, model_stamp
 
 
 def versions() -> dict:
@@ -30,21 +30,26 @@ def versions() -> dict:
 
 def read_path(doc: dict) -> Path:
     """A path document read for use against its task: its schema and fields (`Path.from_json`)
-    and the model it was adapted on (`tasks.check_path_model`)."""
+    and the model and controller it was adapted on (`tasks.check_path_model`)."""
     path = Path.from_json(doc)
     check_path_model(doc)
     return path
 
 
-def path_document(path: Path, spec: RunSpec, *, final: dict | None = None, job: dict | None = None) -> dict:
+def path_document(path: Path, spec: RunSpec, *, final: dict | None = None, job: dict | None = None,
+                  model: dict | None = None) -> dict:
     """The one path document (schema stepstone.path/2), from the CLI and the service alike:
-    the path, its spec, every parameter with its unit, the resolved gammas, the model it ran on
-    (`Task.physics`; `read_path` refuses it for a task that now runs another), the final
-    report and the software versions."""
+    the path, its spec, every parameter with its unit, the resolved gammas, what it was adapted on
+    besides θ (`physics`, the task's model settings, and `controller`, the control law's revision
+    and constants: `model`, a `tasks.model_stamp` — a job's recorded one; by default this
+    version's; `read_path` refuses a document whose model or controller is no longer the task's),
+    the final report and the software versions. A half of `model` that is None (a job stored
+    before it was recorded) is left out: the document does not claim a model it cannot vouch for."""
     task = spec.task_for()
+    stamp = model_stamp(spec.task, spec.character) if model is None else model
     path.meta.update({
         "parameters": [p.public() for p in task.parameters], "character": spec.character,
-        "physics": task.physics.public(),
+        **{k: stamp[k] for k in ("physics", "controller") if stamp.get(k) is not None},
         "gamma_unit": task.gamma_unit, "gamma0": task.gamma0, "delta_gamma": spec.delta_gamma,
         "gamma_target": spec.gamma_target, "options": spec.options.model_dump(),
         "spec": spec.model_dump(mode="json"), "final": final, "versions": versions(),

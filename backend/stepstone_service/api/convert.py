@@ -32,7 +32,7 @@ def job_public(job: JobRecord) -> JobPublic:
             "stop_reason", "failure_reason", "wall_s", "points_count", "attempts", "cancel_requested", "final")},
         age_s=(utcnow() - job.created_at).total_seconds(), gamma0=task["gamma0"],
         gamma_target=spec.gamma_target if job.region is None else job.region["gamma_target"],
-        gamma_unit=task["gamma_unit"], kind=job.kind, region=job.region)
+        gamma_unit=task["gamma_unit"], kind=job.kind, region=job.region, model=job.model)
 
 
 def experiment_state(jobs: list[JobRecord]) -> str:

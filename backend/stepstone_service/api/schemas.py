@@ -73,6 +73,10 @@ class JobPublic(BaseModel):
     kind: Literal["path", "region"] = Field("path", description="one continuation path, or a region "
                                                                 "(GET /api/jobs/{id}/region)")
     region: dict[str, Any] | None = Field(None, description="a region job's spec (POST /api/regions)")
+    model: dict[str, Any] | None = Field(None, description="what its controllers were tuned on besides θ, as "
+                                                          "the runner that first ran it had it: `physics` and "
+                                                          "`controller`, as in its path document; null: not "
+                                                          "recorded (not run yet, or stored before it was)")
 
 
 class JobsPublic(BaseModel):
@@ -333,6 +337,15 @@ class PathPhysics(BaseModel):
     foot_condim: int | None
 
 
+class PathController(BaseModel):
+    """`kernel.controller_stamp()`: the control law's revision and its constants (gains, the
+    state machine's and the stop rules' thresholds), by name."""
+
+    model_config = _DOC
+    revision: int
+    constants: dict[str, float]
+
+
 class PathJob(BaseModel):
     model_config = _DOC
     id: int
@@ -358,6 +371,8 @@ class PathDocument(BaseModel):
     character: str
     physics: PathPhysics | None = Field(None, description="the model it ran on; absent in documents written "
                                                           "before it was added")
+    controller: PathController | None = Field(None, description="the controller it was adapted under; absent "
+                                                                "in documents written before it was added")
     parameters: list[PathParameter]
     theta0: dict[str, float]
     points: list[PathDocumentPoint]

@@ -36,33 +36,68 @@ def document_character(doc: dict) -> str | None:
     return doc.get("character") or (doc.get("spec") or {}).get("character")
 
 
-def check_path_model(doc: dict) -> None:
-    """A path is only as good as the model it was adapted on: a path document that names its model
-    (`physics`, written since the 3D tasks got their lighter one) is refused for a task that now
-    runs another, since its controllers were tuned there and need not do the task here. A
-    document without it was written before documents carried their model and passes. (Read a
-    document for use with `continuation.read_path`, which applies this.)"""
+def model_stamp(task: str, character: str = "planar") -> dict:
+    """What a path's controllers were tuned on besides θ, as it is now: the task's model settings
+    (`Task.physics.public()`) and the controller (`kernel.controller_stamp()`). A path document
+    carries both halves (`physics`, `controller`); a job records them when a runner first runs
+    it (the service's `jobs.model`)."""
+    from stepstone.characters import kernel as kn
+
+    return {"physics": get_task(task, character).physics.public(), "controller": kn.controller_stamp()}
+
+
+def model_mismatch(stored: dict, task: str, character: str = "planar") -> str | None:
+    """Why controllers tuned on `stored` (a `model_stamp`; a half that is absent or None was not
+    recorded, as in documents written before it was, and passes) need not do `task` on this
+    model and controller; None when they match. The one rule: `check_path_model` refuses a path
+    document by it, the service a job's replay and a runner a job's resumption."""
+    from stepstone.characters import kernel as kn
     from stepstone.tasks.base import Physics
 
-    stored = doc.get("physics")
-    if stored is None:
-        return
-    character = document_character(doc) or "planar"
-    try:
-        then = Physics(**stored)
-    except TypeError:
-        raise InvalidInput(f"malformed path file: physics {stored!r} is not a model's settings") from None
-    now = get_task(str(doc.get("task")), character).physics
-    if then != now:
-        def named(p: Physics) -> str:
-            return "the character's own model" if p == Physics() else f"a model with {p}"
-        raise InvalidInput(f"this {doc['task']} path of the {character} character was adapted on {named(then)}, but "
-                           f"the task now runs {named(now)}: its controllers were tuned for the other model and need "
-                           "not do the task on this one; run the job again")
+    physics, controller = stored.get("physics"), stored.get("controller")
+    if physics is not None:
+        try:
+            then = Physics(**physics)
+        except TypeError:
+            raise InvalidInput(f"malformed path file: physics {physics!r} is not a model's settings") from None
+        now = get_task(task, character).physics
+        if then != now:
+            def named(p: Physics) -> str:
+                return "the character's own model" if p == Physics() else f"a model with {p}"
+            return (f"this {task} path of the {character} character was adapted on {named(then)}, but the task "
+                    f"now runs {named(now)}: its controllers were tuned for the other model and need not do the "
+                    "task on this one; run the job again")
+    if controller is not None:
+        now_c = kn.controller_stamp()
+        if not isinstance(controller, dict) or not isinstance(controller.get("constants", {}), dict):
+            raise InvalidInput(f"malformed path file: controller {controller!r} is not a controller's stamp")
+        if controller != now_c:
+            then_k, now_k = controller.get("constants") or {}, now_c["constants"]
+            changed = [f"{k} {then_k.get(k, 'absent')} -> {now_k.get(k, 'absent')}"
+                       for k in sorted(set(then_k) | set(now_k)) if then_k.get(k) != now_k.get(k)]
+            if controller.get("revision") != now_c["revision"]:
+                changed.insert(0, f"revision {controller.get('revision')} -> {now_c['revision']}")
+            return (f"this {task} path of the {character} character was adapted under another controller than "
+                    f"the one this version runs ({', '.join(changed[:4])}{', ...' if len(changed) > 4 else ''}): "
+                    "its controllers were tuned for the other and need not do the task under this one; "
+                    "run the job again")
+    return None
+
+
+def check_path_model(doc: dict) -> None:
+    """A path is only as good as the model and controller it was adapted on: a path document that
+    names them (`physics`, written since the 3D tasks got their lighter model; `controller`, since
+    the controller's revision and constants were stamped) is refused, with the reason
+    (`model_mismatch`), for a task that now runs another. A document without them passes. (Read a
+    document for use with `continuation.read_path`, which applies this.)"""
+    reason = model_mismatch(doc, str(doc.get("task")), document_character(doc) or "planar")
+    if reason is not None:
+        raise InvalidInput(reason)
 
 
 TASKS: dict[str, Task] = tasks_for("planar")  # the planar character's, the default
 
 
-__all__ = ["TASKS", "TASK_NAMES", "check_path_model", "document_character", "get_task", "tasks_for", "InvalidInput",
+__all__ = ["TASKS", "TASK_NAMES", "check_path_model", "document_character", "get_task", "model_mismatch",
+           "model_stamp", "tasks_for", "InvalidInput",
            "Layout", "Parameter", "Task"]
