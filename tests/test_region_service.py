@@ -13,7 +13,8 @@ from test_api import _sse, _wait
 from test_faults import _env, _kill, _spawn, _wait_for
 from test_region import _facts
 
-from stepstone import region, replay
+from stepstone import region, replay, tasks
+from stepstone.errors import InvalidInput
 from stepstone.evaluation import BatchedEvaluator
 from stepstone.tasks import get_task
 from stepstone_service import regions
@@ -66,6 +67,11 @@ def test_a_region_job_is_the_region_the_cli_makes_and_serves_its_map(parts, refe
     assert doc.status_code == 200 and "attachment" in doc.headers["content-disposition"]
     doc = doc.json()
     assert doc["schema"] == region.SCHEMA and _facts(doc) == _facts(reference)
+    # it names the model and controller the job recorded, and is refused under another controller
+    assert {k: doc[k] for k in ("physics", "controller")} == tasks.model_stamp("STEPUP") == done["model"]
+    other = {**doc, "controller": {**doc["controller"], "revision": doc["controller"]["revision"] + 1}}
+    with pytest.raises(InvalidInput, match="this STEPUP region of the planar character was adapted under another"):
+        region.Family.from_document(other)
 
     view = client.get(f"/api/jobs/{job['id']}/region").json()
     fam = region.Family.from_document(doc)

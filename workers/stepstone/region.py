@@ -38,6 +38,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from stepstone import tasks
 from stepstone.errors import InvalidInput
 from stepstone.methods import Outcome, Path, PathPoint, Problem, StopReason, get_method
 from stepstone.runspec import (
@@ -504,14 +505,20 @@ class Region:
         return Family.from_subruns(self.spec, [s for s in self.subruns if s.path is not None and s.role != "spine"],
                                    self.axis)
 
-    def document(self, *, check: dict | None = None) -> dict:
+    def document(self, *, check: dict | None = None, model: dict | None = None) -> dict:
+        """The region as a `stepstone.region/1` document; it names the model and controller its
+        paths were adapted under (`physics`, `controller`: `model`, a `tasks.model_stamp` — a job's
+        recorded one, by default this version's; a half that is None is left out), and
+        `Family.from_document` refuses one of another (`tasks.model_mismatch`)."""
         from stepstone import continuation
 
         s, t, a = self.spec, self.task, self.axis
         spine = next((x.path for x in self.subruns if x.role == "spine"), None)
         fam = self.family()
+        stamp = tasks.model_stamp(t.name, s.character) if model is None else model
         return {
             "schema": SCHEMA, "spec": s.model_dump(mode="json"), "task": t.name, "character": s.character,
+            **{k: stamp[k] for k in ("physics", "controller") if stamp.get(k) is not None},
             "method": s.method, "strategy": s.strategy,
             "axes": [{"name": t.gamma_name, "unit": t.gamma_unit, "field": "gamma", "from": t.gamma0,
                       "to": s.gamma_target, "delta": t.delta_gamma},
@@ -592,6 +599,12 @@ class Family:
             raise InvalidInput(f"not a Stepstone region (schema {doc.get('schema')!r}, expected {SCHEMA!r})")
         try:
             spec = RegionSpec.model_validate(doc["spec"])
+        except (KeyError, TypeError, ValueError) as err:
+            raise InvalidInput(f"malformed region file: {err}") from None
+        changed = tasks.model_mismatch(doc, spec.task, spec.character)
+        if changed is not None:
+            raise InvalidInput(changed.replace(" path ", " region ", 1))
+        try:
             return cls(doc["lines_along"], tuple(Line(float(ln["at"]), tuple(Path.from_json(p) for p in ln["paths"]))
                                                  for ln in doc["lines"]),
                        tuple(sorted(float(x) for x in doc.get("splits", []))), interpolation_for(spec),
