@@ -336,6 +336,17 @@ def test_stepstone_robustness_prints_survival_per_kind_and_magnitude(run_cli):
         assert kind in res.stdout
 
 
+def test_stepstone_robustness_family_checks_each_midpoint_of_a_stored_path(run_cli):
+    doc = json.loads((ROOT / "docs/reproduction/paths/hill-hybrid-seed0.json").read_text())
+    gammas = [p["gamma"] for p in doc["points"]]
+    res = run_cli("robustness", "--task", "HILL", "--params", "docs/reproduction/paths/hill-hybrid-seed0.json",
+                  "--family", "--runs", "1", "--json")
+    assert res.returncode == 0, res.stderr
+    report = json.loads(res.stdout)
+    assert report["midpoints"] == sum(a != b for a, b in zip(gammas, gammas[1:], strict=False)) == report["runs"]
+    assert 0 <= report["survived"] <= report["runs"] and set(report["by_kind"]) == set(perturb.KINDS)
+
+
 @pytest.mark.parametrize(("args", "needle"), [
     (("--task", "HILL", "--runs", "8"), "--runs must be at least 32"),
     (("--task", "HILL", "--runs", "0"), "must be at least 1"),
@@ -344,6 +355,8 @@ def test_stepstone_robustness_prints_survival_per_kind_and_magnitude(run_cli):
     (("--task", "HILL", "--params", "docs/reproduction/paths/hill-hybrid-seed0.json", "--family", "--at-gamma", "3"),
      "leave out --at-gamma"),
     (("--task", "ICE", "--params", "docs/reproduction/paths/hill-hybrid-seed0.json"), "is a HILL path, not ICE"),
+    (("--task", "ICE", "--params", "docs/reproduction/paths/hill-hybrid-seed0.json", "--family"),
+     "is a HILL path, not ICE"),
     (("--task", "HILL", "--at-gamma", "99"), "gamma"),
 ])
 def test_stepstone_robustness_bad_input_is_one_line(run_cli, args, needle):

@@ -163,19 +163,26 @@ def _task_and_params(args):
     return get_task(args.task, character or "planar"), data
 
 
+def _path(args, task, data):
+    """The path file --params holds, read for use (`continuation.read_path`), for this task and
+    with points."""
+    from stepstone import continuation
+
+    path = continuation.read_path(data)
+    if path.task != task.name:
+        raise UsageError(f"{args.params} is a {path.task} path, not {task.name}")
+    if not path.points:
+        raise UsageError(f"{args.params} is a path without points")
+    return path
+
+
 def _controller(args, task, data, gamma_default):
     """(gamma, theta) from --params (a JSON object of parameters, or a path file) and --at-gamma."""
     theta = task.theta0()
     gamma = gamma_default
     if args.params:
         if _is_path(data):
-            from stepstone import continuation
-
-            path = continuation.read_path(data)
-            if path.task != task.name:
-                raise UsageError(f"{args.params} is a {path.task} path, not {task.name}")
-            if not path.points:
-                raise UsageError(f"{args.params} is a path without points")
+            path = _path(args, task, data)
             at = args.at_gamma if args.at_gamma is not None else path.points[-1].gamma
             theta = path.theta_at(at)
             gamma = at if gamma is None else gamma
@@ -293,8 +300,7 @@ def cmd_robustness(args) -> int:
             raise UsageError("--family needs --params PATH.json, a path file")
         if args.at_gamma is not None:
             raise UsageError("--family checks the controllers between the path's points: leave out --at-gamma")
-        _controller(args, task, data, None)  # the path's checks: its task, its points
-        path = continuation.read_path(data)
+        path = _path(args, task, data)
         runs = 10 if args.runs is None else args.runs
         total = runs * sum(a.gamma != b.gamma for a, b in zip(path.points, path.points[1:], strict=False))
     else:
