@@ -201,17 +201,20 @@ def test_a_path_names_its_controller_and_is_refused_under_another(run_cli, path_
     from stepstone.characters import kernel as kn
 
     doc = json.loads(path_3d.read_text())
-    assert doc["controller"] == kn.controller_stamp()
-    other = {"revision": kn.CONTROLLER_REVISION + 1,
-             "constants": {**kn.CONTROLLER_CONSTANTS, "kp": kn.CONTROLLER_CONSTANTS["kp"] + 50}}
+    now = kn.controller_stamp(kn.BIPED3D)
+    assert doc["controller"] == now and set(now["constants"]) == set(kn.CONTROLLER_CONSTANTS)
+    # the planar controller's stamp has only what the planar torques read: a 3D-only change leaves it
+    assert set(now["constants"]) - set(kn.controller_stamp(kn.PLANAR)["constants"]) == set(
+        kn.CONTROLLER_CONSTANTS_3D_ONLY)
+    other = {"revision": now["revision"] + 1, "constants": {**now["constants"], "kp": now["constants"]["kp"] + 50}}
     older = tmp_path / "hill3d-other-controller.json"
     older.write_text(json.dumps({**doc, "controller": other}))
     out = run_cli("evaluate", "--task", "HILL", "--gamma", "1", "--params", str(older))
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
     assert "adapted under another controller" in out.stderr and "run the job again" in out.stderr
-    assert f"revision {kn.CONTROLLER_REVISION + 1} -> {kn.CONTROLLER_REVISION}" in out.stderr
-    assert f"kp {other['constants']['kp']} -> {kn.CONTROLLER_CONSTANTS['kp']}" in out.stderr
+    assert f"revision {now['revision'] + 1} -> {now['revision']}" in out.stderr
+    assert f"kp {other['constants']['kp']} -> {now['constants']['kp']}" in out.stderr
     unstamped = tmp_path / "hill3d-unstamped.json"  # written before documents carried it: read as before
     unstamped.write_text(json.dumps({k: v for k, v in doc.items() if k != "controller"}))
     assert run_cli("evaluate", "--task", "HILL", "--gamma", "1", "--params", str(unstamped)).returncode == 0

@@ -338,8 +338,8 @@ class PathPhysics(BaseModel):
 
 
 class PathController(BaseModel):
-    """`kernel.controller_stamp()`: the control law's revision and its constants (gains, the
-    state machine's and the stop rules' thresholds), by name."""
+    """`Character.controller_stamp`: the character's control-law revision and the constants it
+    reads (gains, the state machine's and the stop rules' thresholds), by name."""
 
     model_config = _DOC
     revision: int

@@ -45,6 +45,11 @@ class Character:
         """The first userdata slot of this character's simulations."""
         return kernel.MAGIC[self.kind]
 
+    @property
+    def controller_stamp(self) -> dict:
+        """`kernel.controller_stamp` of this character's kind: its control law's revision and constants."""
+        return kernel.controller_stamp(self.kind)
+
     def userdata_rows(self, model, *arrays) -> np.ndarray:
         return kernel.userdata_rows(self.kind, model, *arrays)
 

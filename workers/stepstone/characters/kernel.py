@@ -181,17 +181,23 @@ CONTROLLER_CONSTANTS = {
     "fell_heading_rad": _FELL_HEADING_RAD, "left_course_y_m": _LEFT_COURSE_Y_M,
     "stall_state_s": _STALL_STATE_S, "backward_step_m": _BACKWARD_STEP_M, "max_qvel": _MAX_QVEL,
 }
-# The control law's revision: raise it with any change of what the kernel does with θ that no
-# constant above shows (a new term in a torque, a new rule of the state machine), so that a path
-# adapted under the old law is told apart from one adapted under the new (`controller_stamp`).
-CONTROLLER_REVISION = 1
+# The constants only the 3D character's torques read: a planar controller's stamp leaves them out,
+# so a change of the 3D controller alone leaves every planar path valid.
+CONTROLLER_CONSTANTS_3D_ONLY = ("kp_stance_roll", "kd_stance_roll", "blend_3d_s")
+# Each kind's control-law revision: raise a kind's with any change of what the kernel does with θ
+# for it that no constant shows (a new term in a torque, a new rule of the state machine), so a
+# path adapted under the old law is told apart from one adapted under the new (`controller_stamp`).
+CONTROLLER_REVISION = {PLANAR: 1, BIPED3D: 1}
 
 
-def controller_stamp() -> dict:
-    """The controller a θ was tuned for, beyond the character and the task's model: the control
-    law's revision and its constants. A path document carries it (`controller`) and a job records
-    it, so a path is not silently replayed under another controller (`tasks.model_mismatch`)."""
-    return {"revision": CONTROLLER_REVISION, "constants": dict(CONTROLLER_CONSTANTS)}
+def controller_stamp(kind: int) -> dict:
+    """The controller a θ was tuned for, beyond the character's model and the task's physics: the
+    control law's revision for this kind (PLANAR or BIPED3D) and the constants it reads. A path
+    document carries it (`controller`) and a job records it, so a path is not silently replayed
+    under another controller (`tasks.model_mismatch`)."""
+    return {"revision": CONTROLLER_REVISION[kind],
+            "constants": {k: v for k, v in CONTROLLER_CONSTANTS.items()
+                          if kind == BIPED3D or k not in CONTROLLER_CONSTANTS_3D_ONLY}}
 
 # --- the character layouts: model addresses the kernel reads, as one int array.
 # Entries 0-17 mean the same for every character: 1 is the root's x (qpos and qvel), 12

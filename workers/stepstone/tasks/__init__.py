@@ -38,12 +38,13 @@ def document_character(doc: dict) -> str | None:
 
 def model_stamp(task: str, character: str = "planar") -> dict:
     """What a path's controllers were tuned on besides θ, as it is now: the task's model settings
-    (`Task.physics.public()`) and the controller (`kernel.controller_stamp()`). A path document
-    carries both halves (`physics`, `controller`); a job records them when a runner first runs
-    it (the service's `jobs.model`)."""
-    from stepstone.characters import kernel as kn
+    (`Task.physics.public()`) and the character's controller (`Character.controller_stamp`). A path
+    document carries both halves (`physics`, `controller`); a job records them when a runner first
+    runs it (the service's `jobs.model`)."""
+    from stepstone.characters import get_character
 
-    return {"physics": get_task(task, character).physics.public(), "controller": kn.controller_stamp()}
+    return {"physics": get_task(task, character).physics.public(),
+            "controller": get_character(character).controller_stamp}
 
 
 def model_mismatch(stored: dict, task: str, character: str = "planar") -> str | None:
@@ -51,7 +52,7 @@ def model_mismatch(stored: dict, task: str, character: str = "planar") -> str | 
     recorded, as in documents written before it was, and passes) need not do `task` on this
     model and controller; None when they match. The one rule: `check_path_model` refuses a path
     document by it, the service a job's replay and a runner a job's resumption."""
-    from stepstone.characters import kernel as kn
+    from stepstone.characters import get_character
     from stepstone.tasks.base import Physics
 
     physics, controller = stored.get("physics"), stored.get("controller")
@@ -68,7 +69,7 @@ def model_mismatch(stored: dict, task: str, character: str = "planar") -> str | 
                     f"now runs {named(now)}: its controllers were tuned for the other model and need not do the "
                     "task on this one; run the job again")
     if controller is not None:
-        now_c = kn.controller_stamp()
+        now_c = get_character(character).controller_stamp
         if not isinstance(controller, dict) or not isinstance(controller.get("constants", {}), dict):
             raise InvalidInput(f"malformed path file: controller {controller!r} is not a controller's stamp")
         if controller != now_c:
