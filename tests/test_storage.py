@@ -97,6 +97,34 @@ def test_a_step_stores_points_progress_and_checkpoint_together(storage):
     assert [p.seq for p in storage.points(job.id, after=0)] == [1, 2]
 
 
+def test_a_job_keeps_the_model_its_first_runner_recorded_and_resumes_only_under_it(storage):
+    """The model (`tasks.model_stamp`) is recorded with the first step, read back exactly (its
+    floats too, on both databases), never overwritten by a later step, and a job recorded under
+    another controller is refused a resume."""
+    from stepstone import tasks
+
+    job = _job(storage, budget=10)
+    assert job.model is None  # not run yet
+    now = tasks.model_stamp("HILL")
+    storage.claim_job("r", lease_s=30)
+    assert storage.record_step(job.id, "r", points=[_point(0)], progress={"evaluations": 10}, checkpoint={},
+                               lease_s=30, model=now)
+    other = {**now, "controller": {**now["controller"], "revision": now["controller"]["revision"] + 1}}
+    assert storage.record_step(job.id, "r", points=[_point(1)], progress={}, checkpoint={}, lease_s=30, model=other)
+    assert storage.get_job(job.id).model == now and tasks.model_mismatch(storage.get_job(job.id).model, "HILL") is None
+    storage.finish_job(job.id, "r", state="finished", stop_reason="budget spent")
+    assert storage.resume_job(job.id, budget=20).state == "queued"  # its own model: resumes
+
+    stale = _job(storage, budget=10)
+    assert [storage.claim_job("r2", lease_s=30)[0].id for _ in range(2)] == [job.id, stale.id]  # oldest first
+    storage.record_step(stale.id, "r2", points=[_point(0)], progress={"evaluations": 10}, checkpoint={}, lease_s=30,
+                        model=other)
+    storage.finish_job(stale.id, "r2", state="finished", stop_reason="budget spent")
+    with pytest.raises(Conflict, match="does not resume here: .*another controller"):
+        storage.resume_job(stale.id, budget=20)
+    assert storage.get_job(stale.id).state == "finished"  # nothing changed
+
+
 def test_event_ids_only_grow_and_resume_after_an_id(storage):
     job = _job(storage)
     storage.claim_job("r", lease_s=30)
