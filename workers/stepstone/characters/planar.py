@@ -79,6 +79,9 @@ def sensors_xml(load_joints: tuple[str, ...]) -> str:
 
 
 def _sensors(side: str) -> str:
+    # `*_ankle_pos` is a `body` frame sensor, so it reads the foot's centre of mass (MuJoCo's
+    # inertial frame, mid-sole: 5-6 cm ahead of the ankle joint), not the joint (`xbody`): the
+    # balance feedback's d is measured from it, and the nominal tables were tuned with it.
     return f"""
     <touch name="{side}_foot_touch" site="{side}_sole"/>
     <touch name="{side}_shank_touch" site="{side}_shank"/>

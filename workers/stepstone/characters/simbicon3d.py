@@ -11,7 +11,7 @@ in the coronal one, stiffly in roll, pitch and yaw. The swing thigh is servoed
 to a world orientation in the heading frame (the pelvis's yaw): pitched
 `swing_hip` + cd·d + cv·v forward and abducted `swing_hip_lat` + cd_lat·d_lat +
 cv_lat·v_lat away from the stance leg, d and v the centre of mass relative to
-the stance ankle and its velocity, in the heading frame (quaternion PD on the
+the stance foot (its own centre of mass, mid-sole) and its velocity, in the heading frame (quaternion PD on the
 shortest arc). The stance hip takes tau_stance = -tau_torso - tau_swing (less
 the waist's reaction on the pelvis) as 3-vectors; each ball hip's three motors
 get the torque in the thigh's frame. Knees, ankles (pitch and roll), the waist

@@ -29,7 +29,8 @@ exceptions that make SIMBICON balance:
   *world* frame, not relative to a parent link;
 * the swing hip is servoed so that the swing *thigh* has a world-frame angle, and that angle
   moves with the balance feedback  target = swing_hip + cd d + cv v,  d being the horizontal
-  distance from the stance ankle to the centre of mass and v the centre of mass's velocity:
+  distance from the stance foot (its centre of mass, mid-sole, 5-6 cm ahead of the ankle joint)
+  to the centre of mass and v the centre of mass's velocity:
   falling forward, the walker steps further forward;
 * no servo drives the stance hip; it takes what the torso needs less what the swing hip
   (and the waist) already apply: tau_stance = -tau_torso - tau_swing - tau_waist. The
@@ -167,7 +168,7 @@ class Addresses:
         self.hand_touch = pair(sensor, "hand_touch")
         self.foot_x = pair(sensor, "foot_pos")  # the sole's centre: x and z
         self.foot_z = pair(sensor, "foot_pos", 2)
-        self.ankle_x = pair(sensor, "ankle_pos")  # the ankle joint: x and y
+        self.ankle_x = pair(sensor, "ankle_pos")  # the foot body's centre of mass (mid-sole): x and y
         self.ankle_y = pair(sensor, "ankle_pos", 1)
         self.knee_q, self.knee_v, self.knee_c = pair(qpos, "knee"), pair(dof, "knee"), pair(motor, "knee")
         self.ankle_q, self.ankle_v, self.ankle_c = pair(qpos, "ankle"), pair(dof, "ankle"), pair(motor, "ankle")
@@ -361,7 +362,7 @@ class Simbicon:
         tau_waist = pd(c["kp"], c["kd"], row["waist"], q[a.waist_q], v[a.waist_v])
         ctrl[a.waist_c] = tau_waist
         phi, dphi = q[a.pitch_q], v[a.pitch_v]  # the pelvis's world pitch
-        d = sens[a.com_x] - sens[a.ankle_x[stance]]  # the centre of mass ahead of the stance ankle
+        d = sens[a.com_x] - sens[a.ankle_x[stance]]  # the centre of mass ahead of the stance foot
         target = row["swing_hip"] + row["cd"] * d + row["cv"] * sens[a.com_vx]  # the swing thigh, world frame
         tau_swing = pd(c["kp"], c["kd"], target, phi + q[a.hip_q[swing]], dphi + v[a.hip_v[swing]])
         tau_torso = pd(c["kp_torso"], c["kd_torso"], row["torso"], phi, dphi)
