@@ -12,12 +12,18 @@ from stepstone_service.records import JobRecord, PointRecord
 from stepstone_service.storage import Conflict
 
 
-def job_path(job: JobRecord, points: list[PointRecord]) -> Path:
-    """The job's path, to simulate its controllers on this version's model and controller: a 409
-    (`Conflict`) when the job recorded another (`tasks.model_mismatch`)."""
-    changed = tasks.model_mismatch(job.model, job.task, job.character) if job.model is not None else None
+def check_model(job: JobRecord) -> None:
+    """Before a stored job's controllers are simulated again (a path's or a region's): a 409
+    (`Conflict`) when the job recorded another model or controller (`tasks.model_mismatch`)."""
+    changed = tasks.model_mismatch(job.model, job.task, job.character)
     if changed is not None:
         raise Conflict(f"job {job.id}: {changed}", ("path", "job_id"))
+
+
+def job_path(job: JobRecord, points: list[PointRecord]) -> Path:
+    """The job's path, to simulate its controllers on this version's model and controller
+    (`check_model` first)."""
+    check_model(job)
     return _path(job, points)
 
 

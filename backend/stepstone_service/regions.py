@@ -12,11 +12,9 @@ from __future__ import annotations
 
 import threading
 
-from stepstone import tasks
 from stepstone.region import Region, RegionSpec, interpolation_for
-from stepstone_service import motion
+from stepstone_service import motion, paths
 from stepstone_service.records import JobRecord
-from stepstone_service.storage import Conflict
 
 
 def budget_of(spec: RegionSpec) -> int:
@@ -58,10 +56,8 @@ def region_document(job: JobRecord, checkpoint: dict | None) -> dict:
 
 def point(job: JobRecord, checkpoint: dict | None, gamma: float, value: float):
     """The region and theta(gamma, value) (an InvalidInput where the family does not reach; a
-    `Conflict` for a job adapted on another model or controller, `tasks.model_mismatch`)."""
-    changed = tasks.model_mismatch(job.model, job.task, job.character) if job.model is not None else None
-    if changed is not None:
-        raise Conflict(f"job {job.id}: {changed}", ("path", "job_id"))
+    `Conflict` for a job adapted on another model or controller, `paths.check_model`)."""
+    paths.check_model(job)
     r = _region(job, checkpoint)
     theta = r.family().theta_at(float(gamma), float(value))  # InvalidInput where the family does not reach
     return r, theta

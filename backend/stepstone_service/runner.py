@@ -157,7 +157,7 @@ class Runner:
         # what this runner simulates besides θ; a job begun on another model or controller (a runner
         # of another version) is not resumed here: its points would mix two controllers
         model = tasks.model_stamp(job.task, job.character)
-        changed = tasks.model_mismatch(job.model, job.task, job.character) if job.model is not None else None
+        changed = tasks.model_mismatch(job.model, job.task, job.character)
         if changed is not None:
             log.warning("job %s: not resumed, %s", job.id, changed)
             self.storage.finish_job(job.id, self.owner, state="failed",

@@ -95,7 +95,7 @@ def resume_refusal(job: Job | JobRecord, budget: int | None) -> Conflict | None:
     mix two controllers."""
     if job.state in ACTIVE_STATES:
         return Conflict(f"job {job.id} is {job.state}; only finished, failed or cancelled jobs resume")
-    changed = tasks.model_mismatch(job.model, job.task, job.character) if job.model is not None else None
+    changed = tasks.model_mismatch(job.model, job.task, job.character)
     if changed is not None:
         return Conflict(f"job {job.id} does not resume here: {changed}")
     if job.region is not None and (budget is not None or job.state == "finished"):

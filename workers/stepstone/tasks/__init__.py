@@ -47,14 +47,16 @@ def model_stamp(task: str, character: str = "planar") -> dict:
             "controller": get_character(character).controller_stamp}
 
 
-def model_mismatch(stored: dict, task: str, character: str = "planar") -> str | None:
-    """Why controllers tuned on `stored` (a `model_stamp`; a half that is absent or None was not
-    recorded, as in documents written before it was, and passes) need not do `task` on this
-    model and controller; None when they match. The one rule: `check_path_model` refuses a path
-    document by it, the service a job's replay and a runner a job's resumption."""
+def model_mismatch(stored: dict | None, task: str, character: str = "planar") -> str | None:
+    """Why controllers tuned on `stored` (a `model_stamp`; None, or a half that is absent or None,
+    was not recorded, as in documents and jobs from before it was, and passes) need not do `task`
+    on this model and controller; None when they match. The one rule: `check_path_model` refuses
+    a path document by it, the service a job's replay and resumption, a runner a job's run."""
     from stepstone.characters import get_character
     from stepstone.tasks.base import Physics
 
+    if stored is None:
+        return None
     physics, controller = stored.get("physics"), stored.get("controller")
     if physics is not None:
         try:
