@@ -55,16 +55,16 @@ def test_3d_tasks_are_continuation_problems(name):
     assert at_target.failed
 
 
-@pytest.mark.parametrize("name", ["STEPUP", "STEPOVER", "HILL"])
+@pytest.mark.parametrize("name", ["STEPUP", "STEPOVER", "PUSH", "HILL"])
 def test_the_lighter_3d_tasks_run_one_model_wherever_they_run(name):
-    """The 3D STEPUP, STEPOVER and HILL step 2 ms with feet of condim 3 (issue #15's cheaper model):
+    """The 3D STEPUP, STEPOVER, PUSH and HILL step 2 ms with feet of condim 3 (issue #15's cheaper model):
     the evaluator's scene, a course of the task and an exported controller all run that model, and
     the exported controller's clock ticks at the scene's step."""
     from stepstone import course, evaluation, export
     from stepstone.tasks import get_task
 
     task = get_task(name, "3d")
-    course_name = {"STEPUP": "low-staircase", "STEPOVER": None, "HILL": "changing-slope"}[name]
+    course_name = {"STEPUP": "low-staircase", "STEPOVER": None, "PUSH": "light-boxes", "HILL": "changing-slope"}[name]
     models = [evaluation.scene_model(name, "3d", task.gamma0 + task.delta_gamma)]
     if course_name:
         models.append(course.scene_spec(course.named(course_name, "3d"), "3d").compile())

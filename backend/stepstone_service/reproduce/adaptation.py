@@ -153,7 +153,10 @@ def run_all(root: Path, *, tasks: Sequence[str] = TASKS, methods: Sequence[str] 
                        for t, m, st, sd, f in todo}
             for fut in concurrent.futures.as_completed(futures):
                 r = fut.result()
-                log(f"{futures[fut].name}: γ {r['gamma_reached']:g} in {r['wall_s'] / 60:.1f} min")
+                if r["gamma_reached"] is None:  # no point: theta0 itself failed the robust check at gamma0
+                    log(f"{futures[fut].name}: theta0 failed the robust check at gamma0, no path to report")
+                else:
+                    log(f"{futures[fut].name}: γ {r['gamma_reached']:g} in {r['wall_s'] / 60:.1f} min")
     return files
 
 
@@ -185,6 +188,9 @@ def walk_courses(doc: dict) -> dict:
                      "of": c.footfalls, "passed": sum(o["passed"] for o in r.obstacles),
                      "obstacles": len(r.obstacles)}
     return out
+
+
+COURSE_VIDEO_SECONDS = 20.0  # a course video's length at most (its caption names the verdict on every frame)
 
 
 def render_courses(root: Path, entries: dict, *, stored: dict | None = None,
@@ -224,7 +230,7 @@ def render_courses(root: Path, entries: dict, *, stored: dict | None = None,
         path = continuation.read_path(json.loads(text))
         walk = continuation.walk_course(path, course.named(name, character), character=character, record=True)
         video.parent.mkdir(parents=True, exist_ok=True)
-        info = render.render_course(walk, video)
+        info = render.render_course(walk, video, max_seconds=COURSE_VIDEO_SECONDS)
         out[k] = {"video": str(video.relative_to(root)), "task": e["task"], "method": e["method"],
                   "character": character, "seed": e.get("seed", SEED), "setting": setting, "path": rel,
                   "path_sha256": digest, "done": walk.done, "reason": walk.reason,

@@ -164,6 +164,9 @@ _KP_ARM, _KD_ARM = 100.0, 10.0
 _KP_STANCE_ROLL, _KD_STANCE_ROLL = 30.0, 3.0  # the 3D stance ankle's roll
 # 3D: states 1 and 3 blend the swing targets in over this time (s); see simbicon3d
 BLEND_3D_S = 0.1
+# 3D: the stance hip's twist is bounded by this lever arm (m) times the stance sole's touch force
+# (about the ground's torsional grip, µ 0.8 x 0.06 m)
+_STANCE_TWIST_M = 0.05
 
 # The constants above that the controller's torques, state machine and stop rules use, by name,
 # for readers outside the kernel (`stepstone.export` writes them into an exported controller).
@@ -174,6 +177,7 @@ CONTROLLER_CONSTANTS = {
     "kp_arm": _KP_ARM, "kd_arm": _KD_ARM,  # shoulders and elbows
     "kp_stance_roll": _KP_STANCE_ROLL, "kd_stance_roll": _KD_STANCE_ROLL,  # the 3D stance ankle's roll
     "blend_3d_s": BLEND_3D_S,  # 3D: states 1 and 3 blend the swing leg's targets in over this time
+    "stance_twist_m": _STANCE_TWIST_M,  # 3D: the stance hip's twist within this x the sole's touch force
     "touch_n": _TOUCH_N,  # a touch sensor reading above this is contact
     # stop rules: fell, left the course, stalled, stepped backwards, diverged
     "fell_pelvis_above_foot_m": _FELL_PELVIS_ABOVE_FOOT_M, "fell_tilt_rad": _FELL_TILT_RAD,
@@ -183,11 +187,11 @@ CONTROLLER_CONSTANTS = {
 }
 # The constants only the 3D character's torques read: a planar controller's stamp leaves them out,
 # so a change of the 3D controller alone leaves every planar path valid.
-CONTROLLER_CONSTANTS_3D_ONLY = ("kp_stance_roll", "kd_stance_roll", "blend_3d_s")
+CONTROLLER_CONSTANTS_3D_ONLY = ("kp_stance_roll", "kd_stance_roll", "blend_3d_s", "stance_twist_m")
 # Each kind's control-law revision: raise a kind's with any change of what the kernel does with θ
 # for it that no constant shows (a new term in a torque, a new rule of the state machine), so a
 # path adapted under the old law is told apart from one adapted under the new (`controller_stamp`).
-CONTROLLER_REVISION = {PLANAR: 1, BIPED3D: 1}
+CONTROLLER_REVISION = {PLANAR: 1, BIPED3D: 2}  # 3D 2: the stance twist bound
 
 
 def controller_stamp(kind: int) -> dict:
@@ -386,8 +390,12 @@ def _torques_3d(qpos, qvel, sens, ctrl, adr, row, prev, w, stance):
     hq = adr[A_HIP_Q + stance]
     t0, t1, t2, t3 = _qmul(p0, p1, p2, p3, qpos[hq], qpos[hq + 1], qpos[hq + 2], qpos[hq + 3])
     hc = adr[A_C_HIP + stance]
-    ctrl[hc], ctrl[hc + 1], ctrl[hc + 2] = _qrot(t0, -t1, -t2, -t3, -ttx - tsx - wx, -tty - tsy - wy,
-                                                 -ttz - tsz - wz)
+    cx, cy, cz = _qrot(t0, -t1, -t2, -t3, -ttx - tsx - wx, -tty - tsy - wy, -ttz - tsz - wz)
+    # its twist (about the thigh's own axis) no more than the sole can hold against the ground:
+    # _STANCE_TWIST_M x the sole's touch force; more spins the foot until the hip's stop catches
+    # the thigh (docs/measurements.md#stance-twist)
+    twist = _STANCE_TWIST_M * sens[adr[A_FOOT_TOUCH + stance]]
+    ctrl[hc], ctrl[hc + 1], ctrl[hc + 2] = cx, cy, min(max(cz, -twist), twist)
 
 
 # --- checks shared by every character

@@ -14,7 +14,11 @@ cv_lat·v_lat away from the stance leg, d and v the centre of mass relative to
 the stance foot (its own centre of mass, mid-sole) and its velocity, in the heading frame (quaternion PD on the
 shortest arc). The stance hip takes tau_stance = -tau_torso - tau_swing (less
 the waist's reaction on the pelvis) as 3-vectors; each ball hip's three motors
-get the torque in the thigh's frame. Knees, ankles (pitch and roll), the waist
+get the torque in the thigh's frame, the stance hip's twist (about the thigh's
+own axis) kept within `stance_twist_m` (0.05 m) times the stance sole's touch
+force: what a sole can hold against the ground. Unbounded, the torso's yaw servo
+spins the stance foot until the hip's stop catches the thigh
+(docs/measurements.md#stance-twist). Knees, ankles (pitch and roll), the waist
 and the arms are PD-servoed locally.
 
 States 1 and 3 take the swing leg over from states 0 and 2 gradually: its

@@ -39,8 +39,10 @@ exceptions that make SIMBICON balance:
 The 3D character does the same in three dimensions: the torso's world orientation (roll,
 pitch, yaw) and the swing thigh's (in the heading frame, the pelvis's yaw) are quaternion
 PD servos, the balance feedback acts sagittally (cd, cv) and laterally (cd_lat, cv_lat),
-the stance hip's rule holds for torque 3-vectors, and in states 1 and 3 the swing leg's
-targets move from the previous state's to their own over `blend_3d_s` seconds.
+the stance hip's rule holds for torque 3-vectors (its twist about the thigh's own axis kept
+within `stance_twist_m` times the stance sole's touch force: no more than the sole can hold
+against the ground), and in states 1 and 3 the swing leg's targets move from the previous
+state's to their own over `blend_3d_s` seconds.
 
 Stepstone adapts a controller to a task by changing some of the table's entries (theta):
 the walk starts on the nominal table and switches to the modified one after `n_warm`
@@ -419,8 +421,13 @@ class Simbicon:
         hq = a.hip_q[stance]
         thigh = qmul(pelvis, q[hq:hq + 4])
         hc = a.hip_c[stance]
-        ctrl[hc], ctrl[hc + 1], ctrl[hc + 2] = qrot(qconj(thigh), (-ttx - tsx - wx, -tty - tsy - wy,
-                                                                   -ttz - tsz - wz))
+        cx, cy, cz = qrot(qconj(thigh), (-ttx - tsx - wx, -tty - tsy - wy, -ttz - tsz - wz))
+        # its twist about the thigh's axis no more than the sole holds: stance_twist_m x its touch
+        # force (a controller exported before the bound has no stance_twist_m and runs without it)
+        if "stance_twist_m" in c:
+            twist = c["stance_twist_m"] * sens[a.foot_touch[stance]]
+            cz = min(max(cz, -twist), twist)
+        ctrl[hc], ctrl[hc + 1], ctrl[hc + 2] = cx, cy, cz
 
 
 # --- loading and running

@@ -131,9 +131,10 @@ class Physics:
 # measured in docs/bench/model-options-3d.md and docs/measurements.md#time-step): 2 ms steps
 # (the contacts' solref time constant, 5 ms, stays above two steps) and feet without torsional
 # friction (a box sole's four corner contacts resist its spin by sliding friction alone). About
-# 2.0x fewer microseconds per simulated second on STEPUP, STEPOVER and HILL with theta0 still doing
-# gamma0 and failing the target. PUSH (the 1 kg box at gamma0 then overloads a hip) and ICE (a stance
-# foot creeps past the slip bound at any friction) keep the 1 ms model.
+# 2.0x fewer microseconds per simulated second on STEPUP, STEPOVER, PUSH and HILL with theta0 still
+# doing gamma0 and failing the target (PUSH since the 3D stance twist bound: before it, the 1 kg box
+# at gamma0 overloaded a hip). ICE keeps the 1 ms model: at 2 ms the nominal walk's stance feet
+# slide past the slip bound below µ 0.6 (its gamma0 at 1 ms is 0.34).
 # A task that uses it: `physics=LIGHT.get(character, Physics())`.
 # The planar character has none: no lighter planar model was measured.
 LIGHT = {"3d": Physics(timestep_s=0.002, foot_condim=3)}
