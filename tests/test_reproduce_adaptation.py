@@ -198,7 +198,8 @@ def test_a_course_video_is_rendered_again_only_when_its_path_changed(tmp_path, m
                                  "seconds": 14.8, "bytes": 17}}
     rendered = []
 
-    def fake_render(walk, video):  # records what would be rendered, renders nothing
+    def fake_render(walk, video, max_seconds=None):  # records what would be rendered, renders nothing
+        assert max_seconds == adaptation.COURSE_VIDEO_SECONDS  # a long course is cut to the clip length
         rendered.append((video, walk.done))
         return SimpleNamespace(seconds=1.0, bytes=1)
 

@@ -68,10 +68,10 @@ def test_claims_are_atomic_under_contention(storage):
 
 def test_a_stale_lease_is_taken_over_and_the_old_owner_is_fenced_off(storage):
     job = _job(storage)
-    got, _ = storage.claim_job("old", lease_s=0.2)
+    got, _ = storage.claim_job("old", lease_s=1.0)  # long enough to be fresh on a loaded machine
     assert got.id == job.id and got.lease_owner == "old" and got.attempts == 1
     assert storage.claim_job("new", lease_s=30) is None  # the lease is still fresh
-    time.sleep(0.3)
+    time.sleep(1.1)
     got, _ = storage.claim_job("new", lease_s=30)
     assert got.id == job.id and got.attempts == 2
     assert not storage.record_step(job.id, "old", points=[_point(0)], progress={}, checkpoint={}, lease_s=30)
