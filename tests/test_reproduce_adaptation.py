@@ -122,6 +122,30 @@ def test_a_3d_robust_run_is_measured_beside_the_3d_run_at_its_budget(tmp_path):
     assert "The goal for the 3D character" in text and "not met by HILL (3d) STOC2 strict" in text
 
 
+def test_a_robust_run_whose_theta0_fails_at_gamma0_is_a_row_saying_so(tmp_path):
+    """The stored 3D ICE HYBRID robust run ended at its first evaluation (theta0 at mu 0.34, the
+    least the nominal 3D walk holds, slips in the scenarios of lower friction): it is a finished
+    run, kept rather than run again, and the report says why it has no gamma instead of leaving
+    the task out."""
+    root = tmp_path / "reproduction"
+    (root / "3d" / "paths").mkdir(parents=True)
+    shutil.copy(REPRO / "3d" / "paths" / "ice-hybrid-seed0.json", root / "3d" / "paths")
+    f = adaptation.path_file(root, "ICE", "HYBRID", robust=True, character="3d")
+    f.parent.mkdir(parents=True)
+    stored = REPRO / "3d" / "robust" / "paths" / "ice-hybrid-seed0.json"
+    shutil.copy(stored, f)
+    doc = json.loads(f.read_text())
+    assert doc["points"] == [] and doc["final"] is None and adaptation.failed_at_start(doc)
+    assert adaptation.current(f, adaptation.spec_for("ICE", "HYBRID", character="3d", root=root))
+    out = adaptation.measure(root, run_missing=False, videos=False, command="test")
+    run = out["entries"]["3d/ICE/HYBRID"]["robust"]["strict"]
+    assert run["run"]["failed_at_start"] and run["run"]["gamma_reached"] is None and run["courses"] == {}
+    text = "\n".join(report.adaptation_section(out, root=root, out=tmp_path / "REPRODUCTION.md"))
+    assert "| ICE (3d) | HYBRID | robust, strict | none: θ0 fails the robust check at γ0 | failed | 1 |" in text
+    assert "not met by ICE (3d) HYBRID strict (none: θ0 fails the robust check at γ0)" in text
+    assert "| ICE (3d) | HYBRID | non-robust | 0.136 friction coefficient |" in text
+
+
 def test_the_stored_3d_robust_hill_controller_survives_at_least_twice_as_often():
     """#14's 3D goal, re-simulated: the robust 3D HILL STOC2 run's final controller against the
     non-robust 3D run's, each under the report's 40 perturbed runs (every kind, both magnitudes,

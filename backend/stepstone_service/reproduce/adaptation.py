@@ -103,12 +103,19 @@ def stored_seeds(root: Path, task: str, method: str, character: str = CHARACTER)
     return sorted({int(m.group(1)) for m in found if m})
 
 
+def failed_at_start(doc: dict) -> bool:
+    """A run that ended at its first evaluation: theta0 itself failed the (robust) check at gamma0,
+    so the path has no point and no final controller to report."""
+    return not doc.get("points") and doc.get("stop_reason") == "failed"
+
+
 def current(f: Path, spec: RunSpec) -> bool:
-    """A stored robust path made by this spec (a finished run with its final report)."""
+    """A stored robust path made by this spec: a finished run with its final report, or one that
+    failed at its start (`failed_at_start`; running it again fails the same way)."""
     if not f.exists():
         return False
     doc = json.loads(f.read_text())
-    return doc.get("spec") == spec.model_dump(mode="json") and doc.get("final") is not None
+    return doc.get("spec") == spec.model_dump(mode="json") and (doc.get("final") is not None or failed_at_start(doc))
 
 
 def run_one(task: str, method: str, out: str, setting: str = STRICT, character: str = CHARACTER,
@@ -166,7 +173,8 @@ def _run_summary(doc: dict) -> dict:
     points = doc.get("points") or []
     return {"gamma_reached": doc.get("gamma_reached"), "evaluations": doc.get("evaluations"),
             "simulations": doc.get("simulations"), "stop_reason": doc.get("stop_reason"),
-            "wall_s": points[-1].get("wall_s") if points else None, "robustness": final.get("robustness_report")}
+            "wall_s": points[-1].get("wall_s") if points else None, "robustness": final.get("robustness_report"),
+            "failed_at_start": failed_at_start(doc)}
 
 
 def walk_courses(doc: dict) -> dict:
@@ -263,8 +271,10 @@ def measure(root: Path, *, tasks: Sequence[str] = TASKS, methods: Sequence[str] 
                         continue
                     entries[key(task, method, char, seed)] = entry
                     for setting, r in entry["robust"].items():
-                        log(f"{char} {task} {method} seed {seed} {setting}: robust γ {r['run']['gamma_reached']:g}, "
-                            f"{_pct(r['run']['robustness'])} survived")
+                        g = r["run"]["gamma_reached"]
+                        log(f"{char} {task} {method} seed {seed} {setting}: " + (
+                            "theta0 failed the robust check at gamma0" if g is None else
+                            f"robust γ {g:g}, {_pct(r['run']['robustness'])} survived"))
     course_videos = render_courses(root, entries, stored=(load(root) or {}).get("course_videos"), log=log) \
         if videos else {}
     doc = {"schema": SCHEMA, "command": command, "settings": SETTINGS, "report_runs": REPORT_RUNS, "seed": SEED,
@@ -283,7 +293,8 @@ def _entry(root: Path, character: str, task: str, method: str, seed: int, baseli
         f = path_file(root, task, method, robust=True, seed=seed, setting=setting, character=character)
         if current(f, spec_for(task, method, seed=seed, setting=setting, character=character, root=root)):
             doc = json.loads(f.read_text())
-            runs[setting] = {"run": _run_summary(doc), "courses": walk_courses(doc), "path": str(f.relative_to(root))}
+            runs[setting] = {"run": _run_summary(doc), "courses": {} if failed_at_start(doc) else walk_courses(doc),
+                             "path": str(f.relative_to(root))}
     if not runs:
         return None
     entry = {"task": task, "method": method, "character": character, "seed": seed, "robust": runs,

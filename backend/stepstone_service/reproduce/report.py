@@ -442,6 +442,9 @@ def _courses_cell(courses: dict | None) -> str:
     return "; ".join(out)
 
 
+_START_FAILED = "none: θ0 fails the robust check at γ0"
+
+
 def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None) -> list[str]:
     """Issue #14's robust adaptation (robust.json, `stepstone reproduce --robust-only`): per task and
     method the robust run beside the non-robust one — γ reached, evaluations, simulations, wall time,
@@ -487,7 +490,8 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
             if run is None:
                 continue
             wall = run.get("wall_s")
-            lines.append(f"| {name} | {e['method']} | {label} | {fmt(run['gamma_reached'])} {task.gamma_unit} | "
+            reached = _START_FAILED if run.get("failed_at_start") else f"{fmt(run['gamma_reached'])} {task.gamma_unit}"
+            lines.append(f"| {name} | {e['method']} | {label} | {reached} | "
                          f"{run['stop_reason'] or '–'} | {run['evaluations']} | {run['simulations']} | "
                          f"{fmt(wall / 60 if wall else None)} | {_survival(run['robustness'])} | "
                          f"{_kinds(run['robustness'])} | {_courses_cell(courses)} |")
@@ -502,6 +506,8 @@ def adaptation_section(doc: dict | None, *, root: Path, out: Path | None = None)
                     task.advance(r["gamma_reached"]) >= task.advance(task.gamma_target) - 1e-9
                 (met if ok else missed).append(f"{name} {e['method']} {n} ({_pct(share)} %, γ "
                                                f"{fmt(r['gamma_reached'])} of {task.gamma_target:g})")
+            elif r.get("failed_at_start"):
+                missed3.append(f"{name} {e['method']} {n} ({_START_FAILED})")
             else:  # another character's: twice the non-robust run's share (or every run)
                 ok = share is not None and base_share is not None and share >= min(1.0, 2 * base_share) - 1e-9
                 (met3 if ok else missed3).append(f"{name} {e['method']} {n} ({_pct(share)} % against "
