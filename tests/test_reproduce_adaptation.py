@@ -146,6 +146,22 @@ def test_a_robust_run_whose_theta0_fails_at_gamma0_is_a_row_saying_so(tmp_path):
     assert "| ICE (3d) | HYBRID | non-robust | 0.136 friction coefficient |" in text
 
 
+def test_the_runner_says_when_theta0_fails_the_robust_check_and_keeps_that_run(tmp_path):
+    """`--robust-only` on 3D ICE, for real: the run ends at its first evaluation, the runner says
+    so (it used to crash formatting the missing gamma), writes the path, and the next call keeps it."""
+    root = tmp_path / "reproduction"
+    (root / "3d" / "paths").mkdir(parents=True)
+    shutil.copy(REPRO / "3d" / "paths" / "ice-hybrid-seed0.json", root / "3d" / "paths")
+    said: list[str] = []
+    files = adaptation.run_all(root, tasks=["ICE"], methods=["HYBRID"], character="3d", jobs=1, log=said.append)
+    assert said == ["ice-hybrid-seed0.json: theta0 failed the robust check at gamma0, no path to report"]
+    doc = json.loads(files[0].read_text())
+    assert adaptation.failed_at_start(doc) and doc["evaluations"] == 1
+    said.clear()
+    adaptation.run_all(root, tasks=["ICE"], methods=["HYBRID"], character="3d", jobs=1, log=said.append)
+    assert said == ["ice-hybrid-seed0.json: stored, kept"]
+
+
 def test_the_stored_3d_robust_hill_controller_survives_at_least_twice_as_often():
     """#14's 3D goal, re-simulated: the robust 3D HILL STOC2 run's final controller against the
     non-robust 3D run's, each under the report's 40 perturbed runs (every kind, both magnitudes,
