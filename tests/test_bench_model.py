@@ -37,3 +37,10 @@ def test_model_options_bench_says_what_each_change_costs_and_breaks(capsys):
     assert rows["time step 3 ms, implicitfast"]["walk"]["status"] != "done"
     # the feet's contact dimensionality is a variant too
     assert rows["feet without torsional friction"]["options"] == {"foot_condim": 3}
+    # what a planted foot does under each: on the character's own model it stays put (a few
+    # degrees of turn per stance); the lighter model the 3D tasks run (2 ms, feet without
+    # torsional friction) lets it swivel several times that, and stiff elliptic friction holds it
+    own, light = rows["base"]["walk"], rows["feet without torsional friction, time step 2 ms"]["walk"]
+    stiff = rows["elliptic cones, impratio 100, time step 2 ms"]["walk"]
+    assert own["foot_turn_max_deg"] < 5 and stiff["foot_turn_max_deg"] < 5
+    assert light["foot_turn_median_deg"] > 3 * own["foot_turn_median_deg"]

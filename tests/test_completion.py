@@ -158,3 +158,21 @@ def test_inspect_reports_the_checks_joints_contacts_and_footfalls():
     assert {j["joint"] for j in report["joints"]} >= {"waist", "r_hip", "l_knee"}
     assert all(j["limit_nm"] > 0 for j in report["joints"])
     assert report["footfalls"] and report["max_penetration_m"] > 0
+    assert report["planted_foot_turn_deg"] is None  # a planar foot cannot turn
+
+
+def test_inspect_says_how_far_a_3d_planted_foot_turned():
+    """The stored 3D STEPOVER STOC2 final does the task as the rules read it, but on the lighter
+    3D model one of its stance feet spins about half a turn on the ground (docs/measurements.md
+    #planted-feet): inspect shows it, where the nominal walk's feet turn a few tens of degrees at most."""
+    import json
+    from pathlib import Path
+
+    doc = json.loads((Path(__file__).resolve().parents[1] / "docs/reproduction/3d/paths/stepover-stoc2-seed0.json")
+                     .read_text())
+    task = get_task("STEPOVER", "3d")
+    final = doc["points"][-1]
+    report = evaluation.inspect(task, final["gamma"], [final["theta"][n] for n in task.parameter_names])
+    assert report["done"] and report["planted_foot_turn_deg"]["max"] > 90
+    nominal = evaluation.inspect(task, task.gamma0, task.theta0())["planted_foot_turn_deg"]
+    assert nominal["stances"] >= 20 and nominal["max"] < 60

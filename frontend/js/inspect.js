@@ -44,5 +44,10 @@ export function inspectionRows(report) {
   if (report.max_penetration_m !== undefined && report.max_penetration_m !== null) {
     rows.push({ label: "deepest penetration (mm)", value: fmt(1000 * report.max_penetration_m), ok: null });
   }
+  const turn = report.planted_foot_turn_deg;
+  if (turn) {
+    rows.push({ label: "a planted foot's turn per stance (°)",
+      value: `median ${fmt(turn.median)}, at most ${fmt(turn.max)}`, ok: null });
+  }
   return rows;
 }

@@ -27,3 +27,9 @@ test("a controller that braces a thigh says so and has no walk-on row", () => {
   assert.equal(rows.find((r) => r.label === "bodies touching the scene").value, "r_thigh 16.3 N·s");
   assert.deepEqual(inspectionRows(null), []);
 });
+
+test("a 3D controller's planted feet: how far one turned per stance, absent for a planar one", () => {
+  const rows = inspectionRows({ ...done, planted_foot_turn_deg: { median: 20.1, max: 158.3, stances: 33 } });
+  assert.equal(rows.find((r) => r.label.startsWith("a planted foot")).value, "median 20.1, at most 158");
+  assert.ok(!inspectionRows(done).some((r) => r.label.startsWith("a planted foot")));
+});

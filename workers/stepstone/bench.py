@@ -136,7 +136,9 @@ def table(result: dict) -> str:
 # dimensionality, applied to copies of the models a batch runs. The base is the model as the
 # character builds it, also where a task runs a lighter one (`Task.physics`): Newton, 100
 # iterations, Euler, 1 ms, feet with condim 4; pyramidal cones, but for ICE's elliptic ones with
-# impratio 10, so the "elliptic cones" variant changes nothing there. The controller's clocks
+# impratio 10, so the "elliptic cones" variant changes nothing there (the impratio-100 ones raise
+# its 10). The nominal walk's column also says how far a planted foot turns per stance
+# (`gait.stance_turns_deg`, docs/measurements.md#planted-feet). The controller's clocks
 # follow the model's timestep (kernel.U_DT), so a time-step variant is the same controller in
 # simulated time.
 _S, _I, _C = mujoco.mjtSolver, mujoco.mjtIntegrator, mujoco.mjtCone
@@ -156,6 +158,13 @@ MODEL_OPTIONS: dict[str, dict] = {
     "time step 3 ms, implicitfast": {"timestep": 0.003, "integrator": _I.mjINT_IMPLICITFAST},
     "feet without torsional friction": {"foot_condim": 3},
     "feet without torsional friction, time step 2 ms": {"foot_condim": 3, "timestep": 0.002},
+    # MuJoCo's remedy for soft contacts' creep: friction constraints 100 times as stiff as the normal
+    # ones (impratio, elliptic cones only); the friction coefficient, hence the slide limit, unchanged
+    "elliptic cones, impratio 100": {"cone": _C.mjCONE_ELLIPTIC, "impratio": 100.0},
+    "elliptic cones, impratio 100, time step 2 ms": {"cone": _C.mjCONE_ELLIPTIC, "impratio": 100.0,
+                                                      "timestep": 0.002},
+    "elliptic cones, impratio 100, time step 2 ms, feet without torsional friction": {
+        "cone": _C.mjCONE_ELLIPTIC, "impratio": 100.0, "timestep": 0.002, "foot_condim": 3},
 }
 # Not an mjOption field: the contact dimensionality of the feet (4: torsional friction; 3: none).
 _FOOT_CONDIM = "foot_condim"
@@ -230,6 +239,9 @@ def _flat_walk(character_name: str, options: dict, steps: int = 60) -> dict:
         yaw = gait.heading_rad(frames[:, 3:7])  # the free root's quaternion
         out["heading_error_rad"] = float(np.abs(yaw - yaw[0]).max())
         out["lateral_drift_m"] = float(np.abs(frames[:, 1] - frames[0, 1]).max())
+        turns = gait.stance_turns_deg(inputs.models[0], frames)
+        out["foot_turn_median_deg"] = float(np.median(turns)) if turns.size else None
+        out["foot_turn_max_deg"] = float(turns.max()) if turns.size else None
     return out
 
 
@@ -312,6 +324,9 @@ def options_table(result: dict) -> str:
             walk += f", {w['step_m']:.2f} m steps at {w['speed_m_s']:.2f} m/s"
             if w.get("heading_error_rad") is not None:
                 walk += f", heading within {w['heading_error_rad']:.3f} rad, {w['lateral_drift_m']:.2f} m sideways"
+            if w.get("foot_turn_max_deg") is not None:
+                walk += (f", a planted foot turns {w['foot_turn_median_deg']:.1f}° per stance (median), "
+                         f"at most {w['foot_turn_max_deg']:.1f}°")
         cells = [f"{c['speedup']:.2f}× ({c['verdicts_changed']} of {c['batch']})" + _problem_note(c)
                  for c in v["tasks"].values()]
         lines.append(f"| {v['variant']} | " + " | ".join(cells) + f" | {walk} |")

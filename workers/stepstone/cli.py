@@ -239,6 +239,10 @@ def cmd_inspect(args) -> int:
         if key in c:
             print(f"  {key:22s} {c[key]:.3f}" if isinstance(c[key], float) else f"  {key:22s} {c[key]}")
     print(f"  deepest penetration    {1000 * (report['max_penetration_m'] or 0):.1f} mm")
+    turn = report.get("planted_foot_turn_deg")
+    if turn:
+        print(f"  planted foot's turn    {turn['median']:.1f}° per stance (median), at most {turn['max']:.1f}°"
+              f" ({turn['stances']} stances)")
     print("  joint torque, motor + stop (20 ms filter), against the limit:")
     for j in sorted(report["joints"], key=lambda j: -j["peak_nm"] / j["limit_nm"]):
         print(f"    {j['joint']:14s} {j['peak_nm']:7.1f} of {j['limit_nm']:5.0f} N·m   stop {j['stop_nm']:6.1f}")
@@ -658,7 +662,9 @@ def cmd_bench(args) -> int:
                 "failed and why) differs from the base's; a variant under which the task is no longer a continuation "
                 "problem (θ0 fails at γ0, or already does γT) says so. Nominal walk: the nominal controller on flat "
                 "ground, 60 footfalls (the 3D character's heading: its largest yaw from the start; sideways: the "
-                "pelvis's largest lateral offset). The controller's clocks follow the model's time step, so a "
+                "pelvis's largest lateral offset; a planted foot's turn: how far a foot turned about the vertical "
+                "while it stood on the floor, per stance of at least 4 recorded frames, both feet). The controller's "
+                "clocks follow the model's time step, so a "
                 f"time-step variant is the same controller in simulated time.\nMachine: {result['machine']}\n")
         _emit(result, args.json, bench.options_table(result))
         return 0

@@ -285,12 +285,16 @@ def inspect(task: Task, gamma: float, theta: Sequence[float], *,
     walking past the scored window (of `extra_footfalls`)."""
     gamma = task.check_gamma(gamma)
     cand = Candidate(float(gamma), tuple(float(t) for t in theta), extra_footfalls=int(extra_footfalls))
-    episodes = simulation.run_episodes(episode_inputs(task, [cand]))
-    return inspect_episode(task, cand, episodes)
+    inputs = episode_inputs(task, [cand])
+    episodes = simulation.run_episodes(inputs, record=True)
+    return inspect_episode(task, cand, episodes, model=inputs.models[0])
 
 
-def inspect_episode(task: Task, cand: Candidate, episodes: simulation.Episodes) -> dict:
-    """`inspect`'s report from a finished run of one candidate (episodes row 0)."""
+def inspect_episode(task: Task, cand: Candidate, episodes: simulation.Episodes,
+                    model: mujoco.MjModel | None = None) -> dict:
+    """`inspect`'s report from a finished run of one candidate (episodes row 0); with the run's
+    `model` and recorded frames, also how far a planted foot turned (`gait.stance_turns_deg`, the
+    3D character's: a planar foot cannot turn)."""
     result = score(task, [cand], episodes)[0]
     rec, k0 = episodes.records[0], int(episodes.invoked[0])
     scene = completion_scene(task, task.character, float(cand.gamma), layout(task.character, cand.shift_m))
@@ -311,7 +315,17 @@ def inspect_episode(task: Task, cand: Candidate, episodes: simulation.Episodes) 
             "joints": joints, "contact_impulse_ns": m.get("contact_impulse_ns", {}),
             "max_penetration_m": m.get("max_penetration_m"),
             "walked_on": result.walked_on if not result.failed else 0, "of": int(cand.extra_footfalls),
-            "footfalls": footfalls}
+            "planted_foot_turn_deg": _planted_foot_turn(task, model, episodes), "footfalls": footfalls}
+
+
+def _planted_foot_turn(task: Task, model: mujoco.MjModel | None, episodes: simulation.Episodes) -> dict | None:
+    """A planted foot's turn about the vertical per stance over the whole run, median and largest
+    (degrees); None for the planar character or without the run's frames."""
+    if model is None or episodes.frames is None or get_character(task.character).planar:
+        return None
+    turns = gait.stance_turns_deg(model, episodes.frames[0])
+    return {"median": float(np.median(turns)), "max": float(turns.max()), "stances": int(turns.size)} \
+        if turns.size else None
 
 
 def _joint_limit(joint: str, limits: dict[str, float]) -> float:

@@ -51,6 +51,34 @@ def heading_rad(quat: np.ndarray) -> np.ndarray:
     return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
+def stance_turns_deg(model: mujoco.MjModel, qpos_frames: np.ndarray, *, min_frames: int = 4) -> np.ndarray:
+    """How far each foot turned about the vertical while it stood on the world (degrees), one
+    value per stance of at least `min_frames` recorded frames, both feet: a planted sole hardly
+    turns (the 3D character's own 1 ms model: 1-3 degrees), a sole that slides about its
+    contact spins. From recorded qpos (a replay's frames): contacts and the feet's orientation
+    are recomputed per frame."""
+    data = mujoco.MjData(model)
+    feet = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{side}_foot") for side in ("r", "l")]
+    on = np.zeros((len(qpos_frames), 2), dtype=bool)
+    yaw = np.zeros((len(qpos_frames), 2))
+    for i, q in enumerate(qpos_frames):
+        data.qpos[:] = q
+        mujoco.mj_forward(model, data)
+        c = data.contact[:data.ncon]
+        b1, b2 = model.geom_bodyid[c.geom1], model.geom_bodyid[c.geom2]
+        for j, foot in enumerate(feet):
+            on[i, j] = bool(np.any(((b1 == foot) & (b2 == 0)) | ((b2 == foot) & (b1 == 0))))
+            yaw[i, j] = heading_rad(data.xquat[foot])
+    turns = []
+    for j in range(2):
+        edges = np.flatnonzero(np.diff(np.concatenate(([0], on[:, j].astype(int), [0]))))
+        for start, end in zip(edges[::2], edges[1::2], strict=True):
+            if end - start >= min_frames:
+                y = np.unwrap(yaw[start:end, j])
+                turns.append(np.degrees(y.max() - y.min()))
+    return np.asarray(turns)
+
+
 def flat_model(character: Character) -> mujoco.MjModel:
     spec = character.make_spec()
     add_floor(spec)

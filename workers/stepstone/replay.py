@@ -69,7 +69,8 @@ def record(task_name: str, gamma: float, theta: Sequence[float], *, character: s
     return Recording(task=task, gamma=float(gamma), model=inputs.models[0], qpos=episodes.frames[0],
                      frame_times_s=np.asarray(episodes.frame_times_s),
                      result=evaluation.score(task, [cand], episodes)[0],
-                     report=evaluation.inspect_episode(task, cand, episodes), planar=inputs.character.planar)
+                     report=evaluation.inspect_episode(task, cand, episodes, model=inputs.models[0]),
+                     planar=inputs.character.planar)
 
 
 def record_motion(task_name: str, gamma: float, theta: Sequence[float], *, character: str = "planar",

@@ -127,10 +127,12 @@ class Physics:
         return ", ".join(p for p in parts if p) or "the character's model"
 
 
-# Each character's lighter model, for the tasks where it changes nothing they test (issue #15, item 2;
-# measured in docs/bench/model-options-3d.md and docs/measurements.md#time-step): 2 ms steps
-# (the contacts' solref time constant, 5 ms, stays above two steps) and feet without torsional
-# friction (a box sole's four corner contacts resist its spin by sliding friction alone). About
+# Each character's lighter model (issue #15, item 2; measured in docs/bench/model-options-3d.md and
+# docs/measurements.md#time-step): 2 ms steps (the contacts' solref time constant, 5 ms, stays
+# above two steps) and feet without torsional friction (a box sole's four corner contacts resist
+# its spin by sliding friction alone, and not well: a planted foot swivels a median 19° per stance
+# in the nominal walk, where the 1 ms model holds it within 3°; docs/measurements.md#planted-feet
+# has what holding it would cost). About
 # 2.0x fewer microseconds per simulated second on STEPUP, STEPOVER, PUSH and HILL with theta0 still
 # doing gamma0 and failing the target (PUSH since the 3D stance twist bound: before it, the 1 kg box
 # at gamma0 overloaded a hip). ICE keeps the 1 ms model: at 2 ms the nominal walk's stance feet
