@@ -129,3 +129,22 @@ def test_a_task_short_of_its_target_says_how_far_and_why_each_run_stopped():
         for seed, m, r in rows:  # every run, with its γ and why it stopped
             who = f"{m} seed {seed}" if len(runs) > 1 else m
             assert f"{who} {fmt(r['gamma_reached'])} ({r['stop_reason']}" in line[0], (who, line[0])
+
+
+def test_the_report_names_the_lighter_3d_model_and_what_a_planted_foot_does_on_it():
+    """The 3D results come from a lighter model than the character's own; the targets section says
+    which tasks ran it and, from the stored model-options bench, how far a planted foot turns on it
+    against the own model, so nobody reads the 3D numbers as the own model's."""
+    from pathlib import Path
+
+    from stepstone_service.reproduce import report
+
+    bench_dir = Path(__file__).resolve().parents[1] / "docs" / "bench"
+    walks = {json.dumps(v["options"], sort_keys=True): v["walk"]
+             for v in json.loads((bench_dir / "model-options-3d.json").read_text())["variants"]}
+    light = walks[json.dumps({"foot_condim": 3, "timestep": 0.002}, sort_keys=True)]
+    (line,) = report.model_lines(["planar", "3d"], bench_dir)  # the planar tasks all run the own model
+    assert line.startswith("* 3d: STEPUP, STEPOVER, PUSH, HILL run 2 ms steps, feet condim 3")
+    assert f"a median {light['foot_turn_median_deg']:.0f}° per stance" in line
+    assert f"own model {walks['{}']['foot_turn_median_deg']:.0f}°" in line
+    assert report.model_lines(["3d"], None) == [line.split("; on ")[0] + "."]  # no bench stored: only which

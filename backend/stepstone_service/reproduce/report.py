@@ -240,9 +240,41 @@ def _reached(task, row: dict) -> bool:
     return task.advance(row["gamma_reached"]) >= task.advance(task.gamma_target) - 1e-9 and _task_done(row)
 
 
-def targets_section(summaries: dict[str, dict]) -> list[str]:
+def model_lines(characters, bench_dir: Path | None) -> list[str]:
+    """Per character whose tasks run a lighter model than its own (`Task.physics`): which, and
+    what a planted foot does on it against the character's own model, from the model-options
+    bench's nominal walk (`<bench_dir>/model-options-<character>.json`) where it was measured."""
+    from stepstone import bench
+    from stepstone.tasks.base import Physics
+
+    out = []
+    for character in characters:
+        models = {get_task(t, character).physics for t in TASK_NAMES} - {Physics()}
+        if not models:
+            continue
+        line = f"* {character}: {bench.lighter_tasks_text(character)} (`tasks.base.LIGHT`, issue #15's cheaper model)"
+        f = bench_dir / f"model-options-{character}.json" if bench_dir is not None else None
+        if f is not None and f.exists():
+            variants = json.loads(f.read_text())["variants"]
+            walk = {json.dumps(v["options"], sort_keys=True): v["walk"] for v in variants}
+            own = walk.get(json.dumps({}))
+            for p in sorted(models, key=str):
+                w = walk.get(json.dumps({k: v for k, v in (("foot_condim", p.foot_condim), ("timestep", p.timestep_s))
+                                         if v is not None}, sort_keys=True))
+                if w and own and w.get("foot_turn_max_deg") is not None and own.get("foot_turn_max_deg") is not None:
+                    line += (f"; on {p} a planted foot turns a median {w['foot_turn_median_deg']:.0f}° per stance in "
+                             f"the nominal walk (at most {w['foot_turn_max_deg']:.0f}°), on the character's own model "
+                             f"{own['foot_turn_median_deg']:.0f}° (at most {own['foot_turn_max_deg']:.0f}°): "
+                             "`inspect` shows it per controller, `docs/measurements.md` (*Planted feet*) what "
+                             "holding the feet would cost")
+        out.append(line + ".")
+    return out
+
+
+def targets_section(summaries: dict[str, dict], bench_dir: Path | None = None) -> list[str]:
     """Per character and task: did HYBRID, STOC2 and STOC3 reach the target with the task
-    done (on every seed), and how far they got; the deepest penetration of the task's final runs."""
+    done (on every seed), and how far they got; the deepest penetration of the task's final runs;
+    the models the tasks ran on where lighter than the character's own (`model_lines`)."""
     lines = ["## The targets, under the completion rules", "",
              "Every path point was accepted only if its motion completed the task "
              "(`workers/stepstone/completion.py`); *γ reached* is therefore a γ at which the task is done. "
@@ -272,6 +304,9 @@ def targets_section(summaries: dict[str, dict]) -> list[str]:
                          + f" | {'yes' if met else '**no**'} | {pen} |")
             if not met:
                 short.append(_shortfall_line(character, task, runs))
+    models = model_lines(list(summaries), bench_dir)
+    if models:
+        lines += ["", "The model each character's tasks ran on, where lighter than its own:", "", *models]
     if short:
         lines += ["", "Where a target was not met, how far each run got and why it stopped (*stalled*: a step "
                   "drew its whole allowance of candidates without an improvement; *budget spent*: the task's "
@@ -689,7 +724,7 @@ def report(summaries: dict[str, dict], *, root: Path, out: Path) -> str:
     lines.append("")
     manifest = load_manifest(root)
     clips = (manifest or {}).get("clips", {})
-    lines += targets_section(summaries)
+    lines += targets_section(summaries, bench_dir=root.parent / "bench")
     lines += robustness_section(summaries, robust.load(root), root=root, out=out)
     lines += adaptation_section(adaptation.load(root), root=root, out=out)
     lines += regions_section(regions.load(root), root=root, out=out)
