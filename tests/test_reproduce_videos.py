@@ -114,7 +114,7 @@ def test_reproduction_md_is_what_the_report_makes_of_the_stored_runs(tmp_path):
     """REPRODUCTION.md is generated: `stepstone reproduce --report-only` (or --videos-only) writes it again."""
     docs = tmp_path / "docs"
     shutil.copytree(STORED, docs / "reproduction", ignore=shutil.ignore_patterns("figures", "*.db"))
-    for name in ("montage.mp4", "img/montage.png"):
+    for name in ("montage.mp4", "img/montage.png", "bench/model-options-3d.json"):  # what the report reads beside it
         if (ROOT / "docs" / name).exists():
             (docs / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy(ROOT / "docs" / name, docs / name)
