@@ -580,8 +580,10 @@ def test_a_robust_region_from_the_form_is_coloured_by_robustness(page, server):
             return {title: pts.marker.colorbar.title.text, known: pts.marker.color.filter((c) => c !== null)};
         }""")
 
-    got = wait_until(lambda: (c := coloured()) and c["known"] and c, 90, "controllers coloured by robustness")
-    assert got["title"] == "survived" and all(0 <= c <= 1 for c in got["known"])
+    # the map redraws on the next animation frame: until then it still shows the f colouring
+    got = wait_until(lambda: (c := coloured()) and c["title"] == "survived" and c["known"] and c, 90,
+                     "controllers coloured by robustness")
+    assert all(0 <= c <= 1 for c in got["known"])
     view = _get(f"{server}/api/jobs/{job_id}/region")
     assert view["robust"]["scenarios"] == 2
     assert {p["survived"] for p in view["points"] if p["survived"] is not None} <= {0.0, 0.5, 1.0}
