@@ -184,6 +184,12 @@ def character_model_options(character_name: str) -> dict:
     return out
 
 
+def physics_options(physics) -> dict:
+    """A task's `Physics` as model options, keyed as `MODEL_OPTIONS` keys them (the variant of the
+    model-options bench that is that task's model)."""
+    return {k: v for k, v in ((_FOOT_CONDIM, physics.foot_condim), ("timestep", physics.timestep_s)) if v is not None}
+
+
 def lighter_tasks_text(character_name: str) -> str:
     """Which of the character's tasks run a lighter model than its own, and what it is, in words."""
     by_model: dict[str, list[str]] = {}

@@ -259,8 +259,7 @@ def model_lines(characters, bench_dir: Path | None) -> list[str]:
             walk = {json.dumps(v["options"], sort_keys=True): v["walk"] for v in variants}
             own = walk.get(json.dumps({}))
             for p in sorted(models, key=str):
-                w = walk.get(json.dumps({k: v for k, v in (("foot_condim", p.foot_condim), ("timestep", p.timestep_s))
-                                         if v is not None}, sort_keys=True))
+                w = walk.get(json.dumps(bench.physics_options(p), sort_keys=True))
                 if w and own and w.get("foot_turn_max_deg") is not None and own.get("foot_turn_max_deg") is not None:
                     line += (f"; on {p} a planted foot turns a median {w['foot_turn_median_deg']:.0f}° per stance in "
                              f"the nominal walk (at most {w['foot_turn_max_deg']:.0f}°), on the character's own model "

@@ -132,11 +132,11 @@ class Physics:
 # above two steps) and feet without torsional friction (a box sole's four corner contacts resist
 # its spin by sliding friction alone, and not well: a planted foot swivels a median 19° per stance
 # in the nominal walk, where the 1 ms model holds it within 3°; docs/measurements.md#planted-feet
-# has what holding it would cost). About
-# 2.0x fewer microseconds per simulated second on STEPUP, STEPOVER, PUSH and HILL with theta0 still
-# doing gamma0 and failing the target (PUSH since the 3D stance twist bound: before it, the 1 kg box
-# at gamma0 overloaded a hip). ICE keeps the 1 ms model: at 2 ms the nominal walk's stance feet
-# slide past the slip bound below µ 0.6 (its gamma0 at 1 ms is 0.34).
+# has what holding it would cost). About 2.0x fewer microseconds per simulated second on STEPUP,
+# STEPOVER, PUSH and HILL with theta0 still doing gamma0 and failing the target (PUSH since the 3D
+# stance twist bound: before it, the 1 kg box at gamma0 overloaded a hip). ICE keeps the 1 ms model:
+# at 2 ms the nominal walk's stance feet slide past the slip bound below µ 0.6 (its gamma0 at 1 ms
+# is 0.34).
 # A task that uses it: `physics=LIGHT.get(character, Physics())`.
 # The planar character has none: no lighter planar model was measured.
 LIGHT = {"3d": Physics(timestep_s=0.002, foot_condim=3)}
