@@ -38,9 +38,12 @@ def test_model_options_bench_says_what_each_change_costs_and_breaks(capsys):
     # the feet's contact dimensionality is a variant too
     assert rows["feet without torsional friction"]["options"] == {"foot_condim": 3}
     # what a planted foot does under each: on the character's own model it stays put (a few
-    # degrees of turn per stance); the lighter model the 3D tasks run (2 ms, feet without
-    # torsional friction) lets it swivel several times that, and stiff elliptic friction holds it
-    own, light = rows["base"]["walk"], rows["feet without torsional friction, time step 2 ms"]["walk"]
+    # degrees of turn per stance); the earlier lighter model (2 ms, feet without torsional
+    # friction, tasks.base.LIGHT_SOFT_FEET) lets it swivel several times that; at 2 ms with the
+    # torsional friction 1.5x as large (tasks.base.LIGHT) and with stiff elliptic friction it holds
+    own, soft = rows["base"]["walk"], rows["feet without torsional friction, time step 2 ms"]["walk"]
+    held = rows["time step 2 ms, torsional friction ×1.5"]
     stiff = rows["elliptic cones, impratio 100, time step 2 ms"]["walk"]
-    assert own["foot_turn_max_deg"] < 5 and stiff["foot_turn_max_deg"] < 5
-    assert light["foot_turn_median_deg"] > 3 * own["foot_turn_median_deg"]
+    assert own["foot_turn_max_deg"] < 5 and stiff["foot_turn_max_deg"] < 5 and held["walk"]["foot_turn_max_deg"] < 5
+    assert soft["foot_turn_median_deg"] > 3 * own["foot_turn_median_deg"]
+    assert held["options"] == {"timestep": 0.002, "torsion_scale": 1.5}

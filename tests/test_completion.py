@@ -162,9 +162,11 @@ def test_inspect_reports_the_checks_joints_contacts_and_footfalls():
 
 
 def test_inspect_says_how_far_a_3d_planted_foot_turned():
-    """The stored 3D STEPOVER STOC2 final does the task as the rules read it, but on the lighter
-    3D model one of its stance feet spins about half a turn on the ground (docs/measurements.md
-    #planted-feet): inspect shows it, where the nominal walk's feet turn a few tens of degrees at most."""
+    """inspect says how far each planted foot turned about the vertical per stance. On the 3D
+    tasks' model (2 ms steps, torsional friction 1.5x, docs/measurements.md#planted-feet) a planted
+    foot holds as on the character's own model: the nominal walk's feet turn a few degrees, and
+    the stored STEPOVER STOC2 final, whose predecessor on the earlier model spun a stance foot
+    158°, keeps its feet within a few degrees per stance and never turns one by a quarter turn."""
     import json
     from pathlib import Path
 
@@ -173,6 +175,7 @@ def test_inspect_says_how_far_a_3d_planted_foot_turned():
     task = get_task("STEPOVER", "3d")
     final = doc["points"][-1]
     report = evaluation.inspect(task, final["gamma"], [final["theta"][n] for n in task.parameter_names])
-    assert report["done"] and report["planted_foot_turn_deg"]["max"] > 90
+    turn = report["planted_foot_turn_deg"]
+    assert report["done"] and turn["stances"] >= 20 and turn["median"] < 5 and turn["max"] < 45
     nominal = evaluation.inspect(task, task.gamma0, task.theta0())["planted_foot_turn_deg"]
-    assert nominal["stances"] >= 20 and nominal["max"] < 60
+    assert nominal["stances"] >= 20 and nominal["max"] < 10

@@ -137,14 +137,20 @@ def test_the_report_names_the_lighter_3d_model_and_what_a_planted_foot_does_on_i
     against the own model, so nobody reads the 3D numbers as the own model's."""
     from pathlib import Path
 
+    from stepstone import bench
+    from stepstone.tasks import TASK_NAMES, get_task
+    from stepstone.tasks.base import Physics
     from stepstone_service.reproduce import report
 
     bench_dir = Path(__file__).resolve().parents[1] / "docs" / "bench"
     walks = {json.dumps(v["options"], sort_keys=True): v["walk"]
              for v in json.loads((bench_dir / "model-options-3d.json").read_text())["variants"]}
-    light = walks[json.dumps({"foot_condim": 3, "timestep": 0.002}, sort_keys=True)]
     (line,) = report.model_lines(["planar", "3d"], bench_dir)  # the planar tasks all run the own model
-    assert line.startswith("* 3d: STEPUP, STEPOVER, PUSH, HILL run 2 ms steps, feet condim 3")
-    assert f"a median {light['foot_turn_median_deg']:.0f}° per stance" in line
+    models = {get_task(t, "3d").physics for t in TASK_NAMES} - {Physics()}
+    assert models and line.startswith(f"* 3d: {bench.lighter_tasks_text('3d')} (")
+    for p in models:  # every lighter model the tasks run, with its planted foot from the bench
+        walk = walks[json.dumps(bench.physics_options(p), sort_keys=True)]
+        assert f"on {p} a planted foot turns a median {walk['foot_turn_median_deg']:.0f}° per stance" in line
+        assert f"(at most {walk['foot_turn_max_deg']:.0f}°)" in line
     assert f"own model {walks['{}']['foot_turn_median_deg']:.0f}°" in line
     assert report.model_lines(["3d"], None) == [line.split("; on ")[0] + "."]  # no bench stored: only which

@@ -61,7 +61,7 @@ def bench_task(task: Task, *, batch: int = 32, repeats: int = 3, serial_n: int =
     # the character's own model too, in the same run
     out["physics"] = task.physics.public()
     if task.physics != Physics():
-        own = dataclasses.replace(inputs, models=_with_options(inputs.models, character_model_options(task.character)))
+        own = dataclasses.replace(inputs, models=_with_options(inputs.models, own_model_options(task)))
         simulation.run_episodes(own, nthread=1)
         wall = _best_of(repeats, lambda: simulation.run_episodes(own, nthread=1))
         out["character_model_evals_per_s_per_core_1t"] = batch / wall
@@ -165,14 +165,30 @@ MODEL_OPTIONS: dict[str, dict] = {
                                                       "timestep": 0.002},
     "elliptic cones, impratio 100, time step 2 ms, feet without torsional friction": {
         "cone": _C.mjCONE_ELLIPTIC, "impratio": 100.0, "timestep": 0.002, "foot_condim": 3},
+    # at 2 ms a planted foot reaches its torsional friction limit and swivels: more torsional friction
+    "time step 2 ms, torsional friction ×1.25": {"timestep": 0.002, "torsion_scale": 1.25},
+    "time step 2 ms, torsional friction ×1.5": {"timestep": 0.002, "torsion_scale": 1.5},
+    "time step 2 ms, torsional friction ×2": {"timestep": 0.002, "torsion_scale": 2.0},
 }
-# Not an mjOption field: the contact dimensionality of the feet (4: torsional friction; 3: none).
+# Not mjOption fields: the contact dimensionality of the feet (4: torsional friction; 3: none), and
+# a factor on every geom's torsional friction (`tasks.base.Physics.torsion_scale`).
 _FOOT_CONDIM = "foot_condim"
+_TORSION_SCALE = "torsion_scale"
+
+
+def own_model_options(task: Task) -> dict:
+    """What turns the task's model into its character's own, as `_with_options` options: the
+    character's time step and foot contact dimensionality, and the task's torsional friction
+    factor undone."""
+    out = character_model_options(task.character)
+    if task.physics.torsion_scale is not None:
+        out[_TORSION_SCALE] = 1.0 / task.physics.torsion_scale
+    return out
 
 
 def character_model_options(character_name: str) -> dict:
     """The character's own model's time step and foot contact dimensionality, as `_with_options`
-    options: what undoes a task's lighter `Task.physics`."""
+    options (`own_model_options` undoes a task's lighter `Task.physics` with them)."""
     from stepstone import gait
     from stepstone.characters import get_character
 
@@ -187,7 +203,8 @@ def character_model_options(character_name: str) -> dict:
 def physics_options(physics) -> dict:
     """A task's `Physics` as model options, keyed as `MODEL_OPTIONS` keys them (the variant of the
     model-options bench that is that task's model)."""
-    return {k: v for k, v in ((_FOOT_CONDIM, physics.foot_condim), ("timestep", physics.timestep_s)) if v is not None}
+    return {k: v for k, v in ((_FOOT_CONDIM, physics.foot_condim), ("timestep", physics.timestep_s),
+                              (_TORSION_SCALE, physics.torsion_scale)) if v is not None}
 
 
 def lighter_tasks_text(character_name: str) -> str:
@@ -213,6 +230,8 @@ def _with_options(models, options: dict) -> list:
                     if foot < 0:
                         raise ValueError(f"the model has no geom {side}_foot for {_FOOT_CONDIM}")
                     m.geom_condim[foot] = value
+            elif key == _TORSION_SCALE:  # as `Physics.apply`: every geom's
+                m.geom_friction[:, 1] *= value
             else:
                 setattr(m.opt, key, value)
         out.append(m)
@@ -258,7 +277,6 @@ def model_options(*, character: str = "3d", tasks: list[str] | None = None, batc
     machine slows them alike), how many of the batch's verdicts (done or failed, and why) change,
     and the nominal walk on flat ground."""
     names = variants or list(MODEL_OPTIONS)
-    own = character_model_options(character)
     if "base" not in names:
         names = ["base", *names]
     rows = {name: {"variant": name, "options": {k: (v.name if hasattr(v, "name") else v)
@@ -266,6 +284,7 @@ def model_options(*, character: str = "3d", tasks: list[str] | None = None, batc
             for name in names}
     for task_name in tasks or TASK_NAMES:
         task = get_task(task_name, character)
+        own = own_model_options(task)
         cands = _candidates(task, batch, seed=1)
         # every variant starts from the character's own model, also where the task runs a lighter one
         base_inputs = evaluation.episode_inputs(task, cands)

@@ -471,7 +471,8 @@ class RayEvaluator:
             alive = {n["NodeID"] for n in ray.nodes() if n.get("Alive")}
             free = float(ray.available_resources().get("CPU", 0.0))
         except Exception as err:  # the GCS is away for a moment: look again next time
-            log.warning("Ray evaluator: could not read the cluster (%r); the pool stays as it is", err)
+            if not self._closed and ray.is_initialized():  # closing, Ray shut down: nothing to say
+                log.warning("Ray evaluator: could not read the cluster (%r); the pool stays as it is", err)
             return
         now = time.monotonic()
         with self._lock:

@@ -335,6 +335,8 @@ class PathPhysics(BaseModel):
     model_config = _DOC
     timestep_s: float | None
     foot_condim: int | None
+    torsion_scale: float | None = Field(None, description="the factor on every surface's torsional friction; "
+                                                          "absent where the model keeps the character's")
 
 
 class PathController(BaseModel):

@@ -32,6 +32,7 @@ from pathlib import Path
 
 from stepstone import continuation, course
 from stepstone.runspec import RunSpec
+from stepstone.tasks import model_mismatch
 from stepstone_service.reproduce import robustness
 from stepstone_service.reproduce.common import character_folder
 from stepstone_service.reproduce.run import default_budget
@@ -110,11 +111,14 @@ def failed_at_start(doc: dict) -> bool:
 
 
 def current(f: Path, spec: RunSpec) -> bool:
-    """A stored robust path made by this spec: a finished run with its final report, or one that
-    failed at its start (`failed_at_start`; running it again fails the same way)."""
+    """A stored robust path made by this spec on the task's model as it is now (`model_mismatch`):
+    a finished run with its final report, or one that failed at its start (`failed_at_start`;
+    running it again fails the same way)."""
     if not f.exists():
         return False
     doc = json.loads(f.read_text())
+    if model_mismatch(doc, spec.task, spec.character) is not None:
+        return False
     return doc.get("spec") == spec.model_dump(mode="json") and (doc.get("final") is not None or failed_at_start(doc))
 
 

@@ -252,20 +252,22 @@ def model_lines(characters, bench_dir: Path | None) -> list[str]:
         models = {get_task(t, character).physics for t in TASK_NAMES} - {Physics()}
         if not models:
             continue
-        line = f"* {character}: {bench.lighter_tasks_text(character)} (`tasks.base.LIGHT`, issue #15's cheaper model)"
+        line = f"* {character}: {bench.lighter_tasks_text(character)} (`tasks.base`, issue #15's cheaper models)"
         f = bench_dir / f"model-options-{character}.json" if bench_dir is not None else None
         if f is not None and f.exists():
             variants = json.loads(f.read_text())["variants"]
             walk = {json.dumps(v["options"], sort_keys=True): v["walk"] for v in variants}
             own = walk.get(json.dumps({}))
+            feet = []
             for p in sorted(models, key=str):
                 w = walk.get(json.dumps(bench.physics_options(p), sort_keys=True))
-                if w and own and w.get("foot_turn_max_deg") is not None and own.get("foot_turn_max_deg") is not None:
-                    line += (f"; on {p} a planted foot turns a median {w['foot_turn_median_deg']:.0f}° per stance in "
-                             f"the nominal walk (at most {w['foot_turn_max_deg']:.0f}°), on the character's own model "
-                             f"{own['foot_turn_median_deg']:.0f}° (at most {own['foot_turn_max_deg']:.0f}°): "
-                             "`inspect` shows it per controller, `docs/measurements.md` (*Planted feet*) what "
-                             "holding the feet would cost")
+                if w and w.get("foot_turn_max_deg") is not None:
+                    feet.append(f"on {p} a planted foot turns a median {w['foot_turn_median_deg']:.0f}° per stance in "
+                                f"the nominal walk (at most {w['foot_turn_max_deg']:.0f}°)")
+            if feet and own and own.get("foot_turn_max_deg") is not None:
+                line += (f"; {'; '.join(feet)}; on the character's own model {own['foot_turn_median_deg']:.0f}° "
+                         f"(at most {own['foot_turn_max_deg']:.0f}°): `inspect` shows it per controller, "
+                         "`docs/measurements.md` (*Planted feet*) what each model does to it")
         out.append(line + ".")
     return out
 

@@ -103,13 +103,16 @@ class Layout:
 @dataclasses.dataclass(frozen=True)
 class Physics:
     """A task's simulation settings where they differ from its character's model (`None`: the
-    character's own): the physics time step and the feet's contact dimensionality (4: sliding
-    plus torsional friction, 3: sliding only). Applied to every scene of the task
+    character's own): the physics time step, the feet's contact dimensionality (4: sliding
+    plus torsional friction, 3: sliding only) and a factor on every geom's torsional friction
+    (what resists a planted foot's turn; a surface's is its sliding coefficient times the sole's
+    patch radius, `gait.TORSION_PATCH_M`). Applied to every scene of the task
     (`evaluation.scene_spec`, the courses), so an evaluation, a replay, a video and an exported
     controller all run the same model; the controller's clocks follow the model's time step."""
 
     timestep_s: float | None = None
     foot_condim: int | None = None
+    torsion_scale: float | None = None
 
     def apply(self, spec: mujoco.MjSpec) -> None:
         if self.timestep_s is not None:
@@ -117,29 +120,43 @@ class Physics:
         if self.foot_condim is not None:
             for side in ("r", "l"):
                 spec.geom(f"{side}_foot").condim = self.foot_condim
+        if self.torsion_scale is not None:
+            for geom in spec.geoms:
+                mu = list(geom.friction)
+                geom.friction = [mu[0], mu[1] * self.torsion_scale, mu[2]]
 
     def public(self) -> dict:
-        return {"timestep_s": self.timestep_s, "foot_condim": self.foot_condim}
+        """The settings as a path document's and a job's `physics` stamp records them (the
+        torsional factor only where set: stamps from before it existed name the same model)."""
+        out = {"timestep_s": self.timestep_s, "foot_condim": self.foot_condim}
+        if self.torsion_scale is not None:
+            out["torsion_scale"] = self.torsion_scale
+        return out
 
     def __str__(self) -> str:
         parts = [f"{self.timestep_s * 1e3:g} ms steps" if self.timestep_s is not None else None,
-                 f"feet condim {self.foot_condim}" if self.foot_condim is not None else None]
+                 f"feet condim {self.foot_condim}" if self.foot_condim is not None else None,
+                 f"torsional friction ×{self.torsion_scale:g}" if self.torsion_scale is not None else None]
         return ", ".join(p for p in parts if p) or "the character's model"
 
 
-# Each character's lighter model (issue #15, item 2; measured in docs/bench/model-options-3d.md and
-# docs/measurements.md#time-step): 2 ms steps (the contacts' solref time constant, 5 ms, stays
-# above two steps) and feet without torsional friction (a box sole's four corner contacts resist
-# its spin by sliding friction alone, and not well: a planted foot swivels a median 19° per stance
-# in the nominal walk, where the 1 ms model holds it within 3°; docs/measurements.md#planted-feet
-# has what holding it would cost). About 2.0x fewer microseconds per simulated second on STEPUP,
-# STEPOVER, PUSH and HILL with theta0 still doing gamma0 and failing the target (PUSH since the 3D
-# stance twist bound: before it, the 1 kg box at gamma0 overloaded a hip). ICE keeps the 1 ms model:
-# at 2 ms the nominal walk's stance feet slide past the slip bound below µ 0.6 (its gamma0 at 1 ms
-# is 0.34).
+# Each character's lighter model (issue #15, item 2; measured in docs/bench/model-options-3d.md,
+# docs/measurements.md#time-step and #planted-feet): 2 ms steps (the contacts' solref time
+# constant, 5 ms, stays above two steps) with the feet's torsional friction kept and made 1.5x as
+# large. At 2 ms a planted foot reaches its torsional friction limit in the nominal walk and
+# swivels (a median 5° per stance, at most 18°, where the 1 ms model holds it within 3°); with
+# 1.5x it holds again (about 1.5°, at most 3°). About 1.85x fewer microseconds per simulated
+# second on STEPUP, STEPOVER, PUSH and HILL, theta0 still doing gamma0 and failing the target.
+# ICE keeps the 1 ms model: at 2 ms the nominal walk's stance feet slide past the slip bound below
+# µ 0.6 (its gamma0 at 1 ms is 0.34).
 # A task that uses it: `physics=LIGHT.get(character, Physics())`.
 # The planar character has none: no lighter planar model was measured.
-LIGHT = {"3d": Physics(timestep_s=0.002, foot_condim=3)}
+LIGHT = {"3d": Physics(timestep_s=0.002, torsion_scale=1.5)}
+# The lighter model before it: 2 ms steps and feet without torsional friction, about 2.05x, whose
+# planted feet swivel a median 19° per stance in the nominal walk (at most 39°) and up to 158° in
+# adapted controllers. The tasks whose stored runs were not yet re-run on LIGHT still run it
+# (STEPUP, PUSH): moving a task means re-running every stored 3D artifact of it.
+LIGHT_SOFT_FEET = {"3d": Physics(timestep_s=0.002, foot_condim=3)}
 
 
 @dataclasses.dataclass(frozen=True)

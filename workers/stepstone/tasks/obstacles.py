@@ -8,7 +8,16 @@ import numpy as np
 from stepstone import gait
 from stepstone.characters import kernel as kn
 from stepstone.completion import Goal
-from stepstone.tasks.base import LIGHT, Axis, Layout, Physics, Task, add_obstacle_sensors, state_parameters
+from stepstone.tasks.base import (
+    LIGHT,
+    LIGHT_SOFT_FEET,
+    Axis,
+    Layout,
+    Physics,
+    Task,
+    add_obstacle_sensors,
+    state_parameters,
+)
 
 EDGE_AHEAD_M = 0.2  # the obstacle's near edge, ahead of the footfall that invokes
 _SILL_WIDTH_M = 0.04
@@ -83,7 +92,7 @@ def _edge_axis(c0: float) -> Axis:
 
 
 def _make(name: str, title: str, target: float, build, character: str, *, c0: float,
-          window_scale: float, goal: Goal) -> Task:
+          window_scale: float, goal: Goal, physics: dict[str, Physics]) -> Task:
     from stepstone.characters import get_character
 
     nominal = get_character(character).nominal_table()
@@ -96,7 +105,7 @@ def _make(name: str, title: str, target: float, build, character: str, *, c0: fl
         n_warm=_N_WARM, n_task=_N_ON, n_active=2, invoke_on_hand=False, horizon_s=10.0,
         build_scene=build, scene_row=_row, style=_style, goal=goal, region_x=_region_x,
         gamma_name="height", axes=(_edge_axis(round(c0 * target / 0.1, 3)),),
-        physics=LIGHT.get(character, Physics()),
+        physics=physics.get(character, Physics()),
     )
 
 
@@ -105,9 +114,9 @@ def _make(name: str, title: str, target: float, build, character: str, *, c0: fl
 # (see docs/measurements.md#obstacle-tuning).
 def stepup(character: str = "planar") -> Task:
     return _make("STEPUP", "a large step up", 0.65, _build_step, character, c0=3.0, window_scale=2.0,
-                 goal=_STEP_GOAL)
+                 goal=_STEP_GOAL, physics=LIGHT_SOFT_FEET)  # until re-run on LIGHT
 
 
 def stepover(character: str = "planar") -> Task:
     return _make("STEPOVER", "stepping over a tall sill", 0.55, _build_sill, character, c0=1.0,
-                 window_scale=2.0, goal=_SILL_GOAL)
+                 window_scale=2.0, goal=_SILL_GOAL, physics=LIGHT)
