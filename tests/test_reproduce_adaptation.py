@@ -116,7 +116,12 @@ def test_a_3d_robust_run_is_measured_beside_the_3d_run_at_its_budget(tmp_path):
     assert list(out["entries"]) == ["3d/HILL/STOC2"] and out["characters"] == ["3d"]
     e = out["entries"]["3d/HILL/STOC2"]
     assert e["character"] == "3d" and e["baseline"]["evaluations"] == base["evaluations"]
-    assert "beyond what the path reached" in e["robust"]["strict"]["courses"]["changing-slope"]["why"]
+    # the 3D changing-slope course climbs to 25°: walked where the path reaches that far, else why not
+    walk = e["robust"]["strict"]["courses"]["changing-slope"]
+    if base["gamma_reached"] >= 25:
+        assert walk["walked"] and walk["done"] and walk["footfalls"] == walk["of"] >= 40, walk
+    else:
+        assert not walk["walked"] and "beyond what the path reached" in walk["why"]
     text = "\n".join(report.adaptation_section(out, root=root, out=tmp_path / "REPRODUCTION.md"))
     assert "| HILL (3d) | STOC2 | robust, strict |" in text and "| HILL (3d) | STOC2 | non-robust |" in text
     assert "The goal for the 3D character" in text and "not met by HILL (3d) STOC2 strict" in text

@@ -57,21 +57,30 @@ def test_3d_tasks_are_continuation_problems(name):
 
 @pytest.mark.parametrize("name", ["STEPUP", "STEPOVER", "PUSH", "HILL"])
 def test_the_lighter_3d_tasks_run_one_model_wherever_they_run(name):
-    """The 3D STEPUP, STEPOVER, PUSH and HILL step 2 ms with feet of condim 3 (issue #15's cheaper model):
-    the evaluator's scene, a course of the task and an exported controller all run that model, and
-    the exported controller's clock ticks at the scene's step."""
+    """The 3D STEPUP, STEPOVER, PUSH and HILL step 2 ms (issue #15's cheaper models: feet of condim 3,
+    or every surface's torsional friction 1.5x, `Task.physics`): the evaluator's scene, a course of
+    the task and an exported controller all run the task's model, and the exported controller's
+    clock ticks at the scene's step."""
     from stepstone import course, evaluation, export
     from stepstone.tasks import get_task
 
     task = get_task(name, "3d")
+    physics = task.physics
     course_name = {"STEPUP": "low-staircase", "STEPOVER": None, "PUSH": "light-boxes", "HILL": "changing-slope"}[name]
     models = [evaluation.scene_model(name, "3d", task.gamma0 + task.delta_gamma)]
     if course_name:
         models.append(course.scene_spec(course.named(course_name, "3d"), "3d").compile())
     for model in models:
-        assert model.opt.timestep == 0.002
+        assert model.opt.timestep == physics.timestep_s == 0.002
         for side in ("r", "l"):
-            assert model.geom_condim[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{side}_foot")] == 3
+            foot = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{side}_foot")
+            assert model.geom_condim[foot] == (physics.foot_condim or 4)
+        # every world surface's torsional friction: mu times the sole's patch, times the factor
+        world = [g for g in range(model.ngeom) if model.geom_bodyid[g] == 0 and model.geom_friction[g, 0] > 0.05]
+        assert world
+        for g in world:
+            mu, torsion = model.geom_friction[g, :2]
+            assert torsion == pytest.approx(gait.TORSION_PATCH_M * mu * (physics.torsion_scale or 1.0))
     doc = export.controller_document(task, task.gamma0, task.theta0())
     assert doc["timestep"] == doc["constants"]["fsm_dt_s"] == 0.002
     assert doc["evaluator"]["task_done"], doc["evaluator"]["reason"]
