@@ -39,6 +39,9 @@ def test_a_stored_path_counts_only_if_this_spec_made_it(tmp_path):
     f.write_text(json.dumps(doc))
     assert adaptation.current(f, adaptation.spec_for("HILL", "STOC2"))
     assert not adaptation.current(f, adaptation.spec_for("HILL", "HYBRID"))
+    # a run adapted on another model than the task runs now is run again, not kept
+    f.write_text(json.dumps({**doc, "physics": {"timestep_s": 0.002, "foot_condim": 3}}))
+    assert not adaptation.current(f, adaptation.spec_for("HILL", "STOC2"))
 
 
 def test_robust_json_and_its_report_section(tmp_path):

@@ -180,23 +180,16 @@ def own_model_options(task: Task) -> dict:
     """What turns the task's model into its character's own, as `_with_options` options: the
     character's time step and foot contact dimensionality, and the task's torsional friction
     factor undone."""
-    out = character_model_options(task.character)
-    if task.physics.torsion_scale is not None:
-        out[_TORSION_SCALE] = 1.0 / task.physics.torsion_scale
-    return out
-
-
-def character_model_options(character_name: str) -> dict:
-    """The character's own model's time step and foot contact dimensionality, as `_with_options`
-    options (`own_model_options` undoes a task's lighter `Task.physics` with them)."""
     from stepstone import gait
     from stepstone.characters import get_character
 
-    model = gait.flat_model(get_character(character_name))
+    model = gait.flat_model(get_character(task.character))
     out: dict = {"timestep": float(model.opt.timestep)}
     foot = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "r_foot")
     if foot >= 0:
         out[_FOOT_CONDIM] = int(model.geom_condim[foot])
+    if task.physics.torsion_scale is not None:
+        out[_TORSION_SCALE] = 1.0 / task.physics.torsion_scale
     return out
 
 
