@@ -47,3 +47,10 @@ def test_model_options_bench_says_what_each_change_costs_and_breaks(capsys):
     assert own["foot_turn_max_deg"] < 5 and stiff["foot_turn_max_deg"] < 5 and held["walk"]["foot_turn_max_deg"] < 5
     assert soft["foot_turn_median_deg"] > 3 * own["foot_turn_median_deg"]
     assert held["options"] == {"timestep": 0.002, "torsion_scale": 1.5}
+    # legs that collide with each other (the nine pairs built into the scene): the nominal walk's
+    # legs never touch, so it walks exactly as without them, on either model
+    legs, light = rows["legs collide"], rows["time step 2 ms, torsional friction ×1.5, legs collide"]
+    assert legs["options"] == {"leg_contacts": True}
+    assert light["options"] == {"timestep": 0.002, "torsion_scale": 1.5, "leg_contacts": True}
+    assert legs["walk"] == rows["base"]["walk"]
+    assert light["walk"] == held["walk"]

@@ -179,3 +179,39 @@ def test_inspect_says_how_far_a_3d_planted_foot_turned():
     assert report["done"] and turn["stances"] >= 20 and turn["median"] < 5 and turn["max"] < 45
     nominal = evaluation.inspect(task, task.gamma0, task.theta0())["planted_foot_turn_deg"]
     assert nominal["stances"] >= 20 and nominal["max"] < 10
+
+
+def test_a_leg_swung_through_the_other_is_seen_and_where_the_legs_collide_it_cannot_be():
+    """The 3D character's geoms collide with the world only; on such a model the stored 3D
+    STEPOVER STOC3 final did the task by swinging its left thigh through the right one
+    (docs/measurements.md#crossing-legs). inspect shows it: the legs' least distance is far below
+    zero, for a run of frames. On the model whose legs collide (`tasks.base.LIGHT`, nine left-right
+    contact pairs) the same controller cannot pass one leg through the other: the legs stay
+    outside each other, push on each other, and the run fails naming the other leg."""
+    from stepstone import simulation
+    from stepstone.tasks.base import LIGHT, Physics
+
+    entry = EXPLOITS["stepover3d_stoc3_crossing_legs"]
+    task = get_task(entry["task"], entry["character"])
+    cand = Candidate(entry["gamma"], tuple(entry["theta"][n] for n in task.parameter_names), extra_footfalls=20)
+
+    def inspect_on(physics):
+        inputs = evaluation.episode_inputs(task, [cand], physics=physics)
+        return evaluation.inspect_episode(task, cand, simulation.run_episodes(inputs, record=True),
+                                          model=inputs.models[0])
+
+    ghost = inspect_on(Physics(**entry["physics"]))
+    assert ghost["done"], ghost["reason"]
+    assert ghost["legs_apart_m"]["least"] < -0.05 and ghost["legs_apart_m"]["overlapping_frames"] >= 5
+    assert ghost["checks"]["legs_impulse_ns"] == 0.0  # legs that do not collide never push on each other
+
+    solid = inspect_on(LIGHT["3d"])
+    assert solid["legs_apart_m"]["overlapping_frames"] == 0
+    assert solid["legs_apart_m"]["least"] > -completion.MAX_PENETRATION_M
+    assert solid["checks"]["legs_impulse_ns"] > 0
+    assert not solid["done"] and "the other leg" in solid["reason"], solid["reason"]
+
+
+def test_inspect_reports_no_legs_distance_for_the_planar_walker():
+    task = get_task("STEPUP")
+    assert evaluation.inspect(task, task.gamma0, task.theta0())["legs_apart_m"] is None

@@ -57,10 +57,10 @@ def test_3d_tasks_are_continuation_problems(name):
 
 @pytest.mark.parametrize("name", ["STEPUP", "STEPOVER", "PUSH", "HILL"])
 def test_the_lighter_3d_tasks_run_one_model_wherever_they_run(name):
-    """The 3D STEPUP, STEPOVER, PUSH and HILL step 2 ms (issue #15's cheaper models: feet of condim 3,
-    or every surface's torsional friction 1.5x, `Task.physics`): the evaluator's scene, a course of
-    the task and an exported controller all run the task's model, and the exported controller's
-    clock ticks at the scene's step."""
+    """The 3D STEPUP, STEPOVER, PUSH and HILL step 2 ms (issue #15's cheaper models: every surface's
+    torsional friction 1.5x, and on STEPUP and PUSH legs that collide with each other,
+    `Task.physics`): the evaluator's scene, a course of the task and an exported controller all run
+    the task's model, and the exported controller's clock ticks at the scene's step."""
     from stepstone import course, evaluation, export
     from stepstone.tasks import get_task
 
@@ -81,6 +81,13 @@ def test_the_lighter_3d_tasks_run_one_model_wherever_they_run(name):
         for g in world:
             mu, torsion = model.geom_friction[g, :2]
             assert torsion == pytest.approx(gait.TORSION_PATCH_M * mu * (physics.torsion_scale or 1.0))
+        # where the model says the legs collide: every left-right thigh, shank and foot pair, and the
+        # sensor of their push on each other; else none (the legs can pass through each other)
+        pairs = {(model.geom(int(a)).name, model.geom(int(b)).name) for a, b in zip(model.pair_geom1, model.pair_geom2)}
+        legs = {(f"r_{a}", f"l_{b}") for a in ("thigh", "shank", "foot") for b in ("thigh", "shank", "foot")}
+        assert pairs == (legs if physics.leg_contacts else set())
+        has_sensor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, kn.LEGS_SENSOR) >= 0
+        assert has_sensor == bool(physics.leg_contacts)
     doc = export.controller_document(task, task.gamma0, task.theta0())
     assert doc["timestep"] == doc["constants"]["fsm_dt_s"] == 0.002
     assert doc["evaluator"]["task_done"], doc["evaluator"]["reason"]

@@ -39,7 +39,8 @@ export function inspectionRows(report) {
       ok: j.peak_nm <= j.limit_nm });
   }
   const contacts = Object.entries(report.contact_impulse_ns || {}).sort((a, b) => b[1] - a[1]);
-  rows.push({ label: "bodies touching the scene",
+  const legsPush = (report.checks || {}).legs_impulse_ns;
+  rows.push({ label: legsPush ? "bodies touching the scene or the other leg" : "bodies touching the scene",
     value: contacts.length ? contacts.map(([b, v]) => `${b} ${fmt(v)} N·s`).join(", ") : "feet only", ok: null });
   if (report.max_penetration_m !== undefined && report.max_penetration_m !== null) {
     rows.push({ label: "deepest penetration (mm)", value: fmt(1000 * report.max_penetration_m), ok: null });
@@ -49,5 +50,14 @@ export function inspectionRows(report) {
     rows.push({ label: "a planted foot's turn per stance (°)",
       value: `median ${fmt(turn.median)}, at most ${fmt(turn.max)}`, ok: null });
   }
+  const legs = report.legs_apart_m;
+  if (legs) {
+    // negative: one leg inside the other (a model whose legs do not collide lets a leg swing through)
+    rows.push({ label: "legs' least distance (mm)",
+      value: fmt(1000 * legs.least) + (legs.overlapping_frames
+        ? ` (one inside the other in ${legs.overlapping_frames} of ${legs.frames} frames)` : ""),
+      ok: legs.overlapping_frames === 0 });
+  }
+  if (legsPush) rows.push({ label: "the legs pushing on each other (N·s)", value: fmt(legsPush), ok: null });
   return rows;
 }

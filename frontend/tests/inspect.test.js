@@ -33,3 +33,19 @@ test("a 3D controller's planted feet: how far one turned per stance, absent for 
   assert.equal(rows.find((r) => r.label.startsWith("a planted foot")).value, "median 20.1, at most 158");
   assert.ok(!inspectionRows(done).some((r) => r.label.startsWith("a planted foot")));
 });
+
+test("a 3D controller's legs: how close they came, and a leg swung through the other is flagged", () => {
+  const apart = inspectionRows({ ...done, legs_apart_m: { least: 0.032, overlapping_frames: 0, frames: 140 } });
+  assert.deepEqual(apart.find((r) => r.label.startsWith("legs' least")), { label: "legs' least distance (mm)", value: "32", ok: true });
+  const through = inspectionRows({ ...done, legs_apart_m: { least: -0.111, overlapping_frames: 12, frames: 140 } });
+  const row = through.find((r) => r.label.startsWith("legs' least"));
+  assert.equal(row.ok, false);
+  assert.match(row.value, /^-111.* in 12 of 140 frames/);
+  assert.ok(!inspectionRows(done).some((r) => r.label.startsWith("legs")));
+});
+
+test("where the legs collide, their push on each other is named beside the scene", () => {
+  const rows = inspectionRows({ ...done, checks: { ...done.checks, legs_impulse_ns: 2.5 } });
+  assert.equal(rows.find((r) => r.label.startsWith("the legs pushing")).value, "2.5");
+  assert.ok(rows.some((r) => r.label === "bodies touching the scene or the other leg"));
+});

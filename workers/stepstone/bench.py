@@ -61,7 +61,7 @@ def bench_task(task: Task, *, batch: int = 32, repeats: int = 3, serial_n: int =
     # the character's own model too, in the same run
     out["physics"] = task.physics.public()
     if task.physics != Physics():
-        own = dataclasses.replace(inputs, models=_with_options(inputs.models, own_model_options(task)))
+        own = evaluation.episode_inputs(task, cands, physics=Physics())
         simulation.run_episodes(own, nthread=1)
         wall = _best_of(repeats, lambda: simulation.run_episodes(own, nthread=1))
         out["character_model_evals_per_s_per_core_1t"] = batch / wall
@@ -169,35 +169,32 @@ MODEL_OPTIONS: dict[str, dict] = {
     "time step 2 ms, torsional friction ×1.25": {"timestep": 0.002, "torsion_scale": 1.25},
     "time step 2 ms, torsional friction ×1.5": {"timestep": 0.002, "torsion_scale": 1.5},
     "time step 2 ms, torsional friction ×2": {"timestep": 0.002, "torsion_scale": 2.0},
+    # the 3D legs collide with each other (docs/measurements.md#crossing-legs): what the nine pairs cost
+    "legs collide": {"leg_contacts": True},
+    "time step 2 ms, torsional friction ×1.5, legs collide": {"timestep": 0.002, "torsion_scale": 1.5,
+                                                               "leg_contacts": True},
 }
-# Not mjOption fields: the contact dimensionality of the feet (4: torsional friction; 3: none), and
-# a factor on every geom's torsional friction (`tasks.base.Physics.torsion_scale`).
+# Not mjOption fields: the contact dimensionality of the feet (4: torsional friction; 3: none), a
+# factor on every geom's torsional friction (`tasks.base.Physics.torsion_scale`), and the legs'
+# contact pairs (`Physics.leg_contacts`, which a compiled model cannot gain: built into the scene).
 _FOOT_CONDIM = "foot_condim"
 _TORSION_SCALE = "torsion_scale"
-
-
-def own_model_options(task: Task) -> dict:
-    """What turns the task's model into its character's own, as `_with_options` options: the
-    character's time step and foot contact dimensionality, and the task's torsional friction
-    factor undone."""
-    from stepstone import gait
-    from stepstone.characters import get_character
-
-    model = gait.flat_model(get_character(task.character))
-    out: dict = {"timestep": float(model.opt.timestep)}
-    foot = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "r_foot")
-    if foot >= 0:
-        out[_FOOT_CONDIM] = int(model.geom_condim[foot])
-    if task.physics.torsion_scale is not None:
-        out[_TORSION_SCALE] = 1.0 / task.physics.torsion_scale
-    return out
+_LEG_CONTACTS = "leg_contacts"
 
 
 def physics_options(physics) -> dict:
     """A task's `Physics` as model options, keyed as `MODEL_OPTIONS` keys them (the variant of the
     model-options bench that is that task's model)."""
     return {k: v for k, v in ((_FOOT_CONDIM, physics.foot_condim), ("timestep", physics.timestep_s),
-                              (_TORSION_SCALE, physics.torsion_scale)) if v is not None}
+                              (_TORSION_SCALE, physics.torsion_scale), (_LEG_CONTACTS, physics.leg_contacts))
+            if v is not None}
+
+
+def _variant_inputs(task: Task, cands: list, options: dict) -> simulation.EpisodeInputs:
+    """The candidates on the character's own model under a variant's options (the legs' pairs
+    built into the scenes where it has them, the rest set on the compiled models)."""
+    inputs = evaluation.episode_inputs(task, cands, physics=Physics(leg_contacts=options.get(_LEG_CONTACTS)))
+    return dataclasses.replace(inputs, models=_with_options(inputs.models, options))
 
 
 def lighter_tasks_text(character_name: str) -> str:
@@ -217,7 +214,10 @@ def _with_options(models, options: dict) -> list:
     for m in models:
         m = copy.deepcopy(m)
         for key, value in options.items():
-            if key == _FOOT_CONDIM:
+            if key == _LEG_CONTACTS:  # built into the scene (`_variant_inputs`, `_flat_walk`)
+                if bool(value) != bool(m.npair):
+                    raise ValueError(f"{_LEG_CONTACTS}={value} on a model with {m.npair} contact pairs")
+            elif key == _FOOT_CONDIM:
                 for side in ("r", "l"):
                     foot = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{side}_foot")
                     if foot < 0:
@@ -239,10 +239,13 @@ def _flat_walk(character_name: str, options: dict, steps: int = 60) -> dict:
     from stepstone.characters import kernel as kn
 
     character = get_character(character_name)
+    spec = character.make_spec()
+    gait.add_floor(spec)
+    Physics(leg_contacts=options.get(_LEG_CONTACTS)).apply(spec)
     params = kn.open_ended_params(1, t_max_s=60.0)
     params[0, kn.P_N_WARM], params[0, kn.P_N_TASK], params[0, kn.P_N_ACTIVE] = 1, steps - 2, 0
     nominal = character.nominal_table()
-    inputs = simulation.EpisodeInputs(character=character, models=_with_options([gait.flat_model(character)], options),
+    inputs = simulation.EpisodeInputs(character=character, models=_with_options([spec.compile()], options),
                                       nominal=nominal, modified=nominal[None].copy(), params=params,
                                       speed_scale=np.ones(1))
     ep = simulation.run_episodes(inputs, nthread=1, record=True)
@@ -277,23 +280,17 @@ def model_options(*, character: str = "3d", tasks: list[str] | None = None, batc
             for name in names}
     for task_name in tasks or TASK_NAMES:
         task = get_task(task_name, character)
-        own = own_model_options(task)
         cands = _candidates(task, batch, seed=1)
-        # every variant starts from the character's own model, also where the task runs a lighter one
-        base_inputs = evaluation.episode_inputs(task, cands)
-        base_inputs = dataclasses.replace(base_inputs, models=_with_options(base_inputs.models, own))
+        # every variant starts from the character's own model, also where the task runs a lighter one;
         # still a continuation problem under the variant: θ0 does the task at γ0, fails it at γT
         ends = [evaluation.Candidate(float(g), tuple(task.theta0())) for g in (task.gamma0, task.gamma_target)]
-        ends_inputs = evaluation.episode_inputs(task, ends)
-        ends_inputs = dataclasses.replace(ends_inputs, models=_with_options(ends_inputs.models, own))
         runs, problem = {}, {}
         for name in names:
-            inputs = dataclasses.replace(base_inputs, models=_with_options(base_inputs.models, MODEL_OPTIONS[name]))
+            inputs = _variant_inputs(task, cands, MODEL_OPTIONS[name])
             episodes = simulation.run_episodes(inputs, nthread=1)  # warm, and the verdicts
             verdicts = [(r.failed, (r.reason or "").split(" (")[0]) for r in evaluation.score(task, cands, episodes)]
             runs[name] = (inputs, episodes.sim_steps, verdicts)
-            at = evaluation.score(task, ends, simulation.run_episodes(dataclasses.replace(
-                ends_inputs, models=_with_options(ends_inputs.models, MODEL_OPTIONS[name]))))
+            at = evaluation.score(task, ends, simulation.run_episodes(_variant_inputs(task, ends, MODEL_OPTIONS[name])))
             problem[name] = {"theta0_at_gamma0": "done" if not at[0].failed else at[0].reason,
                              "theta0_at_target": "done" if not at[1].failed else at[1].reason}
         best = {name: float("inf") for name in names}

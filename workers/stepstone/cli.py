@@ -243,11 +243,19 @@ def cmd_inspect(args) -> int:
     if turn:
         print(f"  planted foot's turn    {turn['median']:.1f}° per stance (median), at most {turn['max']:.1f}°"
               f" ({turn['stances']} stances)")
+    legs = report.get("legs_apart_m")
+    if legs:
+        print(f"  legs' least distance   {1000 * legs['least']:.0f} mm"
+              + (f" (one inside the other in {legs['overlapping_frames']} of {legs['frames']} frames)"
+                 if legs["overlapping_frames"] else ""))
+    if c.get("legs_impulse_ns"):
+        print(f"  legs on each other     {c['legs_impulse_ns']:.2f} N·s")
     print("  joint torque, motor + stop (20 ms filter), against the limit:")
     for j in sorted(report["joints"], key=lambda j: -j["peak_nm"] / j["limit_nm"]):
         print(f"    {j['joint']:14s} {j['peak_nm']:7.1f} of {j['limit_nm']:5.0f} N·m   stop {j['stop_nm']:6.1f}")
     if report["contact_impulse_ns"]:
-        print("  non-foot contact with the scene (impulse):")
+        print("  non-foot contact with the scene" + (" or the other leg" if c.get("legs_impulse_ns") else "")
+              + " (impulse):")
         for body, v in sorted(report["contact_impulse_ns"].items(), key=lambda kv: -kv[1]):
             print(f"    {body:14s} {v:7.2f} N·s")
     else:

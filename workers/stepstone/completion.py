@@ -5,7 +5,9 @@ The rules, in the order a failure is reported:
 1. the run itself: it did not fall, stall, leave the course or diverge; no joint
    carried more than its limit, stop included (OVERLOADED); no body but the feet
    (and the hands where the task pushes) pressed on the scene beyond the task's
-   impulse bound (BRACED); the run finished its window in time;
+   impulse bound (BRACED), where the legs collide (`tasks.base.Physics.leg_contacts`)
+   a leg's push on the other leg counted alike (a gait whose legs knock is clumsy, a
+   leg resting on the other is bracing); the run finished its window in time;
 2. no sinking: the deepest penetration of any contact is at most `MAX_PENETRATION_M`;
 3. walking: every scored footfall lands at least `MIN_STRIDE_SHARE` of the nominal
    stride ahead of the previous footfall of the same foot (no stepping in place or
@@ -236,6 +238,7 @@ def _measures(summary: np.ndarray, joints: list[str], prop_travel_m: float, goal
     loads = summary[kn.S_LOAD_PEAK:kn.S_LOAD_PEAK + len(joints)]
     out = {"max_penetration_m": float(summary[kn.S_MAX_PEN]),
            "nonfoot_impulse_ns": float(sum(braced.values())), "contact_impulse_ns": bodies,
+           "legs_impulse_ns": float(summary[kn.S_LEGS]),
            "worst_body": max(braced, key=braced.get).replace("_", " ") if braced else None}
     if len(joints):
         out["joint_nm"] = {name: float(v) for name, v in zip(joints, loads, strict=True)}
@@ -264,6 +267,10 @@ def _status_reason(status: int, fail_what: int, summary: np.ndarray, joints: lis
                 f"{limit} limit")
     if status == kn.BRACED and 0 <= fail_what < kn.N_BODIES:
         body = kn.BODIES[fail_what].replace("_", " ")
+        legs = summary[kn.S_LEGS]
+        if legs > 0:  # the legs collide: a leg's contact may be with the other leg
+            return (f"the {body} pressed on the scene or the other leg ({summary[kn.S_BODY + fail_what]:.1f} N·s;"
+                    f" the legs on each other {legs:.1f} N·s)")
         return f"the {body} pressed on the scene ({summary[kn.S_BODY + fail_what]:.1f} N·s)"
     if status == kn.DONE:
         return "did not finish the scored window"

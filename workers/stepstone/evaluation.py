@@ -27,6 +27,7 @@ from stepstone import completion, gait, perturb, simulation
 from stepstone.characters import get_character
 from stepstone.characters import kernel as kn
 from stepstone.tasks import Layout, Task, get_task
+from stepstone.tasks.base import Physics
 
 
 @dataclasses.dataclass(frozen=True)
@@ -103,14 +104,15 @@ def add_backpack(spec: mujoco.MjSpec, kg: float) -> None:
 
 def scene_spec(task_name: str, character_name: str, gamma: float, shift_m: float = 0.0,
                friction_scale: float = 1.0, mass_scales: tuple[tuple[str, float], ...] = (),
-               backpack_kg: float = 0.0) -> mujoco.MjSpec:
-    """The scene of a task at gamma, as a fresh MjSpec: the character and the task's world, its
+               backpack_kg: float = 0.0, *, physics: Physics | None = None) -> mujoco.MjSpec:
+    """The scene of a task at gamma, as a fresh MjSpec: the character and the task's world on the
+    task's model (`Task.physics`; `physics` instead where given: the bench's comparisons), its
     surfaces' friction and the character's segment masses scaled as a perturbation says, and a
     backpack of `backpack_kg` on the torso (none at 0)."""
     task = get_task(task_name, character_name)
     spec = get_character(character_name).make_spec()
     task.build_scene(spec, gamma, layout(character_name, shift_m))
-    task.physics.apply(spec)
+    (task.physics if physics is None else physics).apply(spec)
     if friction_scale != 1.0 or mass_scales:
         perturb.apply_to_spec(spec, character_name, friction_scale, mass_scales)
     if backpack_kg > 0:
@@ -121,10 +123,11 @@ def scene_spec(task_name: str, character_name: str, gamma: float, shift_m: float
 @functools.lru_cache(maxsize=1024)
 def scene_model(task_name: str, character_name: str, gamma: float, shift_m: float = 0.0,
                 friction_scale: float = 1.0, mass_scales: tuple[tuple[str, float], ...] = (),
-                backpack_kg: float = 0.0) -> mujoco.MjModel:
+                backpack_kg: float = 0.0, *, physics: Physics | None = None) -> mujoco.MjModel:
     """The compiled scene of a task at gamma (one model per gamma keeps contacts exact), and
-    per perturbed friction and masses and per backpack."""
-    return scene_spec(task_name, character_name, gamma, shift_m, friction_scale, mass_scales, backpack_kg).compile()
+    per perturbed friction and masses and per backpack (and per model, `scene_spec`'s `physics`)."""
+    return scene_spec(task_name, character_name, gamma, shift_m, friction_scale, mass_scales, backpack_kg,
+                      physics=physics).compile()
 
 
 def _scene_args(c: Candidate) -> tuple:
@@ -146,9 +149,10 @@ def candidate_spec(task_name: str, character_name: str, c: Candidate) -> mujoco.
     return scene_spec(task_name, character_name, *_scene_args(c))
 
 
-def candidate_model(task_name: str, character_name: str, c: Candidate) -> mujoco.MjModel:
+def candidate_model(task_name: str, character_name: str, c: Candidate, *, physics: Physics | None = None
+                    ) -> mujoco.MjModel:
     """The compiled scene a candidate runs in: one cached model per distinct scenario."""
-    return scene_model(task_name, character_name, *_scene_args(c))
+    return scene_model(task_name, character_name, *_scene_args(c), physics=physics)
 
 
 @functools.cache
@@ -156,14 +160,15 @@ def layout(character_name: str, shift_m: float = 0.0) -> Layout:
     return Layout(tuple(x + shift_m for x in simulation.nominal_footfalls_x(character_name)))
 
 
-def episode_inputs(task: Task, candidates: Sequence[Candidate], character_name: str | None = None
-                   ) -> simulation.EpisodeInputs:
+def episode_inputs(task: Task, candidates: Sequence[Candidate], character_name: str | None = None, *,
+                   physics: Physics | None = None) -> simulation.EpisodeInputs:
+    """The simulations of candidates on the task's model (`physics` instead where given)."""
     character_name = _check_character(task, character_name)
     character = get_character(character_name)
     nominal = task.nominal_table(character)
     models, rows, tables = [], [], []
     for c in candidates:
-        model = candidate_model(task.name, character_name, c)
+        model = candidate_model(task.name, character_name, c, physics=physics)
         models.append(model)
         lay = layout(character_name, c.shift_m)
         extra = int(c.extra_footfalls)
@@ -281,8 +286,9 @@ def inspect(task: Task, gamma: float, theta: Sequence[float], *,
             extra_footfalls: int = completion.WALK_ON_FOOTFALLS) -> dict:
     """One controller examined: the completion checks with what they measured, the torque each
     joint carried (motor + stop, filtered) against its limit, the non-foot contact with the
-    scene per body, the deepest penetration, every footfall, and the footfalls it keeps
-    walking past the scored window (of `extra_footfalls`)."""
+    scene per body (and the legs' push on each other where they collide), the deepest
+    penetration, every footfall, and the footfalls it keeps walking past the scored window (of
+    `extra_footfalls`)."""
     gamma = task.check_gamma(gamma)
     cand = Candidate(float(gamma), tuple(float(t) for t in theta), extra_footfalls=int(extra_footfalls))
     inputs = episode_inputs(task, [cand])
@@ -294,7 +300,7 @@ def inspect_episode(task: Task, cand: Candidate, episodes: simulation.Episodes,
                     model: mujoco.MjModel | None = None) -> dict:
     """`inspect`'s report from a finished run of one candidate (episodes row 0); with the run's
     `model` and recorded frames, also how far a planted foot turned (`gait.stance_turns_deg`, the
-    3D character's: a planar foot cannot turn)."""
+    3D character's: a planar foot cannot turn) and how close its legs came (`gait.legs_apart_m`)."""
     result = score(task, [cand], episodes)[0]
     rec, k0 = episodes.records[0], int(episodes.invoked[0])
     scene = completion_scene(task, task.character, float(cand.gamma), layout(task.character, cand.shift_m))
@@ -315,7 +321,8 @@ def inspect_episode(task: Task, cand: Candidate, episodes: simulation.Episodes,
             "joints": joints, "contact_impulse_ns": m.get("contact_impulse_ns", {}),
             "max_penetration_m": m.get("max_penetration_m"),
             "walked_on": result.walked_on if not result.failed else 0, "of": int(cand.extra_footfalls),
-            "planted_foot_turn_deg": _planted_foot_turn(task, model, episodes), "footfalls": footfalls}
+            "planted_foot_turn_deg": _planted_foot_turn(task, model, episodes),
+            "legs_apart_m": _legs_apart(task, model, episodes), "footfalls": footfalls}
 
 
 def _planted_foot_turn(task: Task, model: mujoco.MjModel | None, episodes: simulation.Episodes) -> dict | None:
@@ -326,6 +333,20 @@ def _planted_foot_turn(task: Task, model: mujoco.MjModel | None, episodes: simul
     turns = gait.stance_turns_deg(model, episodes.frames[0])
     return {"median": float(np.median(turns)), "max": float(turns.max()), "stances": int(turns.size)} \
         if turns.size else None
+
+
+def _legs_apart(task: Task, model: mujoco.MjModel | None, episodes: simulation.Episodes) -> dict | None:
+    """How close the legs came over the whole run (`gait.legs_apart_m`): the least distance
+    (negative: one leg inside the other) and in how many of the recorded frames one was deeper
+    inside the other than a contact may sink (`completion.MAX_PENETRATION_M`: legs that collide
+    press into each other a few millimetres, as a sole into the floor); None for the planar
+    character (its legs pass each other in one plane) or without frames."""
+    if model is None or episodes.frames is None or get_character(task.character).planar:
+        return None
+    apart = gait.legs_apart_m(model, episodes.frames[0])
+    inside = int((apart < -completion.MAX_PENETRATION_M).sum())
+    return {"least": float(apart.min()), "overlapping_frames": inside, "frames": int(apart.size)} \
+        if apart.size else None
 
 
 def _joint_limit(joint: str, limits: dict[str, float]) -> float:

@@ -337,6 +337,9 @@ class PathPhysics(BaseModel):
     foot_condim: int | None
     torsion_scale: float | None = Field(None, description="the factor on every surface's torsional friction; "
                                                           "absent where the model keeps the character's")
+    leg_contacts: bool | None = Field(None, description="true where the left and right legs collide with each "
+                                                         "other; absent where, as in the character's model, "
+                                                         "they collide with the world only")
 
 
 class PathController(BaseModel):

@@ -18,10 +18,12 @@ One time step of one simulation (`_step_one`, 1 ms in the characters' models):
    character's model carries (`watch_layout`): the torque each joint carries,
    its motor plus its joint stop (MuJoCo's limit constraint force), low-pass
    filtered over `LOAD_FILTER_S`, must stay within the joint's limit (else
-   OVERLOADED); every contact of a non-foot body with the scene is summed as an
-   impulse, which past the task's bound fails the run (BRACED), with the hands
-   free where the task says so (PUSH); the deepest penetration and the vertical
-   impulse an obstacle carries are kept for the task's checks;
+   OVERLOADED); every contact of a non-foot body with the scene, and where the
+   legs collide (`tasks.base.Physics.leg_contacts`) with the other leg, is summed
+   as an impulse, which past the task's bound fails the run (BRACED), with the
+   hands free where the task says so (PUSH); the deepest penetration, the
+   vertical impulse an obstacle carries and the legs' push on each other are kept
+   for the task's checks;
 4. the objective's bookkeeping: footfalls, step lengths, swing height at the
    edge, unwanted contact, slip, which foot landed where and when;
 5. the state machine, the invocation of the modifiable controller, and the end
@@ -121,7 +123,8 @@ S_LOAD_PEAK = S_BODY + N_BODIES  # MAX_LOADS peaks of the filtered joint torque 
 S_LOAD_FILT = S_LOAD_PEAK + MAX_LOADS  # the filters' state
 S_STOP_PEAK = S_LOAD_FILT + MAX_LOADS  # MAX_LOADS peaks of the filtered stop torque alone
 S_STOP_FILT = S_STOP_PEAK + MAX_LOADS
-N_SUMMARY = S_STOP_FILT + MAX_LOADS
+S_LEGS = S_STOP_FILT + MAX_LOADS  # impulse (norm) of the legs on each other (N s; 0 where they cannot touch)
+N_SUMMARY = S_LEGS + 1
 
 BODIES = ("pelvis", "torso", "r_thigh", "l_thigh", "r_shank", "l_shank", "r_upper_arm", "l_upper_arm",
           "r_forearm", "l_forearm")
@@ -234,7 +237,8 @@ W_N_LOADS = W_HAND + N_BODIES
 W_LOAD = W_N_LOADS + 1  # MAX_LOADS rows of (stop sensor adr, first actuator, actuators, limit N m)
 W_LOAD_STOP, W_LOAD_ACT, W_LOAD_N_ACT, W_LOAD_LIMIT = range(4)  # the fields of a load row, in that order
 N_LOAD_ROW = 4  # a load row's width
-N_WATCH = W_LOAD + N_LOAD_ROW * MAX_LOADS
+W_LEGS = W_LOAD + N_LOAD_ROW * MAX_LOADS  # the legs' net force on each other (tasks.base.add_leg_contacts)
+N_WATCH = W_LEGS + 1
 PEN_FOUND, PEN_DIST = 0, 1  # the penetration sensor's data (found, dist) from its address
 
 
@@ -441,6 +445,10 @@ def _watch(sens, ctrl, adr, w0, par, summ, rec, k, dt):
         a = adr[w0 + W_PROP_HAND + h]
         if a >= 0:
             summ[S_PROP_HANDS_X] += abs(sens[a]) * dt
+    legs = adr[w0 + W_LEGS]
+    if legs >= 0:
+        fx, fy, fz = sens[legs], sens[legs + 1], sens[legs + 2]
+        summ[S_LEGS] += np.sqrt(fx * fx + fy * fy + fz * fz) * dt
     hands_free = par[P_HANDS_FREE] > 0.0
     braced = 0.0
     worst = -1
@@ -890,6 +898,7 @@ CONTACT_SENSOR_PREFIX = "touch_"
 PENETRATION_SENSOR = "penetration"
 OBSTACLE_SENSOR = "obstacle_load"  # the walker (subtree) on the task's obstacle or prop geom
 PROP_HAND_SENSOR = "prop_hand_"  # + r / l: a hand (forearm) on the prop
+LEGS_SENSOR = "legs_load"  # the right leg (subtree) on the left one, where the legs collide
 _TRN_TARGET = 0  # actuator_trnid's column of the transmission's target (the joint)
 _RANGE_HI = 1  # actuator_ctrlrange's column of the upper bound
 
@@ -924,6 +933,7 @@ def watch_layout(model) -> list[int]:
         assert float(limit).is_integer()
         watch += [sa(STOP_SENSOR_PREFIX + name), acts[0], len(acts), int(limit)]  # W_LOAD_* order
     watch += [-1, 0, 0, 0] * (MAX_LOADS - len(joints))  # no stop sensor, no actuators
+    watch.append(sa(LEGS_SENSOR))
     assert len(watch) == N_WATCH
     return watch
 

@@ -106,13 +106,18 @@ class Physics:
     character's own): the physics time step, the feet's contact dimensionality (4: sliding
     plus torsional friction, 3: sliding only) and a factor on every geom's torsional friction
     (what resists a planted foot's turn; a surface's is its sliding coefficient times the sole's
-    patch radius, `gait.TORSION_PATCH_M`). Applied to every scene of the task
+    patch radius, `gait.TORSION_PATCH_M`), and whether the two legs collide with each other
+    (`leg_contacts`: the character's geoms collide with the world only, so without it a leg can
+    swing through the other; with it, the left and right thigh, shank and foot are nine explicit
+    contact pairs, frictionless, and a sensor measures the legs' push on each other,
+    `kernel.LEGS_SENSOR`: docs/measurements.md#crossing-legs). Applied to every scene of the task
     (`evaluation.scene_spec`, the courses), so an evaluation, a replay, a video and an exported
     controller all run the same model; the controller's clocks follow the model's time step."""
 
     timestep_s: float | None = None
     foot_condim: int | None = None
     torsion_scale: float | None = None
+    leg_contacts: bool | None = None
 
     def apply(self, spec: mujoco.MjSpec) -> None:
         if self.timestep_s is not None:
@@ -124,39 +129,47 @@ class Physics:
             for geom in spec.geoms:
                 mu = list(geom.friction)
                 geom.friction = [mu[0], mu[1] * self.torsion_scale, mu[2]]
+        if self.leg_contacts:
+            add_leg_contacts(spec)
 
     def public(self) -> dict:
         """The settings as a path document's and a job's `physics` stamp records them (the
-        torsional factor only where set: stamps from before it existed name the same model)."""
+        torsional factor and the legs' contacts only where set: stamps from before they existed
+        name the same model)."""
         out = {"timestep_s": self.timestep_s, "foot_condim": self.foot_condim}
         if self.torsion_scale is not None:
             out["torsion_scale"] = self.torsion_scale
+        if self.leg_contacts is not None:
+            out["leg_contacts"] = self.leg_contacts
         return out
 
     def __str__(self) -> str:
         parts = [f"{self.timestep_s * 1e3:g} ms steps" if self.timestep_s is not None else None,
                  f"feet condim {self.foot_condim}" if self.foot_condim is not None else None,
-                 f"torsional friction ×{self.torsion_scale:g}" if self.torsion_scale is not None else None]
+                 f"torsional friction ×{self.torsion_scale:g}" if self.torsion_scale is not None else None,
+                 "legs colliding with each other" if self.leg_contacts else None]
         return ", ".join(p for p in parts if p) or "the character's model"
 
 
 # Each character's lighter model (issue #15, item 2; measured in docs/bench/model-options-3d.md,
-# docs/measurements.md#time-step and #planted-feet): 2 ms steps (the contacts' solref time
-# constant, 5 ms, stays above two steps) with the feet's torsional friction kept and made 1.5x as
-# large. At 2 ms a planted foot reaches its torsional friction limit in the nominal walk and
-# swivels (a median 5° per stance, at most 18°, where the 1 ms model holds it within 3°); with
-# 1.5x it holds again (about 1.5°, at most 3°). About 1.85x fewer microseconds per simulated
-# second on STEPUP, STEPOVER, PUSH and HILL, theta0 still doing gamma0 and failing the target.
-# ICE keeps the 1 ms model: at 2 ms the nominal walk's stance feet slide past the slip bound below
-# µ 0.6 (its gamma0 at 1 ms is 0.34).
+# docs/measurements.md#time-step, #planted-feet and #crossing-legs): 2 ms steps (the contacts'
+# solref time constant, 5 ms, stays above two steps) with the feet's torsional friction kept and
+# made 1.5x as large, and legs that collide with each other. At 2 ms a planted foot reaches its
+# torsional friction limit in the nominal walk and swivels (a median 5° per stance, at most 18°,
+# where the 1 ms model holds it within 3°); with 1.5x it holds again (about 1.5°, at most 3°).
+# About 1.85x fewer microseconds per simulated second on STEPUP, STEPOVER, PUSH and HILL, theta0
+# still doing gamma0 and failing the target. The legs' nine contact pairs leave the nominal walk
+# as it is (its legs never touch) and stop an adapted controller from swinging a leg through the
+# other. ICE keeps the 1 ms model: at 2 ms with feet of condim 3 the nominal walk's stance feet
+# slide past the slip bound below µ 0.6 (its gamma0 at 1 ms is 0.34).
 # A task that uses it: `physics=LIGHT.get(character, Physics())`.
-# The planar character has none: no lighter planar model was measured.
-LIGHT = {"3d": Physics(timestep_s=0.002, torsion_scale=1.5)}
-# The lighter model before it: 2 ms steps and feet without torsional friction, about 2.05x, whose
-# planted feet swivel a median 19° per stance in the nominal walk (at most 39°) and up to 158° in
-# adapted controllers. The tasks whose stored runs were not yet re-run on LIGHT still run it
-# (STEPUP, PUSH): moving a task means re-running every stored 3D artifact of it.
-LIGHT_SOFT_FEET = {"3d": Physics(timestep_s=0.002, foot_condim=3)}
+# The planar character has none: no lighter planar model was measured (its legs, in one plane,
+# pass each other by construction).
+LIGHT = {"3d": Physics(timestep_s=0.002, torsion_scale=1.5, leg_contacts=True)}
+# The lighter model before it, whose legs pass through each other: the tasks whose stored runs were
+# not yet re-run on LIGHT still run it (STEPOVER, HILL): moving a task means re-running every
+# stored 3D artifact of it.
+LIGHT_CROSSING_LEGS = {"3d": Physics(timestep_s=0.002, torsion_scale=1.5)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -342,6 +355,27 @@ def _contact_sensor(spec, name: str, objtype, objname: str, reftype, refname: st
     s.objtype, s.objname = objtype, objname
     s.reftype, s.refname = reftype, refname
     s.intprm[:3] = [_CONTACT_FORCE, _REDUCE_NETFORCE, 1]
+
+
+# The segments of a leg whose geoms `Physics.leg_contacts` pairs with the other leg's.
+LEG_SEGMENTS = ("thigh", "shank", "foot")
+
+
+def add_leg_contacts(spec) -> None:
+    """The left and right legs collide: a contact pair for every left and right thigh, shank and
+    foot geom (nine), normal force only (condim 1: a leg slides along the other, as in clothes)
+    at the character's contact softness; and the sensor of the legs' push on each other
+    (`kernel.LEGS_SENSOR`: the right leg's subtree on the left's, net force)."""
+    from stepstone.characters import planar
+
+    solref = [float(v) for v in planar.CONTACT_SOLREF.split()]
+    for a in LEG_SEGMENTS:
+        for b in LEG_SEGMENTS:
+            pair = spec.add_pair()
+            pair.name, pair.geomname1, pair.geomname2 = f"legs_r_{a}_l_{b}", f"r_{a}", f"l_{b}"
+            pair.condim, pair.solref = 1, solref
+    obj = mujoco.mjtObj
+    _contact_sensor(spec, kn.LEGS_SENSOR, obj.mjOBJ_XBODY, "r_thigh", obj.mjOBJ_XBODY, "l_thigh")
 
 
 def add_obstacle_sensors(spec, geom: str, *, hands: bool = False) -> None:

@@ -10,7 +10,7 @@ from stepstone.characters import kernel as kn
 from stepstone.completion import Goal
 from stepstone.tasks.base import (
     LIGHT,
-    LIGHT_SOFT_FEET,
+    LIGHT_CROSSING_LEGS,
     Axis,
     Layout,
     Physics,
@@ -114,9 +114,9 @@ def _make(name: str, title: str, target: float, build, character: str, *, c0: fl
 # (see docs/measurements.md#obstacle-tuning).
 def stepup(character: str = "planar") -> Task:
     return _make("STEPUP", "a large step up", 0.65, _build_step, character, c0=3.0, window_scale=2.0,
-                 goal=_STEP_GOAL, physics=LIGHT_SOFT_FEET)  # until re-run on LIGHT
+                 goal=_STEP_GOAL, physics=LIGHT)
 
 
 def stepover(character: str = "planar") -> Task:
     return _make("STEPOVER", "stepping over a tall sill", 0.55, _build_sill, character, c0=1.0,
-                 window_scale=2.0, goal=_SILL_GOAL, physics=LIGHT)
+                 window_scale=2.0, goal=_SILL_GOAL, physics=LIGHT_CROSSING_LEGS)  # until re-run on LIGHT

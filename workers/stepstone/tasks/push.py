@@ -12,7 +12,7 @@ from stepstone import gait
 from stepstone.characters import kernel as kn
 from stepstone.completion import Goal
 from stepstone.tasks import hill
-from stepstone.tasks.base import LIGHT_SOFT_FEET, Layout, Physics, Task, add_obstacle_sensors, state_parameters
+from stepstone.tasks.base import LIGHT, Layout, Physics, Task, add_obstacle_sensors, state_parameters
 
 _BOX_HALF_M = (0.25, 0.6, 0.6)  # 0.5 x 1.2 x 1.2 m = 0.72 m^3
 _BOX_VOLUME_M3 = 8 * _BOX_HALF_M[0] * _BOX_HALF_M[1] * _BOX_HALF_M[2]
@@ -86,6 +86,6 @@ def make(character: str = "planar") -> Task:
         n_warm=10**6, n_task=8, n_active=10**6, invoke_on_hand=True, horizon_s=16.0,
         build_scene=_build, scene_row=_row, style=_style, arm_pose=arm_pose,
         goal=_GOAL, gamma_name="density", axes=(hill.friction_axis(0.21),),
-        physics=LIGHT_SOFT_FEET.get(character, Physics()),  # until re-run on LIGHT
+        physics=LIGHT.get(character, Physics()),
     )
 
