@@ -83,7 +83,8 @@ def test_the_lighter_3d_tasks_run_one_model_wherever_they_run(name):
             assert torsion == pytest.approx(gait.TORSION_PATCH_M * mu * (physics.torsion_scale or 1.0))
         # where the model says the legs collide: every left-right thigh, shank and foot pair, and the
         # sensor of their push on each other; else none (the legs can pass through each other)
-        pairs = {(model.geom(int(a)).name, model.geom(int(b)).name) for a, b in zip(model.pair_geom1, model.pair_geom2)}
+        pairs = {(model.geom(int(a)).name, model.geom(int(b)).name)
+                 for a, b in zip(model.pair_geom1, model.pair_geom2, strict=True)}
         legs = {(f"r_{a}", f"l_{b}") for a in ("thigh", "shank", "foot") for b in ("thigh", "shank", "foot")}
         assert pairs == (legs if physics.leg_contacts else set())
         has_sensor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, kn.LEGS_SENSOR) >= 0
