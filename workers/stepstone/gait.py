@@ -81,16 +81,14 @@ def stance_turns_deg(model: mujoco.MjModel, qpos_frames: np.ndarray, *, min_fram
 
 def legs_apart_m(model: mujoco.MjModel, qpos_frames: np.ndarray, *, distmax: float = 0.5) -> np.ndarray:
     """How far apart the two legs are in each recorded frame (metres): the least signed distance
-    between any left and any right thigh, shank or foot geom (`tasks.base.LEG_SEGMENTS`),
+    between any left and any right thigh, shank or foot geom (`kernel.LEG_SEGMENTS`),
     negative where one leg is inside the other (on a model whose legs do not collide, a leg
     swung through the other; docs/measurements.md#crossing-legs), capped at `distmax`. From
     recorded qpos (a replay's frames)."""
-    from stepstone.tasks.base import LEG_SEGMENTS
-
     data = mujoco.MjData(model)
     gid = {(side, seg): mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{side}_{seg}")
-           for side in ("r", "l") for seg in LEG_SEGMENTS}
-    pairs = [(gid["r", a], gid["l", b]) for a in LEG_SEGMENTS for b in LEG_SEGMENTS]
+           for side in ("r", "l") for seg in kn.LEG_SEGMENTS}
+    pairs = [(gid["r", a], gid["l", b]) for a in kn.LEG_SEGMENTS for b in kn.LEG_SEGMENTS]
     out = np.full(len(qpos_frames), distmax)
     for i, q in enumerate(qpos_frames):
         data.qpos[:] = q

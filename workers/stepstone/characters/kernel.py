@@ -899,6 +899,7 @@ PENETRATION_SENSOR = "penetration"
 OBSTACLE_SENSOR = "obstacle_load"  # the walker (subtree) on the task's obstacle or prop geom
 PROP_HAND_SENSOR = "prop_hand_"  # + r / l: a hand (forearm) on the prop
 LEGS_SENSOR = "legs_load"  # the right leg (subtree) on the left one, where the legs collide
+LEG_SEGMENTS = ("thigh", "shank", "foot")  # a 3D leg's geoms that meet the other leg's, where they collide
 _TRN_TARGET = 0  # actuator_trnid's column of the transmission's target (the joint)
 _RANGE_HI = 1  # actuator_ctrlrange's column of the upper bound
 

@@ -357,10 +357,6 @@ def _contact_sensor(spec, name: str, objtype, objname: str, reftype, refname: st
     s.intprm[:3] = [_CONTACT_FORCE, _REDUCE_NETFORCE, 1]
 
 
-# The segments of a leg whose geoms `Physics.leg_contacts` pairs with the other leg's.
-LEG_SEGMENTS = ("thigh", "shank", "foot")
-
-
 def add_leg_contacts(spec) -> None:
     """The left and right legs collide: a contact pair for every left and right thigh, shank and
     foot geom (nine), normal force only (condim 1: a leg slides along the other, as in clothes)
@@ -369,8 +365,8 @@ def add_leg_contacts(spec) -> None:
     from stepstone.characters import planar
 
     solref = [float(v) for v in planar.CONTACT_SOLREF.split()]
-    for a in LEG_SEGMENTS:
-        for b in LEG_SEGMENTS:
+    for a in kn.LEG_SEGMENTS:
+        for b in kn.LEG_SEGMENTS:
             pair = spec.add_pair()
             pair.name, pair.geomname1, pair.geomname2 = f"legs_r_{a}_l_{b}", f"r_{a}", f"l_{b}"
             pair.condim, pair.solref = 1, solref
