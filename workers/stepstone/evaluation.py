@@ -151,7 +151,10 @@ def candidate_spec(task_name: str, character_name: str, c: Candidate) -> mujoco.
 
 def candidate_model(task_name: str, character_name: str, c: Candidate, *, physics: Physics | None = None
                     ) -> mujoco.MjModel:
-    """The compiled scene a candidate runs in: one cached model per distinct scenario."""
+    """The compiled scene a candidate runs in: one cached model per distinct scenario (`physics`
+    passed only where given, so the cache holds one entry per scene whoever asks for it)."""
+    if physics is None:
+        return scene_model(task_name, character_name, *_scene_args(c))
     return scene_model(task_name, character_name, *_scene_args(c), physics=physics)
 
 
