@@ -55,23 +55,27 @@ def test_3d_tasks_are_continuation_problems(name):
     assert at_target.failed
 
 
-@pytest.mark.parametrize("name", ["STEPUP", "STEPOVER", "PUSH", "HILL"])
-def test_the_lighter_3d_tasks_run_one_model_wherever_they_run(name):
-    """The 3D STEPUP, STEPOVER, PUSH and HILL step 2 ms (issue #15's cheaper models: every surface's
-    torsional friction 1.5x, and on STEPUP and PUSH legs that collide with each other,
-    `Task.physics`): the evaluator's scene, a course of the task and an exported controller all run
-    the task's model, and the exported controller's clock ticks at the scene's step."""
+@pytest.mark.parametrize("name", ["STEPUP", "STEPOVER", "PUSH", "HILL", "ICE"])
+def test_every_3d_task_runs_one_model_wherever_it_runs(name):
+    """Each 3D task's model (`Task.physics`): STEPUP, STEPOVER, PUSH and HILL step 2 ms with every
+    surface's torsional friction 1.5x (issue #15's cheaper model), ICE its character's 1 ms; on
+    every one the legs collide with each other. The evaluator's scene, a course of the task and an
+    exported controller all run the task's model, and the exported controller's clock ticks at the
+    scene's step."""
     from stepstone import course, evaluation, export
     from stepstone.tasks import get_task
 
     task = get_task(name, "3d")
     physics = task.physics
-    course_name = {"STEPUP": "low-staircase", "STEPOVER": None, "PUSH": "light-boxes", "HILL": "changing-slope"}[name]
+    step_s = 0.001 if name == "ICE" else 0.002
+    assert physics.leg_contacts  # no 3D task lets a leg swing through the other
+    course_name = {"STEPUP": "low-staircase", "STEPOVER": None, "PUSH": "light-boxes", "HILL": "changing-slope",
+                   "ICE": "ice-patches"}[name]
     models = [evaluation.scene_model(name, "3d", task.gamma0 + task.delta_gamma)]
     if course_name:
         models.append(course.scene_spec(course.named(course_name, "3d"), "3d").compile())
     for model in models:
-        assert model.opt.timestep == physics.timestep_s == 0.002
+        assert model.opt.timestep == step_s
         for side in ("r", "l"):
             foot = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{side}_foot")
             assert model.geom_condim[foot] == (physics.foot_condim or 4)
@@ -81,20 +85,18 @@ def test_the_lighter_3d_tasks_run_one_model_wherever_they_run(name):
         for g in world:
             mu, torsion = model.geom_friction[g, :2]
             assert torsion == pytest.approx(gait.TORSION_PATCH_M * mu * (physics.torsion_scale or 1.0))
-        # where the model says the legs collide: every left-right thigh, shank and foot pair, and the
-        # sensor of their push on each other; else none (the legs can pass through each other)
+        # every left-right thigh, shank and foot pair, and the sensor of their push on each other
         pairs = {(model.geom(int(a)).name, model.geom(int(b)).name)
                  for a, b in zip(model.pair_geom1, model.pair_geom2, strict=True)}
         legs = {(f"r_{a}", f"l_{b}") for a in ("thigh", "shank", "foot") for b in ("thigh", "shank", "foot")}
-        assert pairs == (legs if physics.leg_contacts else set())
-        has_sensor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, kn.LEGS_SENSOR) >= 0
-        assert has_sensor == bool(physics.leg_contacts)
+        assert pairs == legs
+        assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, kn.LEGS_SENSOR) >= 0
     doc = export.controller_document(task, task.gamma0, task.theta0())
-    assert doc["timestep"] == doc["constants"]["fsm_dt_s"] == 0.002
+    assert doc["timestep"] == doc["constants"]["fsm_dt_s"] == step_s
     assert doc["evaluator"]["task_done"], doc["evaluator"]["reason"]
-    # the other tasks, and the planar character, keep their character's 1 ms model
-    assert evaluation.scene_model("ICE", "3d", 0.3).opt.timestep == 0.001
-    assert evaluation.scene_model(name, "planar", 0.0).opt.timestep == 0.001
+    # the planar character keeps its own 1 ms model, its legs passing each other in one plane
+    planar = evaluation.scene_model(name, "planar", get_task(name).gamma0)
+    assert planar.opt.timestep == 0.001 and planar.npair == 0
 
 
 def test_3d_walk_is_bit_identical_run_to_run(walk60):

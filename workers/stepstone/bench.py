@@ -204,7 +204,8 @@ def lighter_tasks_text(character_name: str) -> str:
         physics = get_task(name, character_name).physics
         if physics != Physics():
             by_model.setdefault(str(physics), []).append(name)
-    return "; ".join(f"{', '.join(names)} run {model}" for model, names in by_model.items()) or "none does"
+    return "; ".join(f"{', '.join(names)} run{'s' if len(names) == 1 else ''} {model}"
+                     for model, names in by_model.items()) or "none does"
 
 
 def _with_options(models, options: dict) -> list:

@@ -160,16 +160,14 @@ class Physics:
 # About 1.85x fewer microseconds per simulated second on STEPUP, STEPOVER, PUSH and HILL, theta0
 # still doing gamma0 and failing the target. The legs' nine contact pairs leave the nominal walk
 # as it is (its legs never touch) and stop an adapted controller from swinging a leg through the
-# other. ICE keeps the 1 ms model: at 2 ms with feet of condim 3 the nominal walk's stance feet
-# slide past the slip bound below µ 0.6 (its gamma0 at 1 ms is 0.34).
-# A task that uses it: `physics=LIGHT.get(character, Physics())`.
+# other. A task that uses it: `physics=LIGHT.get(character, Physics())`.
 # The planar character has none: no lighter planar model was measured (its legs, in one plane,
 # pass each other by construction).
 LIGHT = {"3d": Physics(timestep_s=0.002, torsion_scale=1.5, leg_contacts=True)}
-# The lighter model before it, whose legs pass through each other: the tasks whose stored runs were
-# not yet re-run on LIGHT still run it (STEPOVER, HILL): moving a task means re-running every
-# stored 3D artifact of it.
-LIGHT_CROSSING_LEGS = {"3d": Physics(timestep_s=0.002, torsion_scale=1.5)}
+# ICE keeps the character's 1 ms model with only the legs' contacts added: at 2 ms with feet of
+# condim 3 the nominal walk's stance feet slide past the slip bound below µ 0.6 (its gamma0 at
+# 1 ms is 0.34).
+LEGS_COLLIDE = {"3d": Physics(leg_contacts=True)}
 
 
 @dataclasses.dataclass(frozen=True)

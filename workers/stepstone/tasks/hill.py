@@ -10,7 +10,7 @@ import numpy as np
 from stepstone import gait
 from stepstone.characters import kernel as kn
 from stepstone.completion import Goal
-from stepstone.tasks.base import LIGHT_CROSSING_LEGS, Axis, Layout, Physics, Task, state_parameters
+from stepstone.tasks.base import LIGHT, Axis, Layout, Physics, Task, state_parameters
 
 _N_WARM = 1
 _FOOT_AHEAD_M = 0.25  # the incline's foot, ahead of the second footfall
@@ -82,6 +82,6 @@ def make(character: str = "planar") -> Task:
         build_scene=_build, scene_row=_row, style=_style, goal=_GOAL, region_x=_region_x,
         slope_rad=lambda gamma: math.radians(gamma),
         gamma_name="slope", axes=(friction_axis(0.75),),
-        physics=LIGHT_CROSSING_LEGS.get(character, Physics()),  # until re-run on LIGHT
+        physics=LIGHT.get(character, Physics()),
     )
 

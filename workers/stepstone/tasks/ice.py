@@ -13,7 +13,7 @@ import numpy as np
 from stepstone import gait
 from stepstone.characters import kernel as kn
 from stepstone.completion import Goal
-from stepstone.tasks.base import Axis, Layout, Task, state_parameters
+from stepstone.tasks.base import LEGS_COLLIDE, Axis, Layout, Physics, Task, state_parameters
 
 _N_WARM = 1
 _ICE_AHEAD_M = 0.25  # the ice's edge, ahead of the invoking footfall
@@ -92,6 +92,7 @@ def make(character: str = "planar") -> Task:
         n_warm=_N_WARM, n_task=8, n_active=10**6, invoke_on_hand=False, horizon_s=16.0,
         build_scene=_build, scene_row=_row, style=_style, goal=_GOAL,
         region_x=_region_x, gamma_name="friction", axes=(backpack_axis(),),
+        physics=LEGS_COLLIDE.get(character, Physics()),
     )
 
 

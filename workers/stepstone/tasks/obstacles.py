@@ -10,7 +10,6 @@ from stepstone.characters import kernel as kn
 from stepstone.completion import Goal
 from stepstone.tasks.base import (
     LIGHT,
-    LIGHT_CROSSING_LEGS,
     Axis,
     Layout,
     Physics,
@@ -119,4 +118,4 @@ def stepup(character: str = "planar") -> Task:
 
 def stepover(character: str = "planar") -> Task:
     return _make("STEPOVER", "stepping over a tall sill", 0.55, _build_sill, character, c0=1.0,
-                 window_scale=2.0, goal=_SILL_GOAL, physics=LIGHT_CROSSING_LEGS)  # until re-run on LIGHT
+                 window_scale=2.0, goal=_SILL_GOAL, physics=LIGHT)
