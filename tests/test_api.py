@@ -209,8 +209,10 @@ def test_a_3d_job_runs_through_the_api(client, runner):
     assert chars == {"planar", "3d"}
     hill3d = client.get("/api/tasks/hill?character=3d").json()
     assert hill3d["character"] == "3d" and len(hill3d["parameters"]) == 12
-    # the 3D HILL runs the lighter 2 ms model with held feet (#15), the planar one its character's own
-    assert hill3d["physics"] == {"timestep_s": 0.002, "foot_condim": None, "torsion_scale": 1.5}
+    # the 3D HILL runs the lighter 2 ms model with held feet (#15) and legs that collide, the planar
+    # one its character's own
+    assert hill3d["physics"] == {"timestep_s": 0.002, "foot_condim": None, "torsion_scale": 1.5,
+                                 "leg_contacts": True}
     assert client.get("/api/tasks/hill").json()["physics"] == {"timestep_s": None, "foot_condim": None}
     assert len(client.get("/api/tasks/stepup?character=3d").json()["parameters"]) == 40
     bad = client.get("/api/tasks?character=robot")

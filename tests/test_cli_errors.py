@@ -178,12 +178,18 @@ def test_a_character_that_disagrees_with_the_path_file_is_an_error(run_cli, path
 
 def test_a_path_names_its_model_and_is_refused_on_another(run_cli, path_3d, tmp_path):
     """A path's controllers were tuned on its task's model: the document says which (the 3D HILL's
-    2 ms one with 1.5x torsional friction), and a document from another model (the 1 ms one, or the
-    2 ms one whose feet had no torsional friction) is refused with the reason, not replayed."""
+    2 ms one with 1.5x torsional friction and legs that collide), and a document from another model
+    (the 1 ms one, the 2 ms one whose feet had no torsional friction, or the one whose legs passed
+    through each other) is refused with the reason, not replayed."""
     import json
 
     doc = json.loads(path_3d.read_text())
-    assert doc["physics"] == {"timestep_s": 0.002, "foot_condim": None, "torsion_scale": 1.5}
+    assert doc["physics"] == {"timestep_s": 0.002, "foot_condim": None, "torsion_scale": 1.5, "leg_contacts": True}
+    ghost = tmp_path / "hill3d-ghost-legs.json"
+    ghost.write_text(json.dumps({**doc, "physics": {"timestep_s": 0.002, "foot_condim": None, "torsion_scale": 1.5}}))
+    out = run_cli("evaluate", "--task", "HILL", "--gamma", "1", "--params", str(ghost))
+    assert out.returncode == 2 and "Traceback" not in out.stderr and len(out.stderr.strip().splitlines()) == 1
+    assert "legs colliding with each other" in out.stderr and "run the job again" in out.stderr
     soft = tmp_path / "hill3d-soft-feet.json"
     soft.write_text(json.dumps({**doc, "physics": {"timestep_s": 0.002, "foot_condim": 3}}))
     out = run_cli("evaluate", "--task", "HILL", "--gamma", "1", "--params", str(soft))
