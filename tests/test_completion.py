@@ -212,6 +212,25 @@ def test_a_leg_swung_through_the_other_is_seen_and_where_the_legs_collide_it_can
     assert not solid["done"] and "the other leg" in solid["reason"], solid["reason"]
 
 
+def test_a_foot_standing_on_the_other_foot_is_bracing():
+    """The stored 3D ICE STOC2 final (µ 0.163) did the task on the colliding legs while its left
+    foot came down on the right one again and again (docs/measurements.md#foot-on-foot): the feet
+    never passed through each other, but one stood on the other, held up by a body that is not the
+    ground. It is counted like any non-foot contact: past the task's bound the run fails, naming it,
+    and inspect lists it among the contacts. The nominal walk never puts a foot on the other."""
+    task = get_task("ICE", "3d")
+    entry = EXPLOITS["ice3d_stoc2_foot_on_foot"]
+    report = evaluation.inspect(task, entry["gamma"], [entry["theta"][n] for n in task.parameter_names])
+    assert not report["done"] and "a foot stood on the other foot" in report["reason"], report["reason"]
+    feet = report["contact_impulse_ns"]["foot_on_foot"]
+    assert feet > task.max_body_impulse_ns
+    assert report["checks"]["feet_impulse_ns"] == feet <= report["checks"]["legs_impulse_ns"]
+    assert report["legs_apart_m"]["overlapping_frames"] == 0  # solid legs: on, not through
+
+    nominal = evaluation.inspect(task, task.gamma0, task.theta0())
+    assert nominal["done"] and nominal["checks"]["feet_impulse_ns"] == 0.0
+
+
 def test_inspect_reports_no_legs_distance_for_the_planar_walker():
     task = get_task("STEPUP")
     assert evaluation.inspect(task, task.gamma0, task.theta0())["legs_apart_m"] is None

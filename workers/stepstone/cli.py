@@ -254,7 +254,8 @@ def cmd_inspect(args) -> int:
     for j in sorted(report["joints"], key=lambda j: -j["peak_nm"] / j["limit_nm"]):
         print(f"    {j['joint']:14s} {j['peak_nm']:7.1f} of {j['limit_nm']:5.0f} N·m   stop {j['stop_nm']:6.1f}")
     if report["contact_impulse_ns"]:
-        print("  non-foot contact with the scene" + (" or the other leg" if c.get("legs_impulse_ns") else "")
+        print("  non-foot contact with the scene" + (" or the other leg (a foot on the other foot included)"
+                                                   if c.get("legs_impulse_ns") else "")
               + " (impulse):")
         for body, v in sorted(report["contact_impulse_ns"].items(), key=lambda kv: -kv[1]):
             print(f"    {body:14s} {v:7.2f} N·s")

@@ -7,7 +7,9 @@ The rules, in the order a failure is reported:
    (and the hands where the task pushes) pressed on the scene beyond the task's
    impulse bound (BRACED), where the legs collide (`tasks.base.Physics.leg_contacts`)
    a leg's push on the other leg counted alike (a gait whose legs knock is clumsy, a
-   leg resting on the other is bracing); the run finished its window in time;
+   leg resting on the other is bracing), a foot's on the other foot included (a foot
+   standing on the other is held up by something that is not the ground); the run
+   finished its window in time;
 2. no sinking: the deepest penetration of any contact is at most `MAX_PENETRATION_M`;
 3. walking: every scored footfall lands at least `MIN_STRIDE_SHARE` of the nominal
    stride ahead of the previous footfall of the same foot (no stepping in place or
@@ -54,6 +56,7 @@ MIN_STRIDE_SHARE = 0.25
 MIN_SPEED_SHARE = 0.25
 RISE_MIN_M = 0.05  # on an incline, each footfall at least this much farther up the slope
 Z_TOL_M = 0.03  # a footfall on the step top lands within this of the flat-ground landing height + gamma
+_FOOT_ON_FOOT = "foot_on_foot"  # the braced contributor that is one foot standing on the other
 _FLUSH_M = 1e-3  # a sill this low is floor: the obstacle rules start above it
 
 
@@ -234,11 +237,13 @@ def check(goal: Goal, scene: Scene, *, status: int, rec: np.ndarray, k0: int, st
 
 def _measures(summary: np.ndarray, joints: list[str], prop_travel_m: float, goal: Goal) -> dict:
     bodies = {b: float(summary[kn.S_BODY + i]) for i, b in enumerate(kn.BODIES) if summary[kn.S_BODY + i] > 0}
+    if summary[kn.S_FEET] > 0:  # a foot on the other foot braces like any non-foot body (kernel._watch)
+        bodies[_FOOT_ON_FOOT] = float(summary[kn.S_FEET])
     braced = {b: v for b, v in bodies.items() if not (goal.hands_free and b in kn.HANDS)}
     loads = summary[kn.S_LOAD_PEAK:kn.S_LOAD_PEAK + len(joints)]
     out = {"max_penetration_m": float(summary[kn.S_MAX_PEN]),
            "nonfoot_impulse_ns": float(sum(braced.values())), "contact_impulse_ns": bodies,
-           "legs_impulse_ns": float(summary[kn.S_LEGS]),
+           "legs_impulse_ns": float(summary[kn.S_LEGS]), "feet_impulse_ns": float(summary[kn.S_FEET]),
            "worst_body": max(braced, key=braced.get).replace("_", " ") if braced else None}
     if len(joints):
         out["joint_nm"] = {name: float(v) for name, v in zip(joints, loads, strict=True)}
@@ -265,6 +270,8 @@ def _status_reason(status: int, fail_what: int, summary: np.ndarray, joints: lis
         limit = f" {limits[fail_what]:.0f} N·m" if limits else ""
         return (f"the {name} and its stop carried {total:.1f} N·m (the stop {stop:.1f}), over the joint's"
                 f"{limit} limit")
+    if status == kn.BRACED and fail_what == kn.BRACED_FOOT_ON_FOOT:
+        return f"a foot stood on the other foot ({summary[kn.S_FEET]:.1f} N·s)"
     if status == kn.BRACED and 0 <= fail_what < kn.N_BODIES:
         body = kn.BODIES[fail_what].replace("_", " ")
         legs = summary[kn.S_LEGS]

@@ -124,7 +124,9 @@ S_LOAD_FILT = S_LOAD_PEAK + MAX_LOADS  # the filters' state
 S_STOP_PEAK = S_LOAD_FILT + MAX_LOADS  # MAX_LOADS peaks of the filtered stop torque alone
 S_STOP_FILT = S_STOP_PEAK + MAX_LOADS
 S_LEGS = S_STOP_FILT + MAX_LOADS  # impulse (norm) of the legs on each other (N s; 0 where they cannot touch)
-N_SUMMARY = S_LEGS + 1
+S_FEET = S_LEGS + 1  # impulse (norm) of one foot on the other (N s; part of S_LEGS), counted as bracing
+N_SUMMARY = S_FEET + 1
+BRACED_FOOT_ON_FOOT = N_BODIES  # I_FAIL_WHAT of a BRACED run whose worst contact was a foot on the other foot
 
 BODIES = ("pelvis", "torso", "r_thigh", "l_thigh", "r_shank", "l_shank", "r_upper_arm", "l_upper_arm",
           "r_forearm", "l_forearm")
@@ -238,7 +240,8 @@ W_LOAD = W_N_LOADS + 1  # MAX_LOADS rows of (stop sensor adr, first actuator, ac
 W_LOAD_STOP, W_LOAD_ACT, W_LOAD_N_ACT, W_LOAD_LIMIT = range(4)  # the fields of a load row, in that order
 N_LOAD_ROW = 4  # a load row's width
 W_LEGS = W_LOAD + N_LOAD_ROW * MAX_LOADS  # the legs' net force on each other (tasks.base.add_leg_contacts)
-N_WATCH = W_LEGS + 1
+W_FEET = W_LEGS + 1  # the right foot's net force on the left foot (the same)
+N_WATCH = W_FEET + 1
 PEN_FOUND, PEN_DIST = 0, 1  # the penetration sensor's data (found, dist) from its address
 
 
@@ -468,6 +471,17 @@ def _watch(sens, ctrl, adr, w0, par, summ, rec, k, dt):
         if summ[S_BODY + b] > worst_imp:
             worst_imp = summ[S_BODY + b]
             worst = b
+    feet = adr[w0 + W_FEET]
+    if feet >= 0:  # a foot standing on the other foot is support from a body that is not the ground
+        fx, fy, fz = sens[feet], sens[feet + 1], sens[feet + 2]
+        imp = np.sqrt(fx * fx + fy * fy + fz * fz) * dt
+        summ[S_FEET] += imp
+        if k < MAX_STEPS:
+            rec[k, R_IMPULSE] += imp
+        braced += summ[S_FEET]
+        if summ[S_FEET] > worst_imp:
+            worst_imp = summ[S_FEET]
+            worst = BRACED_FOOT_ON_FOOT
     if braced > par[P_MAX_BODY_IMPULSE]:
         return BRACED, worst
     alpha = dt / LOAD_FILTER_S
@@ -899,6 +913,7 @@ PENETRATION_SENSOR = "penetration"
 OBSTACLE_SENSOR = "obstacle_load"  # the walker (subtree) on the task's obstacle or prop geom
 PROP_HAND_SENSOR = "prop_hand_"  # + r / l: a hand (forearm) on the prop
 LEGS_SENSOR = "legs_load"  # the right leg (subtree) on the left one, where the legs collide
+FEET_SENSOR = "feet_load"  # the right foot on the left foot, where the legs collide
 LEG_SEGMENTS = ("thigh", "shank", "foot")  # a 3D leg's geoms that meet the other leg's, where they collide
 _TRN_TARGET = 0  # actuator_trnid's column of the transmission's target (the joint)
 _RANGE_HI = 1  # actuator_ctrlrange's column of the upper bound
@@ -934,7 +949,7 @@ def watch_layout(model) -> list[int]:
         assert float(limit).is_integer()
         watch += [sa(STOP_SENSOR_PREFIX + name), acts[0], len(acts), int(limit)]  # W_LOAD_* order
     watch += [-1, 0, 0, 0] * (MAX_LOADS - len(joints))  # no stop sensor, no actuators
-    watch.append(sa(LEGS_SENSOR))
+    watch += [sa(LEGS_SENSOR), sa(FEET_SENSOR)]
     assert len(watch) == N_WATCH
     return watch
 

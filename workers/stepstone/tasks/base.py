@@ -358,8 +358,10 @@ def _contact_sensor(spec, name: str, objtype, objname: str, reftype, refname: st
 def add_leg_contacts(spec) -> None:
     """The left and right legs collide: a contact pair for every left and right thigh, shank and
     foot geom (nine), normal force only (condim 1: a leg slides along the other, as in clothes)
-    at the character's contact softness; and the sensor of the legs' push on each other
-    (`kernel.LEGS_SENSOR`: the right leg's subtree on the left's, net force)."""
+    at the character's contact softness; and the sensors of the legs' push on each other
+    (`kernel.LEGS_SENSOR`: the right leg's subtree on the left's, net force) and of one foot's on
+    the other (`kernel.FEET_SENSOR`, which the kernel counts as bracing: a foot standing on the
+    other foot is held up by a body that is not the ground)."""
     from stepstone.characters import planar
 
     solref = [float(v) for v in planar.CONTACT_SOLREF.split()]
@@ -370,6 +372,7 @@ def add_leg_contacts(spec) -> None:
             pair.condim, pair.solref = 1, solref
     obj = mujoco.mjtObj
     _contact_sensor(spec, kn.LEGS_SENSOR, obj.mjOBJ_XBODY, "r_thigh", obj.mjOBJ_XBODY, "l_thigh")
+    _contact_sensor(spec, kn.FEET_SENSOR, obj.mjOBJ_BODY, "r_foot", obj.mjOBJ_BODY, "l_foot")
 
 
 def add_obstacle_sensors(spec, geom: str, *, hands: bool = False) -> None:
